@@ -1,0 +1,330 @@
+"""Records passed between the pipeline's stages: task, candidates, descriptors, decisions.
+
+All are frozen dataclasses checked on construction. Arrays are made read-only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tograsp.core._arrays import frozen, set_field
+from tograsp.core.errors import InputError, describe
+from tograsp.core.geometry import check_array, check_finite
+
+__all__ = [
+    "ArmAlignment",
+    "HeightTag",
+    "TaskSpec",
+    "Candidates",
+    "Descriptor",
+    "Decision",
+    "SceneGroundTruth",
+]
+
+ArmAlignment = Literal["facing_outwards", "facing_inwards", "neutral"]
+HeightTag = Literal["upper", "middle", "lower"]
+_ARM_ALIGNMENTS = ("facing_outwards", "facing_inwards", "neutral")
+_HEIGHT_TAGS = ("upper", "middle", "lower")
+
+
+def _check_text(value: object, name: str, *, allow_empty: bool = True) -> str:
+    if not isinstance(value, str) or (not allow_empty and not value.strip()):
+        raise InputError(describe(name, "a non-empty string" if not allow_empty else "a string", repr(value)))
+    return value
+
+
+def _check_texts(value: object, name: str) -> tuple[str, ...]:
+    if isinstance(value, str) or not hasattr(value, "__iter__"):
+        raise InputError(describe(name, "a sequence of strings (not one string)", repr(value),
+                                  f"Write {name}=('handle',) for a single entry."))
+    items = tuple(value)  # type: ignore[arg-type]
+    for i, item in enumerate(items):
+        _check_text(item, f"{name}[{i}]", allow_empty=False)
+    return items
+
+
+def _check_unit_interval(value: object, name: str) -> float:
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as exc:
+        raise InputError(describe(name, "a number in [0, 1]", repr(value))) from exc
+    if not 0.0 <= number <= 1.0:
+        raise InputError(describe(name, "a number in [0, 1]", number))
+    return number
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """A parsed instruction (Hi-RAGrasp 2.1).
+
+    Attributes
+    ----------
+    instruction : str
+        The sentence as the user gave it.
+    action : str
+        The task verb, lower case (``"pour"``, ``"hammer"``, ``"cut"``).
+    target_object : str
+        The object to grasp (``"travel mug"``).
+    grasp_parts : tuple of str
+        Parts the gripper should take, most preferred first (``("handle",)``).
+    avoid_parts : tuple of str
+        Functional parts that must stay free (``("opening", "lid")``).
+    rationale : str
+        Free-text reason given by the reasoner.
+    source : str
+        Which reasoner produced it (``"rule"``, ``"vlm:gpt-4o"``, ``"replay"``).
+    confidence : float
+        In [0, 1], the reasoner's own confidence.
+    """
+
+    instruction: str
+    action: str
+    target_object: str
+    grasp_parts: tuple[str, ...] = ()
+    avoid_parts: tuple[str, ...] = ()
+    rationale: str = ""
+    source: str = "unknown"
+    confidence: float = 1.0
+
+    def __post_init__(self) -> None:
+        _check_text(self.instruction, "instruction")
+        _check_text(self.action, "action", allow_empty=False)
+        _check_text(self.target_object, "target_object", allow_empty=False)
+        set_field(self, "grasp_parts", _check_texts(self.grasp_parts, "grasp_parts"))
+        set_field(self, "avoid_parts", _check_texts(self.avoid_parts, "avoid_parts"))
+        overlap = set(self.grasp_parts) & set(self.avoid_parts)
+        if overlap:
+            raise InputError(describe("avoid_parts", "parts disjoint from grasp_parts", sorted(overlap)))
+        _check_text(self.rationale, "rationale")
+        _check_text(self.source, "source", allow_empty=False)
+        set_field(self, "confidence", _check_unit_interval(self.confidence, "confidence"))
+
+
+@dataclass(frozen=True, eq=False)
+class Candidates:
+    """Numbered mask candidates (objects or parts) with consecutive IDs.
+
+    The same record serves the coarse stage (object candidates) and the fine
+    stage (part candidates); the IDs are the numbers drawn on the marks overlay.
+
+    Attributes
+    ----------
+    masks : numpy.ndarray of bool, shape (N, H, W)
+        One mask per candidate, in image pixels.
+    labels : tuple of str, length N
+        A label per candidate (``"mug"``, ``"handle"``, ``"part 3"``).
+    scores : numpy.ndarray, shape (N,)
+        Confidence of the method in each candidate, in [0, 1].
+    methods : tuple of str, length N
+        The method that made each candidate (``"depth-clusters"``, ``"ghs"``).
+    first_id : int
+        ID of the first candidate; the others follow consecutively (default 1).
+    kind : str
+        ``"object"`` or ``"part"``.
+    """
+
+    masks: NDArray[np.bool_]
+    labels: tuple[str, ...]
+    scores: NDArray[np.float64]
+    methods: tuple[str, ...]
+    first_id: int = 1
+    kind: Literal["object", "part"] = "part"
+
+    def __post_init__(self) -> None:
+        masks = np.asarray(self.masks)
+        if masks.dtype != np.bool_:
+            raise InputError(describe("masks", "a bool array (N, H, W)", f"dtype {masks.dtype}"))
+        masks = check_array(masks, "masks", (None, None, None), np.bool_)
+        n = len(masks)
+        set_field(self, "masks", frozen(masks))
+        labels = _check_texts(self.labels, "labels")
+        methods = _check_texts(self.methods, "methods")
+        if len(labels) != n or len(methods) != n:
+            raise InputError(describe("labels/methods", f"{n} entries each (one per mask)",
+                                      f"{len(labels)} labels and {len(methods)} methods"))
+        set_field(self, "labels", labels)
+        set_field(self, "methods", methods)
+        scores = check_finite(self.scores, "scores", (n,))
+        if np.any((scores < 0) | (scores > 1)):
+            raise InputError(describe("scores", "values in [0, 1]", scores.tolist()))
+        set_field(self, "scores", frozen(scores))
+        if not isinstance(self.first_id, (int, np.integer)) or self.first_id < 0:
+            raise InputError(describe("first_id", "an integer >= 0", self.first_id))
+        set_field(self, "first_id", int(self.first_id))
+        if self.kind not in ("object", "part"):
+            raise InputError(describe("kind", "'object' or 'part'", repr(self.kind)))
+
+    def __len__(self) -> int:
+        return int(self.masks.shape[0])
+
+    @property
+    def ids(self) -> NDArray[np.int64]:
+        """(N,) consecutive candidate IDs starting at ``first_id``."""
+        return np.arange(self.first_id, self.first_id + len(self), dtype=np.int64)
+
+    def index_of(self, candidate_id: int) -> int:
+        """Position of ``candidate_id`` in the arrays.
+
+        Raises
+        ------
+        InputError
+            If the ID is not one of :attr:`ids` (a model may not invent IDs).
+        """
+        index = int(candidate_id) - self.first_id
+        if not 0 <= index < len(self):
+            raise InputError(describe("candidate_id", f"one of {self.ids.tolist()}", candidate_id))
+        return index
+
+    def mask_of(self, candidate_id: int) -> NDArray[np.bool_]:
+        """The (H, W) mask of one candidate by its ID."""
+        return self.masks[self.index_of(candidate_id)]
+
+
+@dataclass(frozen=True)
+class Descriptor:
+    """Compact physical description of one reachable grasp candidate (S1 III-C).
+
+    Attributes
+    ----------
+    id : int
+        Consecutive candidate ID, as drawn on the overlay.
+    pixel_uv : tuple of float
+        ``(u, v)`` pixel of the grasp's fingertip centre in the image.
+    score : float
+        Proposal score.
+    approach_tilt_deg : float
+        Angle in degrees between the approach direction and straight down
+        (0 = top-down, 90 = horizontal), in [0, 180].
+    arm_alignment : {"facing_outwards", "facing_inwards", "neutral"}
+        Approach direction against the radial direction from the robot base.
+    z_m : float
+        Height of the fingertip centre above the table in metres.
+    z_tag : {"upper", "middle", "lower"}
+        Which third of the object's height the grasp lies in.
+    part_label : str or None
+        The part the grasp centre falls in, when parts are known.
+    """
+
+    id: int
+    pixel_uv: tuple[float, float]
+    score: float
+    approach_tilt_deg: float
+    arm_alignment: ArmAlignment
+    z_m: float
+    z_tag: HeightTag
+    part_label: str | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.id, (int, np.integer)) or self.id < 0:
+            raise InputError(describe("id", "an integer >= 0", self.id))
+        set_field(self, "id", int(self.id))
+        uv = check_finite(self.pixel_uv, "pixel_uv", (2,))
+        set_field(self, "pixel_uv", (float(uv[0]), float(uv[1])))
+        for name in ("score", "z_m"):
+            set_field(self, name, float(check_finite(getattr(self, name), name, ())))
+        tilt = float(check_finite(self.approach_tilt_deg, "approach_tilt_deg", ()))
+        if not 0.0 <= tilt <= 180.0:
+            raise InputError(describe("approach_tilt_deg", "an angle in [0, 180] degrees", tilt))
+        set_field(self, "approach_tilt_deg", tilt)
+        if self.arm_alignment not in _ARM_ALIGNMENTS:
+            raise InputError(describe("arm_alignment", f"one of {_ARM_ALIGNMENTS}", repr(self.arm_alignment)))
+        if self.z_tag not in _HEIGHT_TAGS:
+            raise InputError(describe("z_tag", f"one of {_HEIGHT_TAGS}", repr(self.z_tag)))
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The critic's choice among candidate IDs (S1 III-E).
+
+    Attributes
+    ----------
+    ranked_ids : tuple of int
+        Candidate IDs, most preferred first; no duplicates.
+    selected_id : int or None
+        The ID to execute first (the first of ``ranked_ids``), None if nothing is acceptable.
+    functional_constraint : str
+        The task requirement that must be preserved.
+    kinematic_analysis : str
+        How the descriptors were read.
+    reasoning : str
+        Why this order.
+    source : str
+        Who decided (``"vlm:<model>"``, ``"rule"``, ``"fallback:best-score"``).
+    fallback_reason : str or None
+        Set when a deterministic fallback replaced an invalid reply, with the reason.
+    """
+
+    ranked_ids: tuple[int, ...]
+    selected_id: int | None
+    functional_constraint: str = ""
+    kinematic_analysis: str = ""
+    reasoning: str = ""
+    source: str = "unknown"
+    fallback_reason: str | None = None
+
+    def __post_init__(self) -> None:
+        ids = tuple(int(i) for i in self.ranked_ids)
+        if len(set(ids)) != len(ids):
+            raise InputError(describe("ranked_ids", "distinct candidate IDs", list(ids)))
+        set_field(self, "ranked_ids", ids)
+        if self.selected_id is not None:
+            if not ids or int(self.selected_id) != ids[0]:
+                raise InputError(describe("selected_id", "the first of ranked_ids", self.selected_id))
+            set_field(self, "selected_id", int(self.selected_id))
+        elif ids:
+            raise InputError(describe("selected_id", f"{ids[0]} (the first ranked ID)", None))
+        for name in ("functional_constraint", "kinematic_analysis", "reasoning"):
+            _check_text(getattr(self, name), name)
+        _check_text(self.source, "source", allow_empty=False)
+
+    def check_ids(self, allowed: set[int] | frozenset[int]) -> None:
+        """Raise :class:`InputError` if any ranked ID is not in ``allowed``."""
+        unknown = [i for i in self.ranked_ids if i not in allowed]
+        if unknown:
+            raise InputError(describe("ranked_ids", f"IDs among {sorted(allowed)}", unknown,
+                                      "The critic may only choose candidates that the geometry produced."))
+
+
+@dataclass(frozen=True, eq=False)
+class SceneGroundTruth:
+    """Simulator or data-set ground truth for one frame; only the evaluation may read it.
+
+    Attributes
+    ----------
+    instance_mask : numpy.ndarray of int32, shape (H, W)
+        Object id per pixel; 0 is background (table and nothing).
+    part_mask : numpy.ndarray of int32, shape (H, W)
+        Global part id per pixel; 0 is no part.
+    object_names : Mapping[int, str]
+        Object id -> object name (``{1: "travel_mug"}``).
+    part_names : Mapping[int, str]
+        Part id -> ``"<object name>/<part name>"``.
+    part_roles : Mapping[int, str]
+        Part id -> ``"grasp"``, ``"functional"`` or ``"neutral"``.
+    object_poses_base : Mapping[int, numpy.ndarray]
+        Object id -> (4, 4) pose in the base frame.
+    """
+
+    instance_mask: NDArray[np.int32]
+    part_mask: NDArray[np.int32] | None = None
+    object_names: Mapping[int, str] = field(default_factory=dict)
+    part_names: Mapping[int, str] = field(default_factory=dict)
+    part_roles: Mapping[int, str] = field(default_factory=dict)
+    object_poses_base: Mapping[int, NDArray[np.float64]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        instance = check_array(self.instance_mask, "instance_mask", (None, None), np.int32)
+        set_field(self, "instance_mask", frozen(instance))
+        if self.part_mask is not None:
+            part = check_array(self.part_mask, "part_mask", instance.shape, np.int32)
+            set_field(self, "part_mask", frozen(part))
+        set_field(self, "object_names", {int(k): str(v) for k, v in self.object_names.items()})
+        set_field(self, "part_names", {int(k): str(v) for k, v in self.part_names.items()})
+        set_field(self, "part_roles", {int(k): str(v) for k, v in self.part_roles.items()})
+        poses = {int(k): frozen(check_array(v, f"object_poses_base[{k}]", (4, 4)))
+                 for k, v in self.object_poses_base.items()}
+        set_field(self, "object_poses_base", poses)
