@@ -1,0 +1,5 @@
+"""``python -m tograsp`` runs the command line."""
+
+from tograsp.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,86 @@
+"""The stage kinds, their built-in backends, and backends added by installed packages.
+
+Built-in backends are declared here as lazy ``"module:attribute"`` targets, so
+nothing heavy is imported until a backend is used. :func:`registry` returns the
+registry of one kind; it is built on first use and then shared, so a program may
+``registry("grasp_proposer").register("mine", MyProposer)`` before running the
+pipeline.
+"""
+
+from __future__ import annotations
+
+import logging
+from functools import cache
+from importlib.metadata import entry_points
+
+from tograsp.core.errors import BackendNotFoundError, InputError, describe
+from tograsp.core.registry import ENTRY_POINT_GROUP, Registry
+
+__all__ = ["STAGE_KINDS", "BUILTIN_BACKENDS", "registry", "registries", "build_registries"]
+
+logger = logging.getLogger(__name__)
+
+#: Stage kind -> what its backends do.
+STAGE_KINDS: dict[str, str] = {
+    "reasoner": "parses the instruction, selects objects and parts, and ranks grasp candidates",
+    "object_segmenter": "proposes numbered object masks from an observation",
+    "object_recognizer": "labels object candidates (offline classifier or VLM)",
+    "part_proposer": "proposes numbered part masks inside an object mask",
+    "grasp_proposer": "proposes 6-DoF grasps (GraspSet) in the camera frame",
+    "text_embedder": "embeds task text for experience retrieval",
+    "image_embedder": "embeds object images for experience retrieval",
+    "experience_store": "stores and retrieves human-corrected experiences",
+    "executor": "executes a grasp with a robot or in simulation",
+}
+
+#: Built-in backends: kind -> tuples (name, target, description, requires, extra).
+#: Only backends that exist in this version are listed.
+BUILTIN_BACKENDS: dict[str, tuple[tuple[str, str, str, tuple[str, ...], str | None], ...]] = {
+    kind: () for kind in STAGE_KINDS
+}
+
+
+def build_registries(load_entry_points: bool = True) -> dict[str, Registry]:
+    """Build a fresh registry per stage kind with the built-ins and, optionally, entry points.
+
+    An entry point whose name is malformed, whose kind is unknown or whose name
+    duplicates a registered backend is skipped with an error in the log (one bad
+    plug-in must not break the others).
+    """
+    built = {kind: Registry(kind, description) for kind, description in STAGE_KINDS.items()}
+    for kind, entries in BUILTIN_BACKENDS.items():
+        for name, target, description, requires, extra in entries:
+            built[kind].register(name, target, description=description, requires=requires, extra=extra)
+    if load_entry_points:
+        for point in entry_points(group=ENTRY_POINT_GROUP):
+            kind, _, name = point.name.partition(".")
+            if kind not in built or not name:
+                logger.error("entry point %r in %s: expected '<kind>.<name>' with kind among %s; skipped",
+                             point.name, ENTRY_POINT_GROUP, sorted(built))
+                continue
+            origin = f"entry point {point.name} ({point.dist.name if point.dist else 'unknown'})"
+            try:
+                built[kind].register(name, point.value, description=f"from {origin}", origin=origin)
+            except InputError as exc:
+                logger.error("%s; skipped", exc)
+    return built
+
+
+@cache
+def registries() -> dict[str, Registry]:
+    """The shared registries of this process, built on first call."""
+    return build_registries()
+
+
+def registry(kind: str) -> Registry:
+    """The shared registry of one stage kind.
+
+    Raises
+    ------
+    BackendNotFoundError
+        If ``kind`` is not a stage kind; the message lists them.
+    """
+    try:
+        return registries()[kind]
+    except KeyError:
+        raise BackendNotFoundError(describe("stage kind", f"one of {sorted(STAGE_KINDS)}", repr(kind))) from None

@@ -1,0 +1,31 @@
+"""Shared fixtures: small synthetic observations with known geometry."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from tograsp.core.observation import Observation  # noqa: E402
+
+
+@pytest.fixture
+def K() -> np.ndarray:
+    """Intrinsics of a 64x48 camera with asymmetric focal lengths."""
+    return np.array([[60.0, 0.0, 31.5], [0.0, 58.0, 23.2], [0.0, 0.0, 1.0]])
+
+
+@pytest.fixture
+def observation(K: np.ndarray) -> Observation:
+    """A 64x48 view of a tilted plane with a ring of invalid pixels."""
+    h, w = 48, 64
+    v, u = np.mgrid[0:h, 0:w]
+    depth = (0.6 + 0.002 * u + 0.001 * v).astype(np.float32)
+    depth[0, :] = 0.0
+    depth[:, 0] = np.nan
+    rgb = np.zeros((h, w, 3), np.uint8)
+    rgb[..., 0] = (u * 4).astype(np.uint8)
+    return Observation(rgb, depth, K)
