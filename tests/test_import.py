@@ -28,5 +28,6 @@ def test_import_loads_no_heavy_module():
 
 
 def test_import_configures_no_logging_handlers():
-    code = "import logging, tograsp\nprint(len(logging.getLogger().handlers), len(logging.getLogger('tograsp').handlers))"
+    code = "import logging, tograsp\n"
+    code += "print(len(logging.getLogger().handlers), len(logging.getLogger('tograsp').handlers))"
     assert _run(code).split() == ["0", "0"]

@@ -37,8 +37,9 @@ def _format_doctor(report: dict[str, Any]) -> str:
         for gl in ("egl", "osmesa"):
             lines.append(f"  {gl:<7} {'ok' if rendering[gl]['ok'] else rendering[gl]['error']}")
     vlm = report["vlm"]
-    lines += ["", "VLM endpoint:", f"  base_url {vlm['base_url'] or 'not set'}", f"  model    {vlm['model'] or 'not set'}",
-              f"  api key  {vlm['api_key']}", f"  configured: {vlm['configured']}"]
+    lines += ["", "VLM endpoint:", f"  base_url {vlm['base_url'] or 'not set'}",
+              f"  model    {vlm['model'] or 'not set'}", f"  api key  {vlm['api_key']}",
+              f"  configured: {vlm['configured']}"]
     return "\n".join(lines)
 
 

@@ -48,7 +48,10 @@ def test_pose_quat_round_trip(position, quat):
     assert min(np.abs(q - qn).max(), np.abs(q + qn).max()) < 1e-9
 
 
-@given(st.tuples(finite, finite, finite), quaternions, st.lists(st.tuples(finite, finite, finite), min_size=1, max_size=5))
+points3 = st.lists(st.tuples(finite, finite, finite), min_size=1, max_size=5)
+
+
+@given(st.tuples(finite, finite, finite), quaternions, points3)
 def test_invert_transform_undoes_transform(position, quat, points):
     pose = _pose(position, quat)
     pts = np.asarray(points)

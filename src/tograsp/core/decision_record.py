@@ -14,7 +14,7 @@ import logging
 import uuid
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -187,7 +187,7 @@ class DecisionRecord:
     outcome: Mapping[str, Any] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
     record_id: str = field(default_factory=lambda: uuid.uuid4().hex)
-    created_utc: str = field(default_factory=lambda: datetime.now(timezone.utc).isoformat(timespec="seconds"))
+    created_utc: str = field(default_factory=lambda: datetime.now(UTC).isoformat(timespec="seconds"))
     version: int = RECORD_VERSION
 
     def __post_init__(self) -> None:

@@ -97,7 +97,7 @@ def check_array(
         ) from exc
     if shape is not None:
         ok = array.ndim == len(shape) and all(
-            want is None or have == want for have, want in zip(array.shape, shape)
+            want is None or have == want for have, want in zip(array.shape, shape, strict=True)
         )
         if not ok:
             raise InputError(
