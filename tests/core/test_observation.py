@@ -60,3 +60,12 @@ def test_camera_intrinsics_properties_and_validation(K):
     assert (intr.fx, intr.fy, intr.cx, intr.cy) == (60.0, 58.0, 31.5, 23.2)
     with pytest.raises(InputError, match="positive integer"):
         CameraIntrinsics(K, 0, 48)
+
+
+def test_depth_scale_must_be_numeric_and_sizes_not_bool(K):
+    with pytest.raises(InputError, match="depth_scale"):
+        Observation(np.zeros((4, 5, 3), np.uint8), np.ones((4, 5), np.float32), K, depth_scale="mm")  # type: ignore[arg-type]
+    obs = Observation(np.zeros((4, 5, 3), np.uint8), np.ones((4, 5), np.float32), K, depth_scale=1000)
+    assert obs.depth_scale == 1000.0
+    with pytest.raises(InputError, match="positive integer"):
+        CameraIntrinsics(K, True, 48)  # type: ignore[arg-type]

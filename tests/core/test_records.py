@@ -82,3 +82,10 @@ def test_ground_truth_shapes():
     assert gt.instance_mask.dtype == np.int32
     with pytest.raises(InputError, match=r"shape \(4, 5\)"):
         SceneGroundTruth(np.zeros((4, 5)), np.zeros((5, 4)))
+
+
+def test_ground_truth_rejects_fractional_labels_and_bad_poses():
+    with pytest.raises(InputError, match="integer labels"):
+        SceneGroundTruth(np.full((2, 2), 1.7))
+    with pytest.raises(InputError, match="object_poses_base"):
+        SceneGroundTruth(np.zeros((2, 2)), object_poses_base={1: np.zeros((4, 4))})

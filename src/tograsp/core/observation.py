@@ -10,8 +10,8 @@ from numpy.typing import NDArray
 from tograsp.core._arrays import frozen, set_field
 from tograsp.core.errors import InputError, describe
 from tograsp.core.geometry import (
-    check_array,
     check_depth,
+    check_finite,
     check_intrinsics,
     check_mask,
     check_rgb,
@@ -51,10 +51,10 @@ class CameraIntrinsics:
         set_field(self, "K", frozen(check_intrinsics(self.K)))
         for name in ("width", "height"):
             value = getattr(self, name)
-            if not isinstance(value, (int, np.integer)) or value <= 0:
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
                 raise InputError(describe(name, "a positive integer number of pixels", value))
             set_field(self, name, int(value))
-        set_field(self, "distortion", frozen(check_array(self.distortion, "distortion", (None,))))
+        set_field(self, "distortion", frozen(check_finite(self.distortion, "distortion", (None,))))
 
     @property
     def fx(self) -> float:
@@ -123,9 +123,15 @@ class Observation:
         set_field(self, "depth_m", frozen(depth))
         set_field(self, "K", frozen(check_intrinsics(self.K)))
         set_field(self, "T_base_from_cam", frozen(check_transform(self.T_base_from_cam, "T_base_from_cam")))
-        if self.depth_scale is not None and not (np.isfinite(self.depth_scale) and self.depth_scale > 0):
-            raise InputError(describe("depth_scale", "a positive number of raw units per metre or None",
-                                      self.depth_scale))
+        if self.depth_scale is not None:
+            try:
+                scale = float(self.depth_scale)
+            except (TypeError, ValueError):
+                scale = float("nan")
+            if not (np.isfinite(scale) and scale > 0):
+                raise InputError(describe("depth_scale", "a positive number of raw units per metre or None",
+                                          repr(self.depth_scale)))
+            set_field(self, "depth_scale", scale)
 
     @property
     def height(self) -> int:
@@ -144,7 +150,7 @@ class Observation:
 
     @property
     def intrinsics(self) -> CameraIntrinsics:
-        """The intrinsics as a :class:`CameraIntrinsics` record."""
+        """The intrinsics as a :class:`CameraIntrinsics` record (no distortion: the images are rectified)."""
         return CameraIntrinsics(self.K, self.width, self.height, frame_id=self.camera_frame)
 
     def check_mask(self, mask: object, name: str = "mask") -> NDArray[np.bool_]:

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from tograsp.core._arrays import frozen, set_field
 from tograsp.core.errors import InputError, describe
-from tograsp.core.geometry import check_array, check_finite
+from tograsp.core.geometry import check_array, check_finite, check_transform
 
 __all__ = [
     "ArmAlignment",
@@ -56,6 +56,13 @@ def _check_unit_interval(value: object, name: str) -> float:
     if not 0.0 <= number <= 1.0:
         raise InputError(describe(name, "a number in [0, 1]", number))
     return number
+
+
+def _check_label_image(value: object, name: str, shape: tuple[int | None, ...]) -> NDArray[np.int32]:
+    array = np.asarray(value)
+    if array.dtype.kind == "f" and not np.all(array == np.round(array)):
+        raise InputError(describe(name, "integer labels per pixel", f"fractional values in a {array.dtype} image"))
+    return check_array(array, name, shape, np.int32)
 
 
 @dataclass(frozen=True)
@@ -318,14 +325,14 @@ class SceneGroundTruth:
     object_poses_base: Mapping[int, NDArray[np.float64]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        instance = check_array(self.instance_mask, "instance_mask", (None, None), np.int32)
+        instance = _check_label_image(self.instance_mask, "instance_mask", (None, None))
         set_field(self, "instance_mask", frozen(instance))
         if self.part_mask is not None:
-            part = check_array(self.part_mask, "part_mask", instance.shape, np.int32)
+            part = _check_label_image(self.part_mask, "part_mask", instance.shape)
             set_field(self, "part_mask", frozen(part))
         set_field(self, "object_names", {int(k): str(v) for k, v in self.object_names.items()})
         set_field(self, "part_names", {int(k): str(v) for k, v in self.part_names.items()})
         set_field(self, "part_roles", {int(k): str(v) for k, v in self.part_roles.items()})
-        poses = {int(k): frozen(check_array(v, f"object_poses_base[{k}]", (4, 4)))
+        poses = {int(k): frozen(check_transform(v, f"object_poses_base[{k}]"))
                  for k, v in self.object_poses_base.items()}
         set_field(self, "object_poses_base", poses)
