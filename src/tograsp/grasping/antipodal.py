@@ -1,0 +1,562 @@
+"""The offline default grasp proposer: antipodal and local-frame candidates with a collision check.
+
+No learned weights. From an :class:`~tograsp.core.observation.Observation` (and
+optionally a task-region mask) it:
+
+1. back-projects valid depth and averages it in voxels;
+2. fits the table plane (RANSAC) and keeps it as an analytic obstacle;
+3. clusters the points above the table (objects) and estimates normals facing the camera;
+4. samples seeds by farthest-point sampling (inside the region in mask-guided mode);
+5. builds candidate hand frames per seed: approach along the inward normal, tilted about
+   the surface's major axis, plus a straight top-down approach, each at several closing
+   angles and insertion depths; the jaws centre on the object slice between them
+   (local-frame candidates, so a single-view surface whose back is hidden still gets
+   grasps);
+6. rejects candidates whose fingers or palm, swept along the approach corridor, hit any
+   scene point, that squeeze another object, that need more than the stroke, or whose hand
+   would go below the table plane;
+7. scores the rest in [0, 1] from contact antipodality, contact support, table
+   clearance, width margin and distance to the object's centroid;
+8. removes duplicates by NMS (3 cm, 30 deg, the 180-degree flip about the approach is the
+   same grasp).
+
+Mask-guided mode (the structured-critic paper): seeds only inside the region mask,
+collisions against the whole scene. Deterministic for a given ``seed``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from tograsp.core.errors import InputError, describe
+from tograsp.core.grasps import GraspSet
+from tograsp.core.gripper import GripperGeometry, gripper_preset
+from tograsp.core.observation import Observation
+from tograsp.grasping.cloud import (
+    Plane,
+    estimate_normals,
+    euclidean_clusters,
+    farthest_point_sampling,
+    fit_plane_ransac,
+    voxel_downsample,
+)
+from tograsp.grasping.nms import grasp_nms
+
+__all__ = ["AntipodalConfig", "ProposalResult", "AntipodalProposer", "propose_antipodal"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class AntipodalConfig:
+    """Settings of the antipodal proposer. Distances in metres, angles in degrees.
+
+    Attributes
+    ----------
+    gripper : str
+        Gripper preset name (see :data:`tograsp.core.gripper.GRIPPER_PRESETS`).
+    voxel_size_m : float
+        Edge of the voxels the cloud is averaged in.
+    max_range_m : float
+        Points farther from the camera are ignored.
+    table_distance_m : float
+        RANSAC inlier distance of the table plane; points closer to it are table.
+    table_ransac_iterations : int
+        RANSAC hypotheses for the table plane.
+    normal_neighbours : int
+        Neighbours used for each point's PCA normal.
+    cluster_tolerance_m : float
+        Points closer than this belong to the same object cluster.
+    min_cluster_points : int
+        Smaller clusters are treated as noise (still obstacles, never seeds).
+    num_seeds : int
+        Seeds sampled by farthest-point sampling.
+    tilt_angles_deg : tuple of float
+        Tilts of the approach away from the inward normal, about the surface's major axis.
+    closing_angles_deg : tuple of float
+        Rotations of the closing axis about the approach (0 = across the major axis).
+    top_down : bool
+        Also try a straight top-down approach (against the table normal) at every seed.
+    insertion_depths_m : tuple of float
+        How far the fingertips go past the first surface point.
+    jaw_margin_m : float
+        Free space left between each jaw and the object slice before closing.
+    fingertip_margin_m : float
+        Free space required beyond each fingertip along the approach (a finger may not
+        rest its tip on a surface that continues under it).
+    collision_margin_m : float
+        Fingers and palm are inflated by this much in the point collision check (the
+        cloud is sampled every ``voxel_size_m``, so a box can slip between points).
+    approach_corridor_m : float
+        Length of the straight approach (pre-grasp retreat) swept by fingers and palm.
+    table_clearance_m : float
+        The closed hand and its approach must stay this far above the table plane.
+    max_view_angle_deg : float
+        Largest angle between the approach and the camera's viewing ray at the seed
+        (larger means approaching from the unseen back of the object).
+    occlusion_tolerance_m : float
+        Space behind an observed surface is taken as occupied: a finger or palm sample
+        point that lies more than this behind the depth image at its pixel is a collision
+        (single-view free-space check; the hidden inside of an object is not sensed).
+    min_support_points : int
+        Fewest object points between the jaws.
+    friction_coefficient : float
+        Coulomb friction of finger pads on objects; the friction cone's half-angle is
+        ``atan(friction_coefficient)``.
+    visible_contact_slack_deg : float
+        A contact surface that is seen (its normal within 60 degrees of the closing axis)
+        but lies more than this outside the friction cone rejects the grasp.
+    local_radius_m : float
+        Neighbourhood radius of the local surface frame at a seed.
+    nms_distance_m, nms_angle_deg : float
+        Duplicate thresholds of the NMS.
+    max_grasps : int
+        Most grasps returned (best first).
+    score_weights : tuple of float
+        Weights of (antipodality, support, table clearance, width margin, centroid distance).
+    seed : int
+        Seed of the random generator (RANSAC, first farthest point).
+    """
+
+    gripper: str = "franka"
+    voxel_size_m: float = 0.004
+    max_range_m: float = 2.5
+    table_distance_m: float = 0.006
+    table_ransac_iterations: int = 200
+    normal_neighbours: int = 12
+    cluster_tolerance_m: float = 0.012
+    min_cluster_points: int = 15
+    num_seeds: int = 96
+    tilt_angles_deg: tuple[float, ...] = (-45.0, 0.0, 45.0)
+    closing_angles_deg: tuple[float, ...] = (0.0, 45.0, 90.0, 135.0)
+    top_down: bool = True
+    insertion_depths_m: tuple[float, ...] = (0.015, 0.03)
+    jaw_margin_m: float = 0.004
+    fingertip_margin_m: float = 0.01
+    collision_margin_m: float = 0.003
+    approach_corridor_m: float = 0.05
+    table_clearance_m: float = 0.003
+    max_view_angle_deg: float = 100.0
+    occlusion_tolerance_m: float = 0.012
+    min_support_points: int = 6
+    friction_coefficient: float = 0.4
+    visible_contact_slack_deg: float = 10.0
+    local_radius_m: float = 0.02
+    nms_distance_m: float = 0.03
+    nms_angle_deg: float = 30.0
+    max_grasps: int = 100
+    score_weights: tuple[float, float, float, float, float] = (0.35, 0.2, 0.15, 0.15, 0.15)
+    seed: int = 0
+
+
+@dataclass(frozen=True, eq=False)
+class ProposalResult:
+    """Grasps and what the proposer saw.
+
+    Attributes
+    ----------
+    grasps : GraspSet
+        Proposed grasps in the camera frame, best first; ``object_ids`` are the
+        proposer's cluster indices (0 = largest cluster).
+    table : Plane or None
+        The table plane in the camera frame, if one was found.
+    stats : dict
+        Counts (points, seeds, candidates, rejections by reason, kept) and timing.
+    """
+
+    grasps: GraspSet
+    table: Plane | None
+    stats: dict = field(default_factory=dict)
+
+
+def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Row-wise cross product of (..., 3) arrays (faster than numpy.cross on small arrays)."""
+    a, b = np.broadcast_arrays(a, b)
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
+def _rotate(v: NDArray[np.float64], axis: NDArray[np.float64], angles: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotate vectors ``v`` (..., 3) about unit axes ``axis`` (..., 3) by ``angles`` (...) (Rodrigues)."""
+    cos, sin = np.cos(angles)[..., None], np.sin(angles)[..., None]
+    dot = (v * axis).sum(axis=-1, keepdims=True)
+    return v * cos + _cross(axis, v) * sin + axis * dot * (1 - cos)
+
+
+def _hand_frames(normal, major, down, config: AntipodalConfig) -> NDArray[np.float64]:
+    """(O, 3, 3) rotations with columns (approach, closing, approach x closing) for one seed."""
+    tilts = np.deg2rad(np.asarray(config.tilt_angles_deg, dtype=float))
+    approaches = _rotate(np.tile(-normal, (len(tilts), 1)), np.tile(major, (len(tilts), 1)), tilts)
+    if config.top_down and down is not None:
+        approaches = np.vstack([approaches, down])
+    approaches = _unit(approaches)
+    c0 = _cross(approaches, major)
+    degenerate = np.linalg.norm(c0, axis=1) < 1e-6
+    if degenerate.any():
+        helper = np.where(np.abs(approaches[degenerate, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+        c0[degenerate] = _cross(approaches[degenerate], helper)
+    c0 = _unit(c0)
+    psi = np.deg2rad(np.asarray(config.closing_angles_deg, dtype=float))
+    a = np.repeat(approaches, len(psi), axis=0)
+    c = _rotate(np.repeat(c0, len(psi), axis=0), a, np.tile(psi, len(approaches)))
+    return np.stack([a, c, _cross(a, c)], axis=2)
+
+
+def _local_frame(points: NDArray[np.float64], center: NDArray[np.float64]):
+    """Normal (towards the camera) and major tangent axis of a neighbourhood."""
+    centred = points - points.mean(axis=0)
+    _, vecs = np.linalg.eigh(centred.T @ centred)
+    normal, major = vecs[:, 0], vecs[:, 2]
+    if normal @ (-center) < 0:
+        normal = -normal
+    return normal, major
+
+
+def propose_antipodal(
+    observation: Observation, region_mask: NDArray[np.bool_] | None = None, config: AntipodalConfig | None = None
+) -> ProposalResult:
+    """Propose grasps; see the module docstring for the method.
+
+    Parameters
+    ----------
+    observation : Observation
+        The RGB-D frame (only depth and K are used).
+    region_mask : numpy.ndarray of bool, shape (H, W), optional
+        Task region; seeds are drawn only from its pixels, collisions use the whole scene.
+    config : AntipodalConfig, optional
+
+    Returns
+    -------
+    ProposalResult
+        Grasps in ``observation.camera_frame``.
+
+    Raises
+    ------
+    InputError
+        If the region mask has the wrong shape or is empty.
+    """
+    cfg = config or AntipodalConfig()
+    gripper = gripper_preset(cfg.gripper)
+    started = time.perf_counter()
+    rng = np.random.default_rng(cfg.seed)
+    stats: dict = {"rejected": Counter()}
+    empty = GraspSet.empty(observation.camera_frame)
+
+    region = None
+    if region_mask is not None:
+        region = observation.check_mask(region_mask, "region_mask")
+        if not region.any():
+            raise InputError(describe("region_mask", "at least one True pixel", "an empty mask",
+                                      "Pass None to propose on the whole scene."))
+    pixels, points = observation.points_cam()
+    in_range = points[:, 2] < cfg.max_range_m
+    pixels, points = pixels[in_range], points[in_range]
+    in_region = np.ones(len(points), bool) if region is None else region[pixels[:, 0], pixels[:, 1]]
+    cloud, (cloud_region,), _ = voxel_downsample(points, cfg.voxel_size_m, in_region)
+    stats["points"] = int(len(points))
+    stats["voxels"] = int(len(cloud))
+
+    table = fit_plane_ransac(cloud, cfg.table_distance_m, cfg.table_ransac_iterations, rng)
+    if table is not None:
+        height = table.signed_distance(cloud)
+        above = height > cfg.table_distance_m
+        down = -table.normal
+    else:
+        above = np.ones(len(cloud), bool)
+        down = None
+        logger.info("no table plane found; proposing without a table constraint")
+    obstacles = cloud[above]
+    obstacle_region = cloud_region[above]
+    stats["object_points"] = int(len(obstacles))
+    if len(obstacles) < cfg.min_support_points:
+        stats["seconds"] = time.perf_counter() - started
+        return ProposalResult(empty, table, _finish_stats(stats))
+
+    labels = euclidean_clusters(obstacles, cfg.cluster_tolerance_m, cfg.min_cluster_points)
+    normals = estimate_normals(obstacles, cfg.normal_neighbours)
+    n_clusters = int(labels.max()) + 1 if (labels >= 0).any() else 0
+    centroids = np.array([obstacles[labels == c].mean(axis=0) for c in range(n_clusters)]).reshape(-1, 3)
+    seedable = np.flatnonzero(obstacle_region & (labels >= 0))
+    stats["clusters"] = n_clusters
+    if seedable.size == 0:
+        stats["seconds"] = time.perf_counter() - started
+        return ProposalResult(empty, table, _finish_stats(stats))
+    seeds = seedable[farthest_point_sampling(obstacles[seedable], cfg.num_seeds, rng)]
+    stats["seeds"] = int(len(seeds))
+
+    tree = cKDTree(obstacles)
+    reach = float(np.hypot(gripper.palm_span_m / 2,
+                           gripper.finger_length_m + gripper.palm_depth_m + cfg.approach_corridor_m
+                           + max(cfg.insertion_depths_m)))
+    neighbourhoods = tree.query_ball_point(obstacles[seeds], reach)
+    local = tree.query_ball_point(obstacles[seeds], cfg.local_radius_m)
+
+    poses, widths, depths, scores, objects = [], [], [], [], []
+    for seed_index, nbr, loc in zip(seeds, neighbourhoods, local, strict=True):
+        if len(loc) < 5:
+            stats["rejected"]["sparse_surface"] += 1
+            continue
+        center = obstacles[seed_index]
+        normal, major = _local_frame(obstacles[loc], center)
+        frames = _hand_frames(normal, major, down, cfg)
+        nbr = np.asarray(nbr)
+        result = _evaluate_frames(center, frames, obstacles[nbr], normals[nbr], labels[nbr] == labels[seed_index],
+                                  centroids[labels[seed_index]], table, observation, gripper, cfg,
+                                  stats["rejected"])
+        if result is not None:
+            for name, store in zip(("poses", "widths", "depths", "scores"), (poses, widths, depths, scores),
+                                   strict=True):
+                store.append(result[name])
+            objects.append(np.full(len(result["scores"]), labels[seed_index]))
+    stats["candidates_valid"] = int(sum(len(s) for s in scores))
+    if not scores:
+        stats["seconds"] = time.perf_counter() - started
+        return ProposalResult(empty, table, _finish_stats(stats))
+    grasps = GraspSet(np.concatenate(poses), np.concatenate(widths), np.concatenate(depths),
+                      np.concatenate(scores), object_ids=np.concatenate(objects), frame=observation.camera_frame)
+    kept = grasp_nms(grasps, cfg.nms_distance_m, cfg.nms_angle_deg)[: cfg.max_grasps]
+    grasps = grasps.subset(kept)
+    stats["kept"] = len(grasps)
+    stats["seconds"] = time.perf_counter() - started
+    logger.debug("antipodal proposer: %s", stats)
+    return ProposalResult(grasps, table, _finish_stats(stats))
+
+
+def _finish_stats(stats: dict) -> dict:
+    stats["rejected"] = dict(sorted(stats["rejected"].items()))
+    stats.setdefault("kept", 0)
+    return stats
+
+
+def _evaluate_frames(
+    center: NDArray[np.float64],
+    frames: NDArray[np.float64],
+    points: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    same_object: NDArray[np.bool_],
+    centroid: NDArray[np.float64],
+    table: Plane | None,
+    observation: Observation,
+    gripper: GripperGeometry,
+    cfg: AntipodalConfig,
+    rejected: Counter,
+) -> dict | None:
+    """Evaluate every hand frame at one seed and every insertion depth; return the valid grasps."""
+    fl, ft = gripper.finger_length_m, gripper.finger_thickness_m
+    local = _to_hand_axes(points - center, frames)  # (O, k, 3) in hand axes
+    local_normals = _to_hand_axes(normals, frames)
+    x, y, z = local[..., 0], local[..., 1], local[..., 2]
+    inflate = cfg.collision_margin_m
+    slab = np.abs(z) < gripper.finger_width_m / 2 + inflate
+    palm_slab = np.abs(z) < gripper.palm_height_m / 2 + inflate
+    view_ok = np.einsum("oj,j->o", frames[:, :, 0], _unit(center)) > np.cos(np.deg2rad(cfg.max_view_angle_deg))
+    front = slab & (np.abs(y) < gripper.max_width_m / 2 + ft) & same_object
+    x0 = np.where(front, x, np.inf).min(axis=1)  # first surface point along the approach
+
+    out: dict[str, list] = {"poses": [], "widths": [], "depths": [], "scores": []}
+    for depth in cfg.insertion_depths_m:
+        x_tip = x0 + depth
+        reasons = np.full(len(frames), "", dtype=object)
+        in_jaws = slab & (x >= (x_tip - fl)[:, None]) & (x <= x_tip[:, None]) & (np.abs(y) < gripper.max_width_m / 2)
+        held = in_jaws & same_object
+        support = held.sum(axis=1)
+        y_min = np.where(held, y, np.inf).min(axis=1)
+        y_max = np.where(held, y, -np.inf).max(axis=1)
+        y_min[support == 0], y_max[support == 0] = 0.0, 0.0  # rejected below as low_support
+        width = y_max - y_min + 2 * cfg.jaw_margin_m
+        yc = (y_min + y_max) / 2
+        # Fingers swept from the pre-grasp down to the grasp, on both sides of the slice.
+        x_lo = (x_tip - fl - cfg.approach_corridor_m)[:, None]
+        swept_x = (x >= x_lo) & (x <= (x_tip + cfg.fingertip_margin_m)[:, None])
+        yl = (yc - width / 2)[:, None]
+        yr = (yc + width / 2)[:, None]
+        finger_hit = (slab & swept_x & (((y > yl - ft - inflate) & (y < yl)) | ((y > yr) & (y < yr + ft + inflate)))
+                      ).any(axis=1)
+        palm_x = (x >= (x_tip - fl - gripper.palm_depth_m - cfg.approach_corridor_m)[:, None]) & (
+            x < (x_tip - fl)[:, None])
+        palm_hit = (palm_slab & palm_x & (np.abs(y - yc[:, None]) < gripper.palm_span_m / 2 + inflate)).any(axis=1)
+        squeezes_other = (in_jaws & ~same_object).any(axis=1)
+        hand_widths = np.clip(width, 0.0, gripper.max_width_m)
+        occluded = _behind_surface(center, frames, x_tip, yc, hand_widths, observation, gripper,
+                                   cfg.occlusion_tolerance_m)
+
+        table_distance = np.full(len(frames), np.inf)
+        if table is not None:
+            corners = _hand_corners(gripper, hand_widths)  # (O, 24, 3)
+            corners[..., 0] += x_tip[:, None]
+            corners[..., 1] += yc[:, None]
+            retreat = corners.copy()
+            retreat[..., 0] -= cfg.approach_corridor_m
+            both = np.concatenate([corners, retreat], axis=1)
+            world = center + np.matmul(both, frames.transpose(0, 2, 1))
+            table_distance = table.signed_distance(world.reshape(-1, 3)).reshape(len(frames), -1).min(axis=1)
+
+        checks = (
+            ("no_surface", ~np.isfinite(x0)),
+            ("back_of_object", ~view_ok),
+            ("low_support", support < cfg.min_support_points),
+            ("too_wide", width > gripper.max_width_m),
+            ("squeezes_neighbour", squeezes_other),
+            ("finger_collision", finger_hit),
+            ("palm_collision", palm_hit),
+            ("inside_occluded_space", occluded),
+            ("table_collision", table_distance < cfg.table_clearance_m),
+        )
+        for reason, bad in checks:
+            bad = bad & (reasons == "")
+            reasons[bad] = reason
+            rejected[reason] += int(bad.sum())
+        left_q, right_q = _contact_alignment(local_normals, held, y, y_min, y_max, cfg.voxel_size_m + 0.002)
+        cone = np.arctan(cfg.friction_coefficient)
+        slack = np.deg2rad(cfg.visible_contact_slack_deg)
+        visible_bad = np.zeros(len(frames), bool)
+        for q in (left_q, right_q):
+            visible_bad |= (q > _VISIBLE_CONTACT_COS) & (np.arccos(np.clip(q, -1, 1)) > cone + slack)
+        bad = visible_bad & (reasons == "")
+        reasons[bad] = "non_antipodal_contact"
+        rejected["non_antipodal_contact"] += int(bad.sum())
+        ok = reasons == ""
+        if not ok.any():
+            continue
+        idx = np.flatnonzero(ok)
+        antipodal = 0.5 * (_contact_quality(left_q[idx], cone) + _contact_quality(right_q[idx], cone))
+        scores = _scores(idx, antipodal, support, width, table_distance, frames, center, x0, x_tip, yc, centroid,
+                         gripper, cfg)
+        poses = np.repeat(np.eye(4)[None], len(idx), axis=0)
+        poses[:, :3, :3] = frames[idx]
+        tips_local = np.stack([x_tip[idx], yc[idx], np.zeros(len(idx))], axis=1)
+        poses[:, :3, 3] = center + np.einsum("ojc,oc->oj", frames[idx], tips_local)
+        out["poses"].append(poses)
+        out["widths"].append(np.clip(width[idx], 0.0, gripper.max_width_m))
+        out["depths"].append(np.full(len(idx), depth))
+        out["scores"].append(scores)
+    if not out["scores"]:
+        return None
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def _to_hand_axes(vectors: NDArray[np.float64], frames: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Express (k, 3) vectors in each of (O, 3, 3) hand frames: (O, k, 3), one BLAS matmul."""
+    flat = vectors @ frames.transpose(1, 0, 2).reshape(3, -1)  # (k, O*3)
+    return flat.reshape(len(vectors), len(frames), 3).transpose(1, 0, 2)
+
+
+def _behind_surface(center, frames, x_tip, yc, widths, observation: Observation, gripper: GripperGeometry,
+                    tolerance_m: float) -> NDArray[np.bool_]:
+    """(O,) True where a finger or palm-face sample lies more than ``tolerance_m`` behind the depth image."""
+    fl, ft, fw = gripper.finger_length_m, gripper.finger_thickness_m, gripper.finger_width_m
+    xs = np.array([-fl, -fl / 2, -0.002])
+    zs = np.array([-0.4 * fw, 0.4 * fw])
+    samples = []
+    for side in (-1.0, 1.0):
+        for offset in (0.0, ft):
+            for xv in xs:
+                for zv in zs:
+                    samples.append((xv, side, offset, zv))
+    table = np.asarray(samples)  # (S, 4): x, side, offset past the jaw face, z
+    local = np.empty((len(frames), len(table), 3))
+    local[..., 0] = x_tip[:, None] + table[:, 0]
+    local[..., 1] = yc[:, None] + table[:, 1] * (widths[:, None] / 2 + table[:, 2])
+    local[..., 2] = table[:, 3]
+    points = center + np.matmul(local, frames.transpose(0, 2, 1))
+    z = points[..., 2]
+    K = observation.K
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.rint(K[0, 0] * points[..., 0] / z + K[0, 1] * points[..., 1] / z + K[0, 2])
+        v = np.rint(K[1, 1] * points[..., 1] / z + K[1, 2])
+    inside = (z > 0) & (u >= 0) & (u < observation.width) & (v >= 0) & (v < observation.height)
+    ui = np.where(inside, u, 0).astype(np.int64)
+    vi = np.where(inside, v, 0).astype(np.int64)
+    surface = observation.depth_m[vi, ui]
+    known = inside & np.isfinite(surface) & (surface > 0)
+    return (known & (z - surface > tolerance_m)).any(axis=1)
+
+
+def _hand_corners(gripper: GripperGeometry, widths: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(O, 24, 3) corners of both fingers and the palm in hand axes, tips at x = 0, centred at y = 0."""
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+    fl, ft, fw = gripper.finger_length_m, gripper.finger_thickness_m, gripper.finger_width_m
+    n = len(widths)
+    finger_half = np.array([fl / 2, ft / 2, fw / 2])
+    palm_half = np.array([gripper.palm_depth_m / 2, gripper.palm_span_m / 2, gripper.palm_height_m / 2])
+    left = np.zeros((n, 3))
+    left[:, 0] = -fl / 2
+    left[:, 1] = -(widths / 2 + ft / 2)
+    right = left.copy()
+    right[:, 1] *= -1
+    palm = np.tile([-fl - gripper.palm_depth_m / 2, 0.0, 0.0], (n, 1))
+    boxes = [c[:, None, :] + signs * half for c, half in ((left, finger_half), (right, finger_half),
+                                                          (palm, palm_half))]
+    return np.concatenate(boxes, axis=1)
+
+
+#: A contact whose best normal is within 60 degrees of the closing axis is a visible side contact.
+_VISIBLE_CONTACT_COS = 0.5
+#: Score of a contact whose side is not seen (single view): neither good nor bad.
+_HIDDEN_CONTACT_QUALITY = 0.3
+
+
+def _contact_alignment(local_normals, held, y, y_min, y_max, band):
+    """Best cosine between each jaw's closing direction and the outward normals of the held points at that jaw."""
+    ny = local_normals[..., 1]
+    left = held & (y < (y_min + band)[:, None])
+    right = held & (y > (y_max - band)[:, None])
+    return np.where(left, -ny, -1.0).max(axis=1), np.where(right, ny, -1.0).max(axis=1)
+
+
+def _contact_quality(q: NDArray[np.float64], cone_rad: float) -> NDArray[np.float64]:
+    """1 inside the friction cone, falling linearly to 0 at 60 degrees; hidden contacts get a neutral value."""
+    angle = np.arccos(np.clip(q, -1.0, 1.0))
+    visible = np.clip(1.0 - np.maximum(angle - cone_rad, 0.0) / (np.pi / 3 - cone_rad), 0.0, 1.0)
+    return np.where(q > _VISIBLE_CONTACT_COS, visible, _HIDDEN_CONTACT_QUALITY)
+
+
+def _scores(idx, antipodal, support, width, table_distance, frames, center, x0, x_tip, yc, centroid,
+            gripper: GripperGeometry, cfg: AntipodalConfig) -> NDArray[np.float64]:
+    """Analytic score in [0, 1] for the valid frames ``idx``."""
+    reference = 0.5 * gripper.finger_length_m * gripper.finger_width_m / cfg.voxel_size_m ** 2
+    support_score = np.clip(support[idx] / reference, 0, 1)
+    clearance = np.clip(table_distance[idx] / 0.02, 0, 1)
+    width_score = np.clip((gripper.max_width_m - width[idx]) / (0.5 * gripper.max_width_m), 0, 1)
+    held_center_local = np.stack([(x0[idx] + x_tip[idx]) / 2, yc[idx], np.zeros(len(idx))], axis=1)
+    held_center = center + np.einsum("ojc,oc->oj", frames[idx], held_center_local)
+    centroid_score = np.exp(-np.linalg.norm(held_center - centroid, axis=1) / 0.05)
+    parts = np.stack([antipodal, support_score, clearance, width_score, centroid_score], axis=1)
+    weights = np.asarray(cfg.score_weights, dtype=float)
+    return np.clip(parts @ weights / weights.sum(), 0.0, 1.0)
+
+
+class AntipodalProposer:
+    """The antipodal proposer as a backend object (see :func:`propose_antipodal`).
+
+    Parameters
+    ----------
+    config : AntipodalConfig, optional
+    """
+
+    name = "antipodal"
+
+    def __init__(self, config: AntipodalConfig | None = None) -> None:
+        self.config = config or AntipodalConfig()
+        gripper_preset(self.config.gripper)  # fail early on an unknown gripper
+
+    def propose(self, observation: Observation, region_mask: NDArray[np.bool_] | None = None) -> GraspSet:
+        """Grasps in the camera frame, best first."""
+        return propose_antipodal(observation, region_mask, self.config).grasps
+
+    def propose_with_stats(self, observation: Observation, region_mask: NDArray[np.bool_] | None = None
+                           ) -> ProposalResult:
+        """Grasps with the table plane and the proposer's counts, for the decision record."""
+        return propose_antipodal(observation, region_mask, self.config)

@@ -1,0 +1,130 @@
+"""Antipodal proposer on ray-cast scenes with known geometry."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.grasping.scenes import Box, Cylinder
+from tograsp.core.errors import InputError
+from tograsp.core.gripper import gripper_preset
+from tograsp.grasping.antipodal import AntipodalConfig, AntipodalProposer, propose_antipodal
+
+FRANKA = gripper_preset("franka")
+MARGIN = AntipodalConfig().jaw_margin_m
+
+
+def _world(result, observation):
+    return result.grasps.transformed(observation.T_base_from_cam, "world")
+
+
+def _inside_box(points, box: Box, shrink=0.002):
+    lo = np.asarray(box.center) - box.half + shrink
+    hi = np.asarray(box.center) + box.half - shrink
+    return np.all((points > lo) & (points < hi), axis=-1)
+
+
+def _hand_samples(grasps):
+    """Points filling both fingers and the palm of every grasp, world frame: (N, S, 3)."""
+    out = []
+    for pose, width in zip(grasps.poses, grasps.widths_m, strict=True):
+        boxes = FRANKA.boxes(width)
+        pts = []
+        for box in boxes:
+            axes = [np.linspace(c - h, c + h, 5) for c, h in zip(box.center, box.half_extents, strict=True)]
+            grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+            pts.append(grid)
+        local = np.concatenate(pts)
+        out.append(local @ pose[:3, :3].T + pose[:3, 3])
+    return np.asarray(out)
+
+
+def _vertical(grasps, tol_deg=15.0):
+    return np.degrees(np.arccos(np.clip(-grasps.approach[:, 2], -1, 1))) < tol_deg
+
+
+def _closing_along(grasps, axis, tol_deg=20.0):
+    cos = np.abs(grasps.closing @ np.asarray(axis, float))
+    return np.degrees(np.arccos(np.clip(cos, 0, 1))) < tol_deg
+
+
+def test_box_grasps_close_across_its_short_side(overhead):
+    box = Box((0.0, 0.0, 0.03), (0.025, 0.06, 0.03))
+    obs = overhead([box])
+    result = propose_antipodal(obs)
+    grasps = _world(result, obs)
+    assert len(grasps) >= 5
+    top_down_x = _vertical(grasps) & _closing_along(grasps, [1, 0, 0])
+    assert top_down_x.any()
+    np.testing.assert_allclose(grasps.widths_m[top_down_x], 0.05 + 2 * MARGIN, atol=0.006)
+    # the long side (0.12 m) exceeds the 0.08 m stroke: never closed along it from above
+    assert not (_vertical(grasps) & _closing_along(grasps, [0, 1, 0])).any()
+    assert np.all(grasps.widths_m <= FRANKA.max_width_m)
+    assert np.all((grasps.scores >= 0) & (grasps.scores <= 1))
+    assert np.all(np.diff(grasps.scores) <= 1e-12)
+
+
+def test_cylinder_top_down_width_matches_diameter(overhead):
+    cylinder = Cylinder((0.0, 0.0), 0.03, 0.1)
+    obs = overhead([cylinder])
+    grasps = _world(propose_antipodal(obs), obs)
+    down = _vertical(grasps)
+    assert down.any()
+    np.testing.assert_allclose(grasps.widths_m[down], 0.06 + 2 * MARGIN, atol=0.008)
+    # grasp centres lie on the cylinder's axis side of its top, not beside it
+    assert np.all(np.linalg.norm(grasps.centers[down, :2], axis=1) < 0.03)
+
+
+def test_no_grasp_penetrates_the_table_or_a_neighbour(overhead):
+    # a 1.15 cm gap, narrower than a finger
+    boxes = [Box((-0.04, 0.0, 0.03), (0.02, 0.03, 0.03)), Box((0.0115, 0.0, 0.04), (0.02, 0.03, 0.04))]
+    obs = overhead(boxes)
+    result = propose_antipodal(obs)
+    grasps = _world(result, obs)
+    assert len(grasps) > 0
+    assert result.stats["rejected"]["squeezes_neighbour"] > 0
+    samples = _hand_samples(grasps)
+    assert samples[..., 2].min() > -1e-3, "a hand reaches below the table"
+    for box in boxes:
+        assert not _inside_box(samples, box).any(), "a finger or the palm is inside an object"
+
+
+def test_mask_guided_mode_seeds_only_in_the_region(overhead):
+    left, right = Box((-0.1, 0.0, 0.03), (0.02, 0.02, 0.03)), Box((0.1, 0.0, 0.03), (0.02, 0.02, 0.03))
+    obs = overhead([left, right])
+    both = _world(propose_antipodal(obs), obs)
+    assert (both.centers[:, 0] < 0).any() and (both.centers[:, 0] > 0).any()
+    # region = pixels of the right box: project its top face centre and take the image half
+    region = np.zeros((obs.height, obs.width), bool)
+    region[:, obs.width // 2 + 40:] = True
+    only_right = _world(propose_antipodal(obs, region), obs)
+    assert len(only_right) > 0
+    assert np.all(only_right.centers[:, 0] > 0.05)
+
+
+def test_deterministic_for_a_seed(overhead):
+    obs = overhead([Cylinder((0.02, 0.01), 0.025, 0.08)])
+    a = propose_antipodal(obs, config=AntipodalConfig(seed=3)).grasps
+    b = AntipodalProposer(AntipodalConfig(seed=3)).propose(obs)
+    np.testing.assert_array_equal(a.poses, b.poses)
+    np.testing.assert_array_equal(a.scores, b.scores)
+
+
+def test_empty_scene_and_bad_input(overhead):
+    obs = overhead([])
+    result = propose_antipodal(obs)
+    assert len(result.grasps) == 0 and result.table is not None
+    with pytest.raises(InputError, match="at least one True pixel"):
+        propose_antipodal(obs, np.zeros((obs.height, obs.width), bool))
+    with pytest.raises(InputError, match=r"shape \(480, 640\)"):
+        propose_antipodal(obs, np.ones((10, 10), bool))
+    with pytest.raises(InputError, match="gripper"):
+        AntipodalProposer(AntipodalConfig(gripper="three_finger"))
+
+
+def test_table_plane_is_found_in_camera_frame(overhead):
+    obs = overhead([Box((0.0, 0.0, 0.03), (0.025, 0.025, 0.03))])
+    result = propose_antipodal(obs)
+    normal_world = obs.T_base_from_cam[:3, :3] @ result.table.normal
+    np.testing.assert_allclose(normal_world, [0, 0, 1], atol=0.01)
+    assert result.stats["kept"] == len(result.grasps)
