@@ -1,0 +1,1 @@
+"""Grasp proposal and candidate processing (pipeline stages 5-7)."""
