@@ -1,0 +1,156 @@
+"""Compact physical descriptors of grasp candidates for the critic (S1 III-C).
+
+For each reachable grasp, in the robot base frame (z up):
+
+* ``approach_tilt_deg``: angle between the approach and straight down (0 = top-down,
+  90 = horizontal);
+* ``arm_alignment``: the approach's horizontal direction against the radial direction
+  from the robot base to the grasp. With ``c`` the cosine between them,
+  ``c >= alignment_cos`` is ``"facing_outwards"`` (the hand points away from the
+  base, as a reaching arm does), ``c <= -alignment_cos`` is ``"facing_inwards"``,
+  anything else, or an approach whose horizontal part is shorter than
+  ``min_horizontal``, is ``"neutral"``;
+* ``z_m``: height of the fingertip centre above the table;
+* ``z_tag``: the third of the object's height the centre lies in (lower, middle, upper);
+* ``pixel_uv`` and ``part_label``: where the centre projects in the image and which
+  part candidate it falls in.
+
+Candidates are re-indexed with consecutive IDs from ``first_id`` in the given order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tograsp.core.errors import InputError, describe
+from tograsp.core.geometry import invert_transform, project_points, transform_points
+from tograsp.core.grasps import GraspSet
+from tograsp.core.observation import Observation
+from tograsp.core.records import Candidates, Descriptor
+
+__all__ = ["DescriptorConfig", "describe_grasps", "descriptor_table"]
+
+
+@dataclass(frozen=True)
+class DescriptorConfig:
+    """Thresholds of the descriptors (see the module docstring).
+
+    Attributes
+    ----------
+    alignment_cos : float
+        Cosine between the approach's horizontal direction and the radial direction
+        beyond which a grasp faces outwards (or, negated, inwards). 0.5 = 60 degrees.
+    min_horizontal : float
+        Length of the approach's horizontal part (unit approach) below which the
+        alignment is ``"neutral"``; 0.1 is about 6 degrees of tilt.
+    first_id : int
+        ID of the first candidate.
+    """
+
+    alignment_cos: float = 0.5
+    min_horizontal: float = 0.1
+    first_id: int = 1
+
+
+def describe_grasps(
+    grasps_base: GraspSet,
+    observation: Observation,
+    table_z_m: float,
+    object_top_z_m: float,
+    parts: Candidates | None = None,
+    config: DescriptorConfig | None = None,
+) -> tuple[Descriptor, ...]:
+    """Descriptors of grasps given in the base frame, IDs in input order.
+
+    Parameters
+    ----------
+    grasps_base : GraspSet
+        Grasps in ``observation.base_frame``.
+    observation : Observation
+        For projecting grasp centres into the image.
+    table_z_m : float
+        Height of the table surface in the base frame, metres.
+    object_top_z_m : float
+        Height of the object's top in the base frame, metres (> ``table_z_m``).
+    parts : Candidates, optional
+        Part masks; a grasp's ``part_label`` is the label of the part its centre
+        projects into (the first one, if parts overlap).
+    config : DescriptorConfig, optional
+
+    Returns
+    -------
+    tuple of Descriptor
+    """
+    cfg = config or DescriptorConfig()
+    if grasps_base.frame != observation.base_frame:
+        raise InputError(describe("grasps_base.frame", f"the base frame {observation.base_frame!r}",
+                                  repr(grasps_base.frame),
+                                  "Transform with grasps.transformed(observation.T_base_from_cam, base_frame)."))
+    height = float(object_top_z_m) - float(table_z_m)
+    if not np.isfinite(height) or height <= 0:
+        raise InputError(describe("object_top_z_m", f"a height above table_z_m = {table_z_m}", object_top_z_m))
+    centers = grasps_base.centers
+    approach = grasps_base.approach
+    tilt = np.degrees(np.arccos(np.clip(-approach[:, 2], -1.0, 1.0)))
+    horizontal = approach[:, :2]
+    horizontal_norm = np.linalg.norm(horizontal, axis=1)
+    radial = centers[:, :2]
+    radial_norm = np.linalg.norm(radial, axis=1)
+    cos = np.einsum("ij,ij->i", horizontal, radial) / np.maximum(horizontal_norm * radial_norm, 1e-12)
+    centers_cam = transform_points(invert_transform(observation.T_base_from_cam), centers)
+    uv, _ = project_points(centers_cam, observation.K) if len(centers) else (np.zeros((0, 2)), None)
+    fraction = (centers[:, 2] - table_z_m) / height
+
+    descriptors = []
+    for i in range(len(grasps_base)):
+        if horizontal_norm[i] < cfg.min_horizontal or radial_norm[i] < 1e-9:
+            alignment = "neutral"
+        elif cos[i] >= cfg.alignment_cos:
+            alignment = "facing_outwards"
+        elif cos[i] <= -cfg.alignment_cos:
+            alignment = "facing_inwards"
+        else:
+            alignment = "neutral"
+        tag = "lower" if fraction[i] < 1 / 3 else "middle" if fraction[i] < 2 / 3 else "upper"
+        u, v = (float(uv[i, 0]), float(uv[i, 1])) if np.all(np.isfinite(uv[i])) else (-1.0, -1.0)
+        descriptors.append(Descriptor(
+            id=cfg.first_id + i,
+            pixel_uv=(u, v),
+            score=float(grasps_base.scores[i]),
+            approach_tilt_deg=float(tilt[i]),
+            arm_alignment=alignment,
+            z_m=float(centers[i, 2] - table_z_m),
+            z_tag=tag,
+            part_label=_part_at(parts, u, v),
+        ))
+    return tuple(descriptors)
+
+
+def _part_at(parts: Candidates | None, u: float, v: float) -> str | None:
+    if parts is None:
+        return None
+    h, w = parts.masks.shape[1:]
+    col, row = int(round(u)), int(round(v))
+    if not (0 <= col < w and 0 <= row < h):
+        return None
+    hits = np.flatnonzero(parts.masks[:, row, col])
+    return parts.labels[int(hits[0])] if hits.size else None
+
+
+def descriptor_table(descriptors: tuple[Descriptor, ...]) -> list[dict]:
+    """The descriptors as the JSON list the critic reads (height in cm, rounded for a prompt)."""
+    return [
+        {
+            "id": d.id,
+            "pixel_uv": [round(d.pixel_uv[0], 1), round(d.pixel_uv[1], 1)],
+            "score": round(d.score, 3),
+            "approach_tilt_deg": round(d.approach_tilt_deg, 1),
+            "arm_alignment": d.arm_alignment,
+            "z_height_cm": round(d.z_m * 100, 1),
+            "z_tag": d.z_tag,
+            "part": d.part_label,
+        }
+        for d in descriptors
+    ]

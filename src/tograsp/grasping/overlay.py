@@ -1,0 +1,97 @@
+"""The numbered candidate overlay the critic sees: IDs at grasp pixels and small projected grippers."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+from PIL import Image, ImageDraw, ImageFont
+
+from tograsp.core.errors import InputError, describe
+from tograsp.core.geometry import check_rgb, invert_transform, project_points
+from tograsp.core.grasps import GraspSet
+from tograsp.core.gripper import GripperGeometry
+from tograsp.core.observation import Observation
+from tograsp.core.records import Descriptor
+
+__all__ = ["draw_candidate_overlay", "gripper_skeleton"]
+
+_PALETTE = [(230, 25, 75), (60, 180, 75), (0, 130, 200), (245, 130, 48), (145, 30, 180), (70, 240, 240),
+            (240, 50, 230), (210, 245, 60), (250, 190, 212), (0, 128, 128), (220, 190, 255), (170, 110, 40)]
+
+
+def gripper_skeleton(gripper: GripperGeometry, width_m: float) -> NDArray[np.float64]:
+    """(6, 3) points of a gripper drawing in the grasp frame.
+
+    Order: left tip, left base, right base, right tip, palm centre, approach tail.
+    """
+    w = min(max(width_m, 0.0), gripper.max_width_m) / 2
+    fl = gripper.finger_length_m
+    return np.array([[0.0, -w, 0.0], [-fl, -w, 0.0], [-fl, w, 0.0], [0.0, w, 0.0], [-fl, 0.0, 0.0],
+                     [-fl - 0.04, 0.0, 0.0]])
+
+
+def draw_candidate_overlay(
+    observation: Observation,
+    grasps_base: GraspSet,
+    descriptors: Sequence[Descriptor],
+    gripper: GripperGeometry,
+    highlight_id: int | None = None,
+    font_size: int = 15,
+) -> NDArray[np.uint8]:
+    """Draw each candidate's gripper and its ID on the RGB image.
+
+    Parameters
+    ----------
+    observation : Observation
+        Image and calibration.
+    grasps_base : GraspSet
+        The described grasps in the base frame, in descriptor order.
+    descriptors : sequence of Descriptor
+        One per grasp; the ID drawn is ``descriptor.id``.
+    gripper : GripperGeometry
+        Drawn at each grasp's width.
+    highlight_id : int, optional
+        A candidate drawn thicker, with a ring (the selected one).
+    font_size : int
+        Label size in pixels (15 is readable at 640x480).
+
+    Returns
+    -------
+    numpy.ndarray of uint8, shape (H, W, 3)
+    """
+    if len(descriptors) != len(grasps_base):
+        raise InputError(describe("descriptors", f"{len(grasps_base)} (one per grasp)", len(descriptors)))
+    image = Image.fromarray(check_rgb(observation.rgb))
+    # Dim the background a little so coloured marks stand out.
+    image = Image.blend(image, Image.new("RGB", image.size, (255, 255, 255)), 0.25)
+    draw = ImageDraw.Draw(image)
+    font = ImageFont.load_default(size=font_size)
+    T_cam_from_base = invert_transform(observation.T_base_from_cam)
+    order = sorted(range(len(descriptors)), key=lambda i: descriptors[i].id == highlight_id)
+    for i in order:
+        d = descriptors[i]
+        colour = _PALETTE[(d.id - 1) % len(_PALETTE)]
+        selected = d.id == highlight_id
+        skeleton = gripper_skeleton(gripper, float(grasps_base.widths_m[i]))
+        pose_cam = T_cam_from_base @ grasps_base.poses[i]
+        points_cam = skeleton @ pose_cam[:3, :3].T + pose_cam[:3, 3]
+        uv, in_front = project_points(points_cam, observation.K)
+        if in_front.all():
+            line = 4 if selected else 2
+            draw.line([tuple(p) for p in uv[:4]], fill=colour, width=line)
+            draw.line([tuple(uv[4]), tuple(uv[5])], fill=colour, width=line)
+        u, v = d.pixel_uv
+        if u < 0 or v < 0:
+            continue
+        text = str(d.id)
+        box = draw.textbbox((0, 0), text, font=font)
+        tw, th = box[2] - box[0], box[3] - box[1]
+        r = max(tw, th) / 2 + 4
+        cx, cy = u + 10, v - 10  # offset so the label does not hide the grasp point
+        draw.ellipse([cx - r, cy - r, cx + r, cy + r], fill=colour, outline=(255, 255, 255) if not selected
+                     else (0, 0, 0), width=3 if selected else 1)
+        draw.text((cx - tw / 2 - box[0], cy - th / 2 - box[1]), text, fill=(255, 255, 255), font=font)
+        draw.ellipse([u - 2, v - 2, u + 2, v + 2], fill=colour)
+    return np.asarray(image, dtype=np.uint8)

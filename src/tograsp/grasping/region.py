@@ -1,0 +1,187 @@
+"""Task-region filter: keep grasps whose centre lies in the task region (Hi-RAGrasp 2.8, S1 III-A).
+
+Two tests of "inside", chosen by :attr:`RegionFilterConfig.mode`:
+
+* ``"mask"``: the grasp's fingertip centre projects into the region mask (after a
+  small dilation);
+* ``"slice_bounds"``: the centre lies inside the axis-aligned bounds, in the camera
+  frame, of the region's 3D point slice (Hi-RAGrasp), grown by a margin and extended
+  away from the camera by ``depth_extension_m`` (a single view sees only the front of
+  the region, while a grasp centre sits inside it).
+
+If fewer than ``min_survivors`` grasps pass, the configured policy is applied and
+recorded (``"dilate"`` the mask step by step, ``"widen_to_object"``, or ``"keep"``
+the few), never silently.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.ndimage import binary_dilation
+
+from tograsp.core.errors import InputError, describe
+from tograsp.core.geometry import depth_to_points, project_points
+from tograsp.core.grasps import GraspSet
+from tograsp.core.observation import Observation
+
+__all__ = ["RegionFilterConfig", "RegionFilterResult", "filter_by_region"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class RegionFilterConfig:
+    """Settings of the task-region filter.
+
+    Attributes
+    ----------
+    mode : {"mask", "slice_bounds"}
+        How "inside the region" is tested (see the module docstring).
+    dilation_px : int
+        Dilation of the region mask in pixels before the test (mask mode).
+    slice_margin_m : float
+        Margin added to the slice bounds on every side (slice_bounds mode).
+    depth_extension_m : float
+        How far the slice bounds extend away from the camera (slice_bounds mode).
+    min_survivors : int
+        Fewest grasps that must pass before the policy applies.
+    policy : {"dilate", "widen_to_object", "keep"}
+        What to do when too few pass: grow the mask by ``dilation_step_px`` up to
+        ``max_dilation_px``; fall back to the object mask; or keep the survivors.
+    dilation_step_px, max_dilation_px : int
+        Steps and limit of the ``"dilate"`` policy.
+    """
+
+    mode: Literal["mask", "slice_bounds"] = "mask"
+    dilation_px: int = 3
+    slice_margin_m: float = 0.005
+    depth_extension_m: float = 0.05
+    min_survivors: int = 1
+    policy: Literal["dilate", "widen_to_object", "keep"] = "dilate"
+    dilation_step_px: int = 4
+    max_dilation_px: int = 24
+
+
+@dataclass(frozen=True, eq=False)
+class RegionFilterResult:
+    """What the filter kept and why.
+
+    Attributes
+    ----------
+    grasps : GraspSet
+        The surviving grasps, in the input's order.
+    kept_indices : numpy.ndarray of int64
+        Their indices in the input set.
+    mode : str
+        The test used.
+    dilation_px : int
+        The dilation finally used (mask mode).
+    policy_applied : str or None
+        The policy that ran because too few survived, if any.
+    note : str
+        One sentence for the decision record.
+    """
+
+    grasps: GraspSet
+    kept_indices: NDArray[np.int64]
+    mode: str
+    dilation_px: int
+    policy_applied: str | None
+    note: str
+
+
+def _inside_mask(grasps: GraspSet, mask: NDArray[np.bool_], K: NDArray[np.float64], dilation: int) -> NDArray[np.bool_]:
+    grown = binary_dilation(mask, iterations=dilation) if dilation > 0 else mask
+    uv, in_front = project_points(grasps.centers, K)
+    u = np.rint(np.nan_to_num(uv[:, 0], nan=-1)).astype(np.int64)
+    v = np.rint(np.nan_to_num(uv[:, 1], nan=-1)).astype(np.int64)
+    h, w = mask.shape
+    inside = in_front & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    result = np.zeros(len(grasps), bool)
+    result[inside] = grown[v[inside], u[inside]]
+    return result
+
+
+def _inside_bounds(grasps: GraspSet, observation: Observation, mask: NDArray[np.bool_],
+                   config: RegionFilterConfig) -> NDArray[np.bool_]:
+    points = depth_to_points(observation.depth_m, observation.K, mask)
+    if len(points) == 0:
+        return np.zeros(len(grasps), bool)
+    lo = points.min(axis=0) - config.slice_margin_m
+    hi = points.max(axis=0) + config.slice_margin_m
+    hi[2] += config.depth_extension_m
+    c = grasps.centers
+    return np.all((c >= lo) & (c <= hi), axis=1)
+
+
+def filter_by_region(
+    grasps: GraspSet,
+    observation: Observation,
+    region_mask: NDArray[np.bool_],
+    object_mask: NDArray[np.bool_] | None = None,
+    config: RegionFilterConfig | None = None,
+) -> RegionFilterResult:
+    """Keep the grasps whose fingertip centre lies in the task region.
+
+    Parameters
+    ----------
+    grasps : GraspSet
+        Grasps in the observation's camera frame.
+    observation : Observation
+        The frame the region was segmented in.
+    region_mask : numpy.ndarray of bool, shape (H, W)
+        The task region (the part to grasp).
+    object_mask : numpy.ndarray of bool, shape (H, W), optional
+        The whole object, for the ``"widen_to_object"`` policy.
+    config : RegionFilterConfig, optional
+
+    Returns
+    -------
+    RegionFilterResult
+
+    Raises
+    ------
+    InputError
+        If the grasps are not in the camera frame, a mask has the wrong shape, or
+        the ``"widen_to_object"`` policy has no object mask.
+    """
+    cfg = config or RegionFilterConfig()
+    if grasps.frame != observation.camera_frame:
+        raise InputError(describe("grasps.frame", f"the camera frame {observation.camera_frame!r}",
+                                  repr(grasps.frame), "Filter before transforming grasps to the base frame."))
+    region = observation.check_mask(region_mask, "region_mask")
+    obj = None if object_mask is None else observation.check_mask(object_mask, "object_mask")
+    if cfg.policy == "widen_to_object" and obj is None:
+        raise InputError(describe("object_mask", "a mask for the 'widen_to_object' policy", None,
+                                  "Pass the object mask, or choose policy 'dilate' or 'keep'."))
+
+    def test(mask: NDArray[np.bool_], dilation: int) -> NDArray[np.bool_]:
+        if cfg.mode == "mask":
+            return _inside_mask(grasps, mask, observation.K, dilation)
+        return _inside_bounds(grasps, observation, mask, cfg)
+
+    dilation = cfg.dilation_px
+    keep = test(region, dilation)
+    policy_applied = None
+    note = f"{int(keep.sum())} of {len(grasps)} grasps lie in the task region ({cfg.mode}, dilation {dilation} px)"
+    if keep.sum() < cfg.min_survivors and len(grasps) > 0:
+        policy_applied = cfg.policy
+        if cfg.policy == "dilate":
+            while keep.sum() < cfg.min_survivors and dilation < cfg.max_dilation_px:
+                dilation = min(dilation + cfg.dilation_step_px, cfg.max_dilation_px)
+                keep = test(binary_dilation(region, iterations=dilation) if cfg.mode == "slice_bounds" else region,
+                            dilation)
+            note += f"; fewer than {cfg.min_survivors}, dilated to {dilation} px: {int(keep.sum())} kept"
+        elif cfg.policy == "widen_to_object":
+            keep = test(obj, cfg.dilation_px)
+            note += f"; fewer than {cfg.min_survivors}, widened to the object: {int(keep.sum())} kept"
+        else:
+            note += f"; fewer than {cfg.min_survivors}, kept as they are"
+        logger.warning("task-region filter: %s", note)
+    kept = np.flatnonzero(keep).astype(np.int64)
+    return RegionFilterResult(grasps.subset(kept), kept, cfg.mode, dilation, policy_applied, note)

@@ -1,0 +1,82 @@
+"""Descriptors of hand-made poses and the numbered overlay."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from tests.grasping.scenes import look_at
+from tograsp.core.errors import InputError
+from tograsp.core.grasps import GraspSet
+from tograsp.core.gripper import gripper_preset
+from tograsp.core.observation import Observation
+from tograsp.core.records import Candidates
+from tograsp.grasping.descriptors import describe_grasps, descriptor_table
+from tograsp.grasping.overlay import draw_candidate_overlay
+
+
+def _pose(approach, closing, position):
+    a, c = np.asarray(approach, float), np.asarray(closing, float)
+    a, c = a / np.linalg.norm(a), c / np.linalg.norm(c)
+    T = np.eye(4)
+    T[:3, :3] = np.stack([a, c, np.cross(a, c)], axis=1)
+    T[:3, 3] = position
+    return T
+
+
+@pytest.fixture
+def observation():
+    K = np.array([[600.0, 0, 319.5], [0, 600.0, 239.5], [0, 0, 1]])
+    T = look_at([0.5, 0.0, 0.8], [0.5, 0.0, 0.0])  # overhead, robot base at the origin
+    return Observation(np.full((480, 640, 3), 200, np.uint8), np.ones((480, 640), np.float32), K, T,
+                       base_frame="base_link")
+
+
+def test_hand_made_poses(observation):
+    poses = np.stack([
+        _pose([0, 0, -1], [0, 1, 0], [0.5, 0.0, 0.14]),     # top-down, upper third
+        _pose([1, 0, 0], [0, 1, 0], [0.5, 0.0, 0.08]),      # horizontal, pointing away from the base
+        _pose([-1, 0, -0.2], [0, 1, 0], [0.5, 0.0, 0.02]),  # towards the base, lower third
+        _pose([0, 1, 0], [1, 0, 0], [0.5, 0.0, 0.08]),      # sideways: neutral
+    ])
+    grasps = GraspSet(poses, [0.04] * 4, scores=[0.9, 0.5, 0.4, 0.3], frame="base_link")
+    parts = Candidates(np.stack([np.ones((480, 640), bool)]), ("body",), np.array([1.0]), ("test",))
+    d = describe_grasps(grasps, observation, table_z_m=0.0, object_top_z_m=0.15, parts=parts)
+    assert [x.id for x in d] == [1, 2, 3, 4]
+    assert d[0].approach_tilt_deg == pytest.approx(0.0, abs=1e-6)
+    assert d[1].approach_tilt_deg == pytest.approx(90.0)
+    assert d[2].approach_tilt_deg == pytest.approx(90 - np.degrees(np.arctan(0.2)), abs=1e-6)
+    assert [x.arm_alignment for x in d] == ["neutral", "facing_outwards", "facing_inwards", "neutral"]
+    assert [x.z_tag for x in d] == ["upper", "middle", "lower", "middle"]
+    assert d[0].z_m == pytest.approx(0.14)
+    np.testing.assert_allclose(d[0].pixel_uv, [319.5, 239.5], atol=1e-6)  # straight below the camera
+    assert d[0].part_label == "body"
+    table = descriptor_table(d)
+    assert table[0]["z_height_cm"] == 14.0 and table[1]["arm_alignment"] == "facing_outwards"
+
+
+def test_descriptor_input_checks(observation):
+    grasps = GraspSet(np.eye(4)[None], [0.04], frame="camera")
+    with pytest.raises(InputError, match="base frame"):
+        describe_grasps(grasps, observation, 0.0, 0.1)
+    with pytest.raises(InputError, match="object_top_z_m"):
+        describe_grasps(GraspSet(np.eye(4)[None], [0.04], frame="base_link"), observation, 0.1, 0.05)
+
+
+def test_overlay_draws_ids_where_the_grasps_are(observation):
+    rng = Rotation.from_euler("y", 90, degrees=True).as_matrix()
+    poses = np.repeat(np.eye(4)[None], 2, axis=0)
+    poses[:, :3, :3] = rng  # approach straight down
+    poses[0, :3, 3], poses[1, :3, 3] = [0.45, -0.05, 0.05], [0.55, 0.08, 0.05]
+    grasps = GraspSet(poses, [0.05, 0.05], scores=[0.8, 0.6], frame="base_link")
+    d = describe_grasps(grasps, observation, 0.0, 0.1)
+    image = draw_candidate_overlay(observation, grasps, d, gripper_preset("franka"), highlight_id=2)
+    assert image.shape == (480, 640, 3) and image.dtype == np.uint8
+    changed = np.any(image != image[0, 0], axis=2)
+    for x in d:
+        u, v = (int(round(c)) for c in x.pixel_uv)
+        assert changed[v - 25:v + 25, u - 25:u + 25].sum() > 50  # a label and a gripper near the grasp
+    assert not changed[:40, :40].any()  # and nothing in an empty corner
+    with pytest.raises(InputError, match="one per grasp"):
+        draw_candidate_overlay(observation, grasps, d[:1], gripper_preset("franka"))

@@ -1,0 +1,66 @@
+"""Task-region filter: mask and slice-bounds tests, policies, recorded notes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.grasping.scenes import Box
+from tograsp.core.errors import InputError
+from tograsp.core.geometry import invert_transform, project_points, transform_points
+from tograsp.core.grasps import GraspSet
+from tograsp.grasping.region import RegionFilterConfig, filter_by_region
+
+
+def _grasps_at(points_cam, frame):
+    poses = np.repeat(np.eye(4)[None], len(points_cam), axis=0)
+    poses[:, :3, 3] = points_cam
+    return GraspSet(poses, np.full(len(points_cam), 0.04), frame=frame)
+
+
+@pytest.fixture
+def scene(overhead):
+    obs = overhead([Box((0.0, 0.0, 0.03), (0.02, 0.08, 0.03))])
+    object_mask = np.abs(obs.depth_m - overhead([]).depth_m) > 1e-4
+    T_cam_from_world = invert_transform(obs.T_base_from_cam)
+    # grasp centres 1 cm inside the top, at the two ends and the middle of the long box
+    world = np.array([[0.0, -0.06, 0.05], [0.0, 0.0, 0.05], [0.0, 0.06, 0.05]])
+    cam = transform_points(T_cam_from_world, world)
+    uv, _ = project_points(cam, obs.K)
+    region = np.zeros((obs.height, obs.width), bool)
+    v0 = int(round(uv[0, 1]))  # the end nearest the camera is lowest in the image
+    region[v0 - 12:v0 + 12, :] = True
+    region &= object_mask  # the near end of the box
+    return obs, _grasps_at(cam, obs.camera_frame), region, object_mask
+
+
+@pytest.mark.parametrize("mode", ["mask", "slice_bounds"])
+def test_keeps_only_grasps_in_the_region(scene, mode):
+    obs, grasps, region, _ = scene
+    result = filter_by_region(grasps, obs, region, config=RegionFilterConfig(mode=mode))
+    assert result.kept_indices.tolist() == [0]
+    assert result.policy_applied is None
+    assert "1 of 3" in result.note
+
+
+def test_policies_when_too_few_survive(scene):
+    obs, grasps, region, object_mask = scene
+    dilated = filter_by_region(grasps, obs, region, config=RegionFilterConfig(min_survivors=2, max_dilation_px=80,
+                                                                              dilation_step_px=20))
+    assert dilated.policy_applied == "dilate" and len(dilated.grasps) >= 2 and dilated.dilation_px > 3
+    assert "dilated" in dilated.note
+    widened = filter_by_region(grasps, obs, region, object_mask,
+                               RegionFilterConfig(min_survivors=3, policy="widen_to_object"))
+    assert widened.policy_applied == "widen_to_object" and len(widened.grasps) == 3
+    kept = filter_by_region(grasps, obs, region, config=RegionFilterConfig(min_survivors=3, policy="keep"))
+    assert kept.policy_applied == "keep" and len(kept.grasps) == 1
+
+
+def test_bad_input(scene):
+    obs, grasps, region, _ = scene
+    with pytest.raises(InputError, match="camera frame"):
+        filter_by_region(grasps.transformed(obs.T_base_from_cam, "world"), obs, region)
+    with pytest.raises(InputError, match="object mask"):
+        filter_by_region(grasps, obs, region, config=RegionFilterConfig(policy="widen_to_object"))
+    with pytest.raises(InputError, match="region_mask"):
+        filter_by_region(grasps, obs, region[:10])
