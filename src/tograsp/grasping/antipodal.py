@@ -39,7 +39,7 @@ from tograsp.core.errors import InputError, describe
 from tograsp.core.grasps import GraspSet
 from tograsp.core.gripper import GripperGeometry, gripper_preset
 from tograsp.core.observation import Observation
-from tograsp.grasping.cloud import (
+from tograsp.core.pointcloud import (
     Plane,
     estimate_normals,
     euclidean_clusters,

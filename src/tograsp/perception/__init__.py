@@ -1,0 +1,1 @@
+"""Perception stages: object candidates, part candidates, marks overlays."""

@@ -1,0 +1,35 @@
+"""Tabletop segmentation on ray-cast scenes."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tests.grasping.scenes import Box, Cylinder, look_at, render
+from tograsp.perception.tabletop import TabletopSegmenter, segment_tabletop
+
+K = np.array([[600.0, 0.0, 319.5], [0.0, 600.0, 239.5], [0.0, 0.0, 1.0]])
+T = look_at([0.0, -0.25, 0.7], [0.0, 0.0, 0.0])
+
+
+def _true_mask(shapes):
+    return np.abs(render(shapes, T, K).depth_m - render([], T, K).depth_m) > 1e-4
+
+
+def test_two_objects_are_two_masks_largest_first():
+    big, small = Box((-0.08, 0.0, 0.04), (0.03, 0.05, 0.04)), Cylinder((0.08, 0.02), 0.02, 0.06)
+    obs = render([big, small], T, K)
+    result = segment_tabletop(obs)
+    assert len(result.objects) == 2
+    assert result.objects.ids.tolist() == [1, 2]
+    for mask, shape in zip(result.objects.masks, (big, small), strict=True):
+        truth = _true_mask([shape])
+        iou = (mask & truth).sum() / (mask | truth).sum()
+        assert iou > 0.85, iou
+    assert result.objects.masks[0].sum() > result.objects.masks[1].sum()
+    normal_world = T[:3, :3] @ result.table.normal
+    np.testing.assert_allclose(normal_world, [0, 0, 1], atol=0.01)
+
+
+def test_empty_table_has_no_objects():
+    result = TabletopSegmenter().segment(render([], T, K))
+    assert len(result.objects) == 0 and result.table is not None and not result.above_table.any()
