@@ -1,0 +1,161 @@
+"""The evaluation's task table: which object each task uses and when a trial counts as task-valid.
+
+This table belongs to the evaluation. It deliberately shares no code or data with
+the pipeline's task knowledge (``tograsp.reasoning``): the verdicts are written
+here, once, over the physical :class:`~tograsp.sim.outcome.TrialOutcome` only.
+
+Rules are over part names of the generated objects (see :mod:`tograsp.sim.objects`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+from tograsp.core.errors import InputError, describe
+from tograsp.sim.outcome import TrialOutcome
+
+__all__ = ["TaskVerdict", "TaskDefinition", "TASKS", "task_names", "judge"]
+
+
+@dataclass(frozen=True)
+class TaskVerdict:
+    """Whether one trial satisfied a task.
+
+    Attributes
+    ----------
+    task : str
+        Task name.
+    valid : bool
+        True when every requirement held.
+    stable : bool
+        The object was lifted and held (the task-free success criterion).
+    reasons : tuple of str
+        Each failed requirement, in words (empty when valid).
+    """
+
+    task: str
+    valid: bool
+    stable: bool
+    reasons: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class TaskDefinition:
+    """One row of the task table.
+
+    Attributes
+    ----------
+    name : str
+        Task name (``"pour_travel_mug"``).
+    families : tuple of str
+        Object families the task is posed on; the first is used to draw scenes.
+    instruction : str
+        The sentence given to the pipeline.
+    grasp_parts : tuple of str
+        Parts the gripper may touch (every contact must be on one of them).
+    keep_clear : tuple of str
+        Parts that must not be touched, approached within the clearance, or covered from above.
+    require_touch : tuple of str
+        Parts that must be touched (empty: any of ``grasp_parts``).
+    max_tilt_deg : float or None
+        Largest tilt of the object while held (None: no limit).
+    paper : str
+        Where the task comes from (``"S1"`` structured critic, ``"S2"`` Hi-RAGrasp).
+    """
+
+    name: str
+    families: tuple[str, ...]
+    instruction: str
+    grasp_parts: tuple[str, ...]
+    keep_clear: tuple[str, ...] = ()
+    require_touch: tuple[str, ...] = ()
+    max_tilt_deg: float | None = None
+    paper: str = ""
+    extra_rule: Callable[[TrialOutcome], list[str]] | None = field(default=None, compare=False)
+
+    @property
+    def family(self) -> str:
+        """The family scenes for this task are drawn with."""
+        return self.families[0]
+
+    def judge(self, outcome: TrialOutcome) -> TaskVerdict:
+        """The verdict of ``outcome`` for this task."""
+        reasons: list[str] = []
+        if outcome.object_family not in self.families:
+            reasons.append(f"grasped a {outcome.object_family}, the task needs one of {list(self.families)}")
+        stable = outcome.lifted and outcome.held
+        if not outcome.lifted:
+            reasons.append("object not lifted")
+        elif not outcome.held:
+            reasons.append("object not held for the whole hold")
+        stray = [p for p in outcome.touched_parts if p not in self.grasp_parts]
+        if stray:
+            reasons.append(f"gripper touched {stray}, only {list(self.grasp_parts)} allowed")
+        if not outcome.touched_parts:
+            reasons.append("gripper touched nothing of the object")
+        for part in self.require_touch:
+            if part not in outcome.touched_parts:
+                reasons.append(f"gripper did not touch the {part}")
+        for part in self.keep_clear:
+            if part in outcome.touched_parts:
+                continue  # already reported as a stray contact
+            distance = outcome.part_min_distance_m.get(part)
+            if distance is not None and distance < outcome.clearance_m:
+                reasons.append(f"gripper came within {distance * 1000:.0f} mm of the {part} "
+                               f"(clearance {outcome.clearance_m * 1000:.0f} mm)")
+            if part in outcome.over_functional_parts:
+                reasons.append(f"gripper over the {part}")
+        if self.max_tilt_deg is not None and stable and outcome.tilt_deg_while_held > self.max_tilt_deg:
+            reasons.append(f"object tilted {outcome.tilt_deg_while_held:.0f} deg while held "
+                           f"(limit {self.max_tilt_deg:.0f})")
+        if self.extra_rule is not None:
+            reasons.extend(self.extra_rule(outcome))
+        return TaskVerdict(self.name, not reasons, stable, tuple(reasons))
+
+
+def _table() -> dict[str, TaskDefinition]:
+    rows = [
+        TaskDefinition("pour_travel_mug", ("travel_mug",), "Pour water from the travel mug.", ("body",),
+                       keep_clear=("opening", "lid"), max_tilt_deg=30.0, paper="S1"),
+        TaskDefinition("pour_kettle", ("kettle",), "Pour water from the kettle.", ("handle",),
+                       keep_clear=("spout", "lid"), require_touch=("handle",), paper="S1"),
+        TaskDefinition("hammer_nail", ("hammer",), "Hammer a nail with the hammer.", ("handle",),
+                       keep_clear=("head",), paper="S1/S2"),
+        TaskDefinition("cut", ("knife",), "Cut the bread with the knife.", ("handle",), keep_clear=("blade",),
+                       paper="S2"),
+        TaskDefinition("poke", ("fork",), "Poke the food with the fork.", ("handle",), keep_clear=("tines",),
+                       paper="S2"),
+        TaskDefinition("scoop", ("spoon",), "Scoop the sugar with the spoon.", ("handle",), keep_clear=("bowl",),
+                       paper="S2"),
+        TaskDefinition("comb", ("comb",), "Comb the hair.", ("grip",), keep_clear=("teeth",), paper="S2"),
+        TaskDefinition("brush_oil", ("brush",), "Brush oil on the pan with the brush.", ("handle",),
+                       keep_clear=("bristles",), paper="S2"),
+        TaskDefinition("sweep_with_hammer_head", ("hammer",), "Sweep the crumbs aside with the hammer's head.",
+                       ("head",), require_touch=("head",), paper="S2"),
+        TaskDefinition("hang_cup", ("cup", "mug"), "Hang the cup on the rack by its handle.", ("body",),
+                       keep_clear=("handle",), paper="S2"),
+    ]
+    return {row.name: row for row in rows}
+
+
+#: Task name -> definition.
+TASKS: Mapping[str, TaskDefinition] = _table()
+
+
+def task_names() -> tuple[str, ...]:
+    """Names of the tasks in the table."""
+    return tuple(TASKS)
+
+
+def judge(task: str, outcome: TrialOutcome) -> TaskVerdict:
+    """The verdict of ``outcome`` for ``task``.
+
+    Raises
+    ------
+    InputError
+        If the task is not in the table.
+    """
+    if task not in TASKS:
+        raise InputError(describe("task", f"one of {sorted(TASKS)}", repr(task)))
+    return TASKS[task].judge(outcome)

@@ -1,0 +1,111 @@
+"""MJCF of the floating parallel-jaw gripper, built from :class:`tograsp.core.gripper.GripperGeometry`.
+
+The hand is a free body with gravity compensation, welded to a mocap target that
+the staged routine moves; its frame *is* the library's grasp frame (x approach,
+y closing, origin at the fingertip centre), so a grasp pose is commanded as is.
+Each finger is a box on a slide joint along the closing axis (joint value = how far
+the finger moved inwards from the fully open position), driven by a position
+actuator whose force is limited to the gripper's grip force; a joint equality
+couples the two fingers like the Franka hand.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from tograsp.core.gripper import GripperGeometry
+
+__all__ = ["GripperSimConfig", "gripper_mjcf", "GRIPPER_GEOM_GROUP"]
+
+#: Geom group of the gripper; it is hidden in rendered images.
+GRIPPER_GEOM_GROUP = 3
+
+
+@dataclass(frozen=True)
+class GripperSimConfig:
+    """Physical parameters of the simulated gripper that the geometry does not fix.
+
+    Attributes
+    ----------
+    hand_mass_kg : float
+        Mass of the palm body (gravity-compensated, so it only matters for dynamics).
+    finger_mass_kg : float
+        Mass of each finger.
+    finger_friction : tuple of float
+        MuJoCo (sliding, torsional, rolling) friction of the finger pads.
+    finger_condim : int
+        Contact dimensionality of the fingers (4 adds torsional friction).
+    actuator_kp : float
+        Position gain of the finger actuators, N/m (the force saturates at ``grip_force_n``).
+    finger_armature : float
+        Reflected inertia of each finger drive, kg; it also stiffens the finger's contacts and joint limit.
+    finger_damping : float
+        Viscous damping of the finger joints, N s/m (limits the closing speed to about grip_force / damping).
+    weld_solref : tuple of float
+        Solver reference (time constant s, damping ratio) of the hand-to-target weld.
+    park_position : tuple of float
+        Where the hand waits, out of the way, when no trial runs (metres, world frame).
+    """
+
+    hand_mass_kg: float = 0.7
+    finger_mass_kg: float = 0.03
+    finger_friction: tuple[float, float, float] = (1.2, 0.02, 0.0001)
+    finger_condim: int = 4
+    actuator_kp: float = 4000.0
+    finger_armature: float = 1.0
+    finger_damping: float = 250.0
+    weld_solref: tuple[float, float] = (0.01, 1.0)
+    park_position: tuple[float, float, float] = (0.0, 0.0, 1.5)
+
+
+def _f(values: tuple[float, ...] | list[float]) -> str:
+    return " ".join(f"{v:.6g}" for v in values)
+
+
+def gripper_mjcf(geometry: GripperGeometry, config: GripperSimConfig = GripperSimConfig()) -> dict[str, str]:
+    """MJCF fragments of the gripper.
+
+    Returns
+    -------
+    dict
+        ``"worldbody"``, ``"equality"``, ``"actuator"`` and ``"contact"`` XML fragments.
+    """
+    left, right, palm = geometry.boxes(geometry.max_width_m)
+    travel = (geometry.max_width_m - geometry.min_width_m) / 2
+    park = _f(config.park_position)
+    g = GRIPPER_GEOM_GROUP
+    fr = _f(config.finger_friction)
+    fmass = config.finger_mass_kg
+
+    def finger(side: str, box: object, axis: str) -> str:
+        return (
+            f'<body name="gripper_{side}" gravcomp="1">'
+            f'<joint name="gripper_{side}_slide" type="slide" axis="{axis}" range="0 {travel:.6g}" limited="true" '
+            f'damping="{config.finger_damping:.6g}" armature="{config.finger_armature:.6g}" solreflimit="0.005 1"/>'
+            f'<geom name="gripper/{side}_finger" type="box" pos="{_f(box.center)}" size="{_f(box.half_extents)}" '
+            f'mass="{fmass:.6g}" friction="{fr}" condim="{config.finger_condim}" group="{g}" '
+            f'rgba="0.2 0.2 0.22 1" solref="0.005 1"/>'
+            f'</body>'
+        )
+
+    worldbody = (
+        f'<body name="gripper_target" mocap="true" pos="{park}"/>'
+        f'<body name="gripper_hand" pos="{park}" gravcomp="1">'
+        f'<freejoint name="gripper_free"/>'
+        f'<geom name="gripper/palm" type="box" pos="{_f(palm.center)}" size="{_f(palm.half_extents)}" '
+        f'mass="{config.hand_mass_kg:.6g}" group="{g}" rgba="0.9 0.9 0.92 1"/>'
+        + finger("left", left, "0 1 0") + finger("right", right, "0 -1 0") + "</body>"
+    )
+    equality = (
+        f'<weld name="gripper_weld" body1="gripper_target" body2="gripper_hand" solref="{_f(config.weld_solref)}"/>'
+        f'<joint name="gripper_coupling" joint1="gripper_left_slide" joint2="gripper_right_slide" '
+        f'polycoef="0 1 0 0 0" solref="0.005 1"/>'
+    )
+    force = geometry.grip_force_n
+    actuator = "".join(
+        f'<position name="gripper_{side}_act" joint="gripper_{side}_slide" kp="{config.actuator_kp:.6g}" '
+        f'ctrlrange="-0.01 {travel + 0.03:.6g}" forcerange="{-force:.6g} {force:.6g}"/>'
+        for side in ("left", "right")
+    )
+    contact = '<exclude body1="gripper_left" body2="gripper_right"/>'
+    return {"worldbody": worldbody, "equality": equality, "actuator": actuator, "contact": contact}
