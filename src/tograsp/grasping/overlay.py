@@ -32,6 +32,20 @@ def gripper_skeleton(gripper: GripperGeometry, width_m: float) -> NDArray[np.flo
                      [-fl - 0.04, 0.0, 0.0]])
 
 
+def _label_position(u: float, v: float, r: float, placed: list[tuple[float, float, float]],
+                    size: tuple[int, int]) -> tuple[float, float]:
+    """A label centre near (u, v) that overlaps no placed label and stays in the image (first free of a spiral)."""
+    w, h = size
+    for distance in (1.6 * r, 2.6 * r, 3.6 * r, 4.8 * r, 6.0 * r):
+        for angle in np.deg2rad([-45, -135, 45, 135, -90, 90, 0, 180, -20, -160, 20, 160]):
+            cx, cy = u + distance * np.cos(angle), v + distance * np.sin(angle)
+            if not (r <= cx <= w - r and r <= cy <= h - r):
+                continue
+            if all((cx - px) ** 2 + (cy - py) ** 2 >= (r + pr + 2) ** 2 for px, py, pr in placed):
+                return float(cx), float(cy)
+    return float(np.clip(u + 1.6 * r, r, w - r)), float(np.clip(v - 1.6 * r, r, h - r))
+
+
 def draw_candidate_overlay(
     observation: Observation,
     grasps_base: GraspSet,
@@ -70,28 +84,34 @@ def draw_candidate_overlay(
     font = ImageFont.load_default(size=font_size)
     T_cam_from_base = invert_transform(observation.T_base_from_cam)
     order = sorted(range(len(descriptors)), key=lambda i: descriptors[i].id == highlight_id)
-    for i in order:
+    for i in order:  # grippers first, labels on top
         d = descriptors[i]
         colour = _PALETTE[(d.id - 1) % len(_PALETTE)]
-        selected = d.id == highlight_id
         skeleton = gripper_skeleton(gripper, float(grasps_base.widths_m[i]))
         pose_cam = T_cam_from_base @ grasps_base.poses[i]
-        points_cam = skeleton @ pose_cam[:3, :3].T + pose_cam[:3, 3]
-        uv, in_front = project_points(points_cam, observation.K)
+        uv, in_front = project_points(skeleton @ pose_cam[:3, :3].T + pose_cam[:3, 3], observation.K)
         if in_front.all():
-            line = 4 if selected else 2
+            line = 4 if d.id == highlight_id else 2
             draw.line([tuple(p) for p in uv[:4]], fill=colour, width=line)
             draw.line([tuple(uv[4]), tuple(uv[5])], fill=colour, width=line)
+    placed: list[tuple[float, float, float]] = []
+    for i in sorted(range(len(descriptors)), key=lambda i: (descriptors[i].id != highlight_id, descriptors[i].id)):
+        d = descriptors[i]
         u, v = d.pixel_uv
         if u < 0 or v < 0:
             continue
+        colour = _PALETTE[(d.id - 1) % len(_PALETTE)]
+        selected = d.id == highlight_id
         text = str(d.id)
         box = draw.textbbox((0, 0), text, font=font)
         tw, th = box[2] - box[0], box[3] - box[1]
         r = max(tw, th) / 2 + 4
-        cx, cy = u + 10, v - 10  # offset so the label does not hide the grasp point
-        draw.ellipse([cx - r, cy - r, cx + r, cy + r], fill=colour, outline=(255, 255, 255) if not selected
-                     else (0, 0, 0), width=3 if selected else 1)
-        draw.text((cx - tw / 2 - box[0], cy - th / 2 - box[1]), text, fill=(255, 255, 255), font=font)
+        cx, cy = _label_position(u, v, r, placed, image.size)
+        placed.append((cx, cy, r))
+        draw.line([(u, v), (cx, cy)], fill=colour, width=1)
         draw.ellipse([u - 2, v - 2, u + 2, v + 2], fill=colour)
+        draw.ellipse([cx - r, cy - r, cx + r, cy + r], fill=colour,
+                     outline=(0, 0, 0) if selected else (255, 255, 255), width=3 if selected else 1)
+        draw.text((cx - tw / 2 - box[0], cy - th / 2 - box[1]), text, fill=(255, 255, 255), font=font,
+                  stroke_width=1, stroke_fill=(0, 0, 0))
     return np.asarray(image, dtype=np.uint8)

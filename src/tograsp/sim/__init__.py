@@ -28,6 +28,7 @@ _EXPORTS = {
     "SimCommandConfig": "commands", "render_scene_to_dir": "commands", "run_sim_benchmark": "commands",
     "random_grasp": "commands", "family_for_task": "commands",
     "gl_backend": "_backend", "load_mujoco": "_backend",
+    "SimRobot": "robot",
 }
 
 __all__ = sorted(_EXPORTS)

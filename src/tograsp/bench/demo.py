@@ -1,0 +1,128 @@
+"""The demo job: a simulated scene, one decision, its execution, and everything written to a folder.
+
+It renders a seeded single-object scene for a task of the evaluation's table, runs
+:func:`tograsp.pipeline.select_grasp` on the rendered observation only (the pipeline
+never sees the simulator's ground truth), executes the ranked grasps in MuJoCo with
+ranked retry, and judges the executed grasp with the task table.
+
+Files written to ``out_dir``: ``scene.npz`` (observation + ground truth), ``rgb.png``,
+``overlay.png`` (numbered candidates, the selected one ringed), ``candidates.json``,
+``decisions.jsonl`` (the :class:`~tograsp.core.decision_record.DecisionRecord`,
+appended), ``outcome.json`` (attempts, physics outcome, task verdict) and
+``config.resolved.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from tograsp.bench.tasks import TASKS, judge
+from tograsp.core.config import write_resolved_config
+from tograsp.core.decision_record import append_jsonl
+from tograsp.core.errors import InputError, describe
+from tograsp.core.serialization import to_jsonable
+from tograsp.execution.routine import execute_ranked
+from tograsp.grasping.descriptors import descriptor_table
+from tograsp.pipeline import PipelineConfig, select_grasp
+
+__all__ = ["DemoConfig", "run_demo"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """Settings of the demo job.
+
+    Attributes
+    ----------
+    task : str
+        A task of the evaluation's table (:data:`tograsp.bench.tasks.TASKS`); its object
+        family is placed on the table and its instruction is given to the pipeline.
+    seed : int
+        Scene seed (object size, colour, pose, lighting, depth noise).
+    camera : str
+        Simulated camera (``"overhead"`` or ``"angled"``).
+    max_attempts : int
+        Ranked-retry budget.
+    pipeline : PipelineConfig
+        The decision's settings.
+    """
+
+    task: str = "pour_travel_mug"
+    seed: int = 0
+    camera: str = "overhead"
+    max_attempts: int = 3
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+
+
+def run_demo(out_dir: str | Path, config: DemoConfig | None = None) -> dict[str, Any]:
+    """Run the demo and write its files; returns the summary that ``outcome.json`` holds.
+
+    Raises
+    ------
+    InputError
+        For an unknown task.
+    BackendUnavailableError
+        Without MuJoCo (``pip install 'tograsp[sim]'``).
+    """
+    from PIL import Image
+
+    from tograsp.io.scene import save_scene
+    from tograsp.sim.robot import SimRobot
+    from tograsp.sim.world import SceneConfig, SimWorld
+
+    cfg = config or DemoConfig()
+    if cfg.task not in TASKS:
+        raise InputError(describe("task", f"one of {sorted(TASKS)}", repr(cfg.task)))
+    task = TASKS[cfg.task]
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    with SimWorld.from_seed(cfg.seed, task.families[0], scene=SceneConfig(family=task.families[0])) as world:
+        rendered = world.render(cfg.camera)
+        observation = rendered.observation
+        save_scene(out / "scene.npz", observation, rendered.ground_truth, world.metadata())
+        Image.fromarray(observation.rgb).save(out / "rgb.png")
+
+        pipeline_cfg = replace(cfg.pipeline, reachability=replace(cfg.pipeline.reachability,
+                                                                  base_frame=observation.base_frame))
+        selection = select_grasp(observation, task.instruction, pipeline_cfg)
+        Image.fromarray(selection.overlay).save(out / "overlay.png")
+        (out / "candidates.json").write_text(json.dumps(descriptor_table(selection.descriptors), indent=2) + "\n")
+
+        robot = SimRobot(world)
+        if selection.ranked:
+            report = execute_ranked(robot, selection.ranked, cfg.max_attempts)
+            executed = robot.outcomes[-1]
+            verdict = judge(cfg.task, executed)
+            execution = report.to_json()
+        else:
+            report, verdict, execution = None, None, {"success": False, "attempts": [],
+                                                      "reason": "no reachable candidate"}
+    record = replace(selection.record, outcome=execution)
+    append_jsonl(out / "decisions.jsonl", record)
+    write_resolved_config(cfg, out)
+    summary = {
+        "task": cfg.task,
+        "instruction": task.instruction,
+        "seed": cfg.seed,
+        "candidates": len(selection.descriptors),
+        "selected_id": selection.decision.selected_id,
+        "decision_source": selection.decision.source,
+        "executed": execution,
+        "lifted_and_held": bool(report and report.success),
+        "task_valid": None if verdict is None else verdict.valid,
+        "verdict_reasons": [] if verdict is None else list(verdict.reasons),
+        "timings_s": {**selection.record.timings_s, "total": time.perf_counter() - started},
+        "record_id": record.record_id,
+        "files": {name: str(out / name) for name in ("scene.npz", "rgb.png", "overlay.png", "candidates.json",
+                                                     "decisions.jsonl", "outcome.json", "config.resolved.json")},
+    }
+    (out / "outcome.json").write_text(json.dumps(to_jsonable(summary), indent=2) + "\n")
+    return summary
