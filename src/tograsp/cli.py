@@ -51,6 +51,80 @@ def _cmd_doctor(args: argparse.Namespace) -> int:
     return 0
 
 
+def _write_json(data: Any) -> None:
+    from tograsp.core.serialization import to_jsonable
+
+    sys.stdout.write(json.dumps(to_jsonable(data), indent=2) + "\n")
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from tograsp.bench.demo import DemoConfig, run_demo
+
+    summary = run_demo(args.out, DemoConfig(task=args.task, seed=args.seed, camera=args.camera,
+                                            max_attempts=args.attempts))
+    if args.json:
+        _write_json(summary)
+    else:
+        attempts = summary["executed"].get("attempts", [])
+        lines = [
+            f"task: {summary['task']} ({summary['instruction']}), seed {summary['seed']}",
+            f"candidates: {summary['candidates']}, selected ID {summary['selected_id']} "
+            f"by {summary['decision_source']}",
+            f"executed: {len(attempts)} attempt(s), lifted and held: {summary['lifted_and_held']}",
+            f"task valid: {summary['task_valid']}" + (f" ({'; '.join(summary['verdict_reasons'])})"
+                                                      if summary["verdict_reasons"] else ""),
+            f"time: {summary['timings_s']['total']:.2f} s",
+            f"wrote: {', '.join(sorted(summary['files']))} in {args.out}",
+        ]
+        sys.stdout.write("\n".join(lines) + "\n")
+    return 0
+
+
+def _cmd_sim_render(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from tograsp.sim.commands import SimCommandConfig, render_scene_to_dir
+
+    config = SimCommandConfig(camera=args.camera)
+    if args.clutter:
+        config = replace(config, scene=replace(config.scene, clutter=True))
+    result = render_scene_to_dir(args.seed, args.task, args.out, config)
+    if args.json:
+        _write_json(result)
+    else:
+        sys.stdout.write(f"wrote {', '.join(sorted(result['paths'].values()))}\n")
+    return 0
+
+
+def _cmd_sim_bench(args: argparse.Namespace) -> int:
+    from tograsp.sim.commands import run_sim_benchmark
+
+    result = run_sim_benchmark(args.trials, args.seed)
+    if args.json:
+        _write_json(result)
+    else:
+        sys.stdout.write(f"{result['trials_per_minute']:.1f} trials/min, median render "
+                         f"{result['median_render_ms']:.1f} ms, median trial {result['median_trial_s']:.3f} s\n")
+    return 0
+
+
+def _cmd_bench_proposers(args: argparse.Namespace) -> int:
+    from tograsp.bench.proposers import ProposerBenchConfig, run_proposer_benchmark
+
+    config = ProposerBenchConfig(scenes=args.scenes, proposers=tuple(args.proposers.split(",")), seed=args.seed)
+    result = run_proposer_benchmark(config)
+    if not args.trials:
+        result.pop("trials")
+    if args.json:
+        _write_json(result)
+    else:
+        for name, row in result["proposers"].items():
+            sys.stdout.write(f"{name:<18} median {row['median_proposal_s']:.3f} s, "
+                             f"{row['mean_candidates']:.1f} candidates, top-1 success "
+                             f"{row['top1_successes']}/{row['scenes']}\n")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     parser = argparse.ArgumentParser(prog="tograsp", description="Task-oriented 6-DoF grasp selection.")
@@ -61,6 +135,42 @@ def build_parser() -> argparse.ArgumentParser:
     doctor.add_argument("--json", action="store_true", help="print the report as JSON")
     doctor.add_argument("--no-render-check", action="store_true", help="skip the MuJoCo headless render test")
     doctor.set_defaults(handler=_cmd_doctor)
+
+    demo = commands.add_parser("demo", help="render a simulated scene, choose and execute a grasp, write the record")
+    demo.add_argument("--task", default="pour_travel_mug", help="a task of the benchmark's table")
+    demo.add_argument("--seed", type=int, default=0, help="scene seed")
+    demo.add_argument("--out", default="out/demo", help="output folder")
+    demo.add_argument("--camera", default="overhead", help="simulated camera (overhead or angled)")
+    demo.add_argument("--attempts", type=int, default=3, help="ranked-retry budget")
+    demo.add_argument("--json", action="store_true", help="print the summary as JSON")
+    demo.set_defaults(handler=_cmd_demo)
+
+    sim = commands.add_parser("sim", help="the simulated world").add_subparsers(dest="sim_command", required=True,
+                                                                                 metavar="SIM_COMMAND")
+    render = sim.add_parser("render", help="render a seeded scene to scene.npz and PNGs")
+    render.add_argument("--seed", type=int, default=0)
+    render.add_argument("--task", default=None, help="a task or an object family (default: a random family)")
+    render.add_argument("--out", required=True, help="output folder")
+    render.add_argument("--camera", default=None, help="camera name (default: overhead)")
+    render.add_argument("--clutter", action="store_true", help="4-6 objects instead of one")
+    render.add_argument("--json", action="store_true")
+    render.set_defaults(handler=_cmd_sim_render)
+    sim_bench = sim.add_parser("bench", help="render + execute random grasps; report trials per minute")
+    sim_bench.add_argument("--trials", type=int, default=60)
+    sim_bench.add_argument("--seed", type=int, default=0)
+    sim_bench.add_argument("--json", action="store_true")
+    sim_bench.set_defaults(handler=_cmd_sim_bench)
+
+    bench = commands.add_parser("bench", help="benchmarks").add_subparsers(dest="bench_command", required=True,
+                                                                          metavar="BENCH_COMMAND")
+    proposers = bench.add_parser("proposers", help="compare grasp proposers on simulated single-object scenes")
+    proposers.add_argument("--scenes", type=int, default=40)
+    proposers.add_argument("--proposers", default="antipodal,contact_graspnet",
+                           help="comma-separated grasp_proposer backends")
+    proposers.add_argument("--seed", type=int, default=0)
+    proposers.add_argument("--trials", action="store_true", help="include every trial in the output")
+    proposers.add_argument("--json", action="store_true")
+    proposers.set_defaults(handler=_cmd_bench_proposers)
     return parser
 
 

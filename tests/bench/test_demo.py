@@ -1,0 +1,61 @@
+"""The demo job end to end, and its command line."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from tograsp.cli import main
+from tograsp.core.decision_record import read_jsonl
+
+pytest.importorskip("mujoco")
+
+
+def test_demo_writes_record_overlay_and_outcome(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--seed", "0", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    for name in ("scene.npz", "rgb.png", "overlay.png", "candidates.json", "decisions.jsonl", "outcome.json",
+                 "config.resolved.json"):
+        assert (out / name).is_file(), name
+    records = list(read_jsonl(out / "decisions.jsonl"))
+    assert len(records) == 1 and records[0].record_id == summary["record_id"]
+    record = records[0]
+    assert record.instruction == "Pour water from the travel mug."
+    assert record.outcome["attempts"], "the executed attempts are in the record"
+    assert record.final_grasp.candidate_id == summary["selected_id"]
+    candidates = json.loads((out / "candidates.json").read_text())
+    assert [c["id"] for c in candidates] == list(range(1, len(candidates) + 1))
+    assert summary["task_valid"] in (True, False)
+    outcome = json.loads((out / "outcome.json").read_text())
+    assert outcome["executed"]["attempts"][0]["candidate_id"] == summary["selected_id"]
+
+
+def test_demo_is_reproducible(tmp_path):
+    from tograsp.bench.demo import DemoConfig, run_demo
+
+    a = run_demo(tmp_path / "a", DemoConfig(task="scoop", seed=2))
+    b = run_demo(tmp_path / "b", DemoConfig(task="scoop", seed=2))
+    assert a["selected_id"] == b["selected_id"]
+    for attempts in (a["executed"]["attempts"], b["executed"]["attempts"]):
+        for attempt in attempts:
+            attempt["details"].pop("wall_time_s")  # the only field that is not physics
+    assert a["executed"] == b["executed"]
+    assert (tmp_path / "a" / "candidates.json").read_text() == (tmp_path / "b" / "candidates.json").read_text()
+
+
+def test_sim_render_command(tmp_path):
+    assert main(["sim", "render", "--seed", "3", "--task", "hammer_nail", "--out", str(tmp_path)]) == 0
+    for name in ("scene.npz", "rgb.png", "depth.png", "parts.png"):
+        assert (tmp_path / name).is_file()
+    from tograsp.io.scene import load_scene
+
+    scene = load_scene(tmp_path / "scene.npz")
+    assert scene.ground_truth is not None
+    assert any(name.endswith("/handle") for name in scene.ground_truth.part_names.values())
+
+
+def test_unknown_task_is_a_clean_error(tmp_path, caplog):
+    assert main(["demo", "--out", str(tmp_path), "--task", "juggle"]) == 2
+    assert "juggle" in caplog.text
