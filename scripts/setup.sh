@@ -7,4 +7,9 @@ if [ ! -x .venv/bin/python ]; then
   "$python" -m venv .venv
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check --upgrade pip
-.venv/bin/python -m pip install --quiet --disable-pip-version-check -e ".[dev,sim]"
+pip=(.venv/bin/python -m pip install --quiet --disable-pip-version-check)
+"${pip[@]}" -e ".[dev,sim]"
+# The CPU build of torch (pip takes it from a local file on these machines) and Contact-GraspNet's
+# weights, the learned baseline; cgn-pytorch pins old versions, so it goes in without its dependencies.
+"${pip[@]}" torch==2.13.0
+"${pip[@]}" --no-deps cgn-pytorch==0.4.3

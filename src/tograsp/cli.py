@@ -111,7 +111,8 @@ def _cmd_sim_bench(args: argparse.Namespace) -> int:
 def _cmd_bench_proposers(args: argparse.Namespace) -> int:
     from tograsp.bench.proposers import ProposerBenchConfig, run_proposer_benchmark
 
-    config = ProposerBenchConfig(scenes=args.scenes, proposers=tuple(args.proposers.split(",")), seed=args.seed)
+    config = ProposerBenchConfig(scenes=args.scenes, proposers=tuple(args.proposers.split(",")), seed=args.seed,
+                                 open_fully=args.open_fully)
     result = run_proposer_benchmark(config)
     if not args.trials:
         result.pop("trials")
@@ -169,6 +170,8 @@ def build_parser() -> argparse.ArgumentParser:
                            help="comma-separated grasp_proposer backends")
     proposers.add_argument("--seed", type=int, default=0)
     proposers.add_argument("--trials", action="store_true", help="include every trial in the output")
+    proposers.add_argument("--open-fully", action="store_true",
+                           help="open the jaws fully before the approach instead of to the proposed width")
     proposers.add_argument("--json", action="store_true")
     proposers.set_defaults(handler=_cmd_bench_proposers)
     return parser

@@ -64,7 +64,7 @@ class ProposerBenchConfig:
     families: tuple[str, ...] = DEFAULT_FAMILIES
     seed: int = 0
     camera: str = "overhead"
-    open_fully: bool = True
+    open_fully: bool = False
     segmenter: TabletopSegmenterConfig = field(default_factory=TabletopSegmenterConfig)
     reachability: ReachabilityConfig = field(default_factory=ReachabilityConfig)
 

@@ -16,7 +16,8 @@ optionally a task-region mask) it:
    scene point, that squeeze another object, that need more than the stroke, or whose hand
    would go below the table plane;
 7. scores the rest in [0, 1] from contact antipodality, contact support, table
-   clearance, width margin and distance to the object's centroid;
+   clearance, width margin, distance to the object's centroid and enclosure (how much of
+   the object's visible depth lies between the pads);
 8. removes duplicates by NMS (3 cm, 30 deg, the 180-degree flip about the approach is the
    same grasp).
 
@@ -86,6 +87,10 @@ class AntipodalConfig:
         Also try a straight top-down approach (against the table normal) at every seed.
     insertion_depths_m : tuple of float
         How far the fingertips go past the first surface point.
+    table_limited_depth : bool
+        Also try, per hand frame, the deepest insertion the table allows (fingertips just
+        above the table clearance): thin objects lying flat need the pads below their
+        widest section.
     jaw_margin_m : float
         Free space left between each jaw and the object slice before closing.
     fingertip_margin_m : float
@@ -111,8 +116,11 @@ class AntipodalConfig:
         Coulomb friction of finger pads on objects; the friction cone's half-angle is
         ``atan(friction_coefficient)``.
     visible_contact_slack_deg : float
-        A contact surface that is seen (its normal within 60 degrees of the closing axis)
-        but lies more than this outside the friction cone rejects the grasp.
+        A contact whose normal (seen, or estimated from the held slice's contour when the
+        side is hidden) lies more than this outside the friction cone rejects the grasp.
+    max_contact_offset : float
+        A jaw whose contact centre lies farther from the middle of its pad than this
+        fraction of half the pad width rejects the grasp (edge-of-pad contact).
     local_radius_m : float
         Neighbourhood radius of the local surface frame at a seed.
     nms_distance_m, nms_angle_deg : float
@@ -120,24 +128,28 @@ class AntipodalConfig:
     max_grasps : int
         Most grasps returned (best first).
     score_weights : tuple of float
-        Weights of (antipodality, support, table clearance, width margin, centroid distance).
+        Weights of (antipodality, support, table clearance, width margin, centroid distance,
+        enclosure). Enclosure is the fraction of the object's visible extent along the
+        approach, inside the jaws' window, that lies between the pads: fingertips that stop
+        above a handle's widest section squeeze it out.
     seed : int
         Seed of the random generator (RANSAC, first farthest point).
     """
 
     gripper: str = "franka"
-    voxel_size_m: float = 0.004
+    voxel_size_m: float = 0.005
     max_range_m: float = 2.5
     table_distance_m: float = 0.006
     table_ransac_iterations: int = 200
     normal_neighbours: int = 12
     cluster_tolerance_m: float = 0.012
     min_cluster_points: int = 15
-    num_seeds: int = 96
+    num_seeds: int = 72
     tilt_angles_deg: tuple[float, ...] = (-45.0, 0.0, 45.0)
     closing_angles_deg: tuple[float, ...] = (0.0, 45.0, 90.0, 135.0)
     top_down: bool = True
-    insertion_depths_m: tuple[float, ...] = (0.015, 0.03)
+    insertion_depths_m: tuple[float, ...] = (0.012, 0.028, 0.045)
+    table_limited_depth: bool = True
     jaw_margin_m: float = 0.004
     fingertip_margin_m: float = 0.01
     collision_margin_m: float = 0.003
@@ -148,11 +160,12 @@ class AntipodalConfig:
     min_support_points: int = 6
     friction_coefficient: float = 0.4
     visible_contact_slack_deg: float = 10.0
+    max_contact_offset: float = 0.5
     local_radius_m: float = 0.02
     nms_distance_m: float = 0.03
     nms_angle_deg: float = 30.0
     max_grasps: int = 100
-    score_weights: tuple[float, float, float, float, float] = (0.35, 0.2, 0.15, 0.15, 0.15)
+    score_weights: tuple[float, float, float, float, float, float] = (0.25, 0.1, 0.1, 0.1, 0.15, 0.3)
     seed: int = 0
 
 
@@ -354,7 +367,7 @@ def _evaluate_frames(
     rejected: Counter,
 ) -> dict | None:
     """Evaluate every hand frame at one seed and every insertion depth; return the valid grasps."""
-    fl, ft = gripper.finger_length_m, gripper.finger_thickness_m
+    ft = gripper.finger_thickness_m
     local = _to_hand_axes(points - center, frames)  # (O, k, 3) in hand axes
     local_normals = _to_hand_axes(normals, frames)
     x, y, z = local[..., 0], local[..., 1], local[..., 2]
@@ -364,87 +377,141 @@ def _evaluate_frames(
     view_ok = np.einsum("oj,j->o", frames[:, :, 0], _unit(center)) > np.cos(np.deg2rad(cfg.max_view_angle_deg))
     front = slab & (np.abs(y) < gripper.max_width_m / 2 + ft) & same_object
     x0 = np.where(front, x, np.inf).min(axis=1)  # first surface point along the approach
+    x_deep = np.where(front, x, -np.inf).max(axis=1)  # deepest visible object point in the jaws' window
 
-    out: dict[str, list] = {"poses": [], "widths": [], "depths": [], "scores": []}
-    for depth in cfg.insertion_depths_m:
-        x_tip = x0 + depth
-        reasons = np.full(len(frames), "", dtype=object)
-        in_jaws = slab & (x >= (x_tip - fl)[:, None]) & (x <= x_tip[:, None]) & (np.abs(y) < gripper.max_width_m / 2)
-        held = in_jaws & same_object
-        support = held.sum(axis=1)
-        y_min = np.where(held, y, np.inf).min(axis=1)
-        y_max = np.where(held, y, -np.inf).max(axis=1)
-        y_min[support == 0], y_max[support == 0] = 0.0, 0.0  # rejected below as low_support
-        width = y_max - y_min + 2 * cfg.jaw_margin_m
-        yc = (y_min + y_max) / 2
-        # Fingers swept from the pre-grasp down to the grasp, on both sides of the slice.
-        x_lo = (x_tip - fl - cfg.approach_corridor_m)[:, None]
-        swept_x = (x >= x_lo) & (x <= (x_tip + cfg.fingertip_margin_m)[:, None])
-        yl = (yc - width / 2)[:, None]
-        yr = (yc + width / 2)[:, None]
-        finger_hit = (slab & swept_x & (((y > yl - ft - inflate) & (y < yl)) | ((y > yr) & (y < yr + ft + inflate)))
-                      ).any(axis=1)
-        palm_x = (x >= (x_tip - fl - gripper.palm_depth_m - cfg.approach_corridor_m)[:, None]) & (
-            x < (x_tip - fl)[:, None])
-        palm_hit = (palm_slab & palm_x & (np.abs(y - yc[:, None]) < gripper.palm_span_m / 2 + inflate)).any(axis=1)
-        squeezes_other = (in_jaws & ~same_object).any(axis=1)
-        hand_widths = np.clip(width, 0.0, gripper.max_width_m)
-        occluded = _behind_surface(center, frames, x_tip, yc, hand_widths, observation, gripper,
-                                   cfg.occlusion_tolerance_m)
+    depth_options = [np.full(len(frames), d) for d in cfg.insertion_depths_m]
+    if table is not None and cfg.table_limited_depth:
+        depth_options.append(_table_limited_depth(center, frames, x0, table, gripper, cfg))
+    # Every (frame, depth) pair is one row; checks run cheapest first and each later check
+    # only sees the rows still in play.
+    n_frames = len(frames)
+    depth_all = np.concatenate(depth_options)
+    frame_all = np.tile(np.arange(n_frames), len(depth_options))
+    finite = np.isfinite(x0[frame_all])
+    rejected["no_surface"] += int((~finite).sum())
+    rejected["back_of_object"] += int((finite & ~view_ok[frame_all]).sum())
+    candidate_rows = np.flatnonzero(finite & view_ok[frame_all])
+    f = frame_all[candidate_rows]
+    w = {"row": f, "depth": depth_all[candidate_rows]}
+    w.update(x=x[f], y=y[f], z=z[f], slab=slab[f], palm_slab=palm_slab[f])
+    w["x_tip"] = x0[f] + w["depth"]
+    return _check_rows(w, frames, center, x0, x_deep, same_object, local_normals, centroid, table,
+                       observation, gripper, cfg, rejected)
 
-        table_distance = np.full(len(frames), np.inf)
-        if table is not None:
-            corners = _hand_corners(gripper, hand_widths)  # (O, 24, 3)
-            corners[..., 0] += x_tip[:, None]
-            corners[..., 1] += yc[:, None]
-            retreat = corners.copy()
-            retreat[..., 0] -= cfg.approach_corridor_m
-            both = np.concatenate([corners, retreat], axis=1)
-            world = center + np.matmul(both, frames.transpose(0, 2, 1))
-            table_distance = table.signed_distance(world.reshape(-1, 3)).reshape(len(frames), -1).min(axis=1)
 
-        checks = (
-            ("no_surface", ~np.isfinite(x0)),
-            ("back_of_object", ~view_ok),
-            ("low_support", support < cfg.min_support_points),
-            ("too_wide", width > gripper.max_width_m),
-            ("squeezes_neighbour", squeezes_other),
-            ("finger_collision", finger_hit),
-            ("palm_collision", palm_hit),
-            ("inside_occluded_space", occluded),
-            ("table_collision", table_distance < cfg.table_clearance_m),
-        )
-        for reason, bad in checks:
-            bad = bad & (reasons == "")
-            reasons[bad] = reason
-            rejected[reason] += int(bad.sum())
-        left_q, right_q = _contact_alignment(local_normals, held, y, y_min, y_max, cfg.voxel_size_m + 0.002)
-        cone = np.arctan(cfg.friction_coefficient)
-        slack = np.deg2rad(cfg.visible_contact_slack_deg)
-        visible_bad = np.zeros(len(frames), bool)
-        for q in (left_q, right_q):
-            visible_bad |= (q > _VISIBLE_CONTACT_COS) & (np.arccos(np.clip(q, -1, 1)) > cone + slack)
-        bad = visible_bad & (reasons == "")
-        reasons[bad] = "non_antipodal_contact"
-        rejected["non_antipodal_contact"] += int(bad.sum())
-        ok = reasons == ""
-        if not ok.any():
-            continue
-        idx = np.flatnonzero(ok)
-        antipodal = 0.5 * (_contact_quality(left_q[idx], cone) + _contact_quality(right_q[idx], cone))
-        scores = _scores(idx, antipodal, support, width, table_distance, frames, center, x0, x_tip, yc, centroid,
-                         gripper, cfg)
-        poses = np.repeat(np.eye(4)[None], len(idx), axis=0)
-        poses[:, :3, :3] = frames[idx]
-        tips_local = np.stack([x_tip[idx], yc[idx], np.zeros(len(idx))], axis=1)
-        poses[:, :3, 3] = center + np.einsum("ojc,oc->oj", frames[idx], tips_local)
-        out["poses"].append(poses)
-        out["widths"].append(np.clip(width[idx], 0.0, gripper.max_width_m))
-        out["depths"].append(np.full(len(idx), depth))
-        out["scores"].append(scores)
-    if not out["scores"]:
+def _check_rows(w: dict, frames, center, x0, x_deep, same_object, local_normals, centroid, table: Plane | None,
+                observation: Observation, gripper: GripperGeometry, cfg: AntipodalConfig,
+                rejected: Counter) -> dict | None:
+    """Run the collision, support and contact checks on candidate rows (frame, depth) and score the survivors.
+
+    ``w`` holds per-row arrays (``row`` = frame index, ``depth``, the hand-axis coordinates
+    ``x``, ``y``, ``z`` of the neighbourhood and the slab masks); rows are dropped as
+    checks fail, cheapest checks first, and every rejection is counted by reason.
+    """
+    fl, ft = gripper.finger_length_m, gripper.finger_thickness_m
+    inflate = cfg.collision_margin_m
+    cone = np.arctan(cfg.friction_coefficient)
+    slack = np.deg2rad(cfg.visible_contact_slack_deg)
+
+    def keep(reason: str, ok: NDArray[np.bool_]) -> bool:
+        rejected[reason] += int((~ok).sum())
+        for key in w:
+            w[key] = w[key][ok]
+        return bool(len(w["row"]))
+
+    X, Y, x_tip = w["x"], w["y"], w["x_tip"]
+    w["in_jaws"] = w["slab"] & (X >= (x_tip - fl)[:, None]) & (X <= x_tip[:, None]) & (
+        np.abs(Y) < gripper.max_width_m / 2)
+    w["held"] = w["in_jaws"] & same_object
+    w["support"] = w["held"].sum(axis=1)
+    if not keep("low_support", w["support"] >= cfg.min_support_points):
         return None
-    return {k: np.concatenate(v) for k, v in out.items()}
+    held, Y = w["held"], w["y"]
+    w["y_min"] = np.where(held, Y, np.inf).min(axis=1)
+    w["y_max"] = np.where(held, Y, -np.inf).max(axis=1)
+    w["width"] = w["y_max"] - w["y_min"] + 2 * cfg.jaw_margin_m
+    if not keep("too_wide", w["width"] <= gripper.max_width_m):
+        return None
+    if not keep("squeezes_neighbour", ~(w["in_jaws"] & ~same_object).any(axis=1)):
+        return None
+    X, Y, x_tip = w["x"], w["y"], w["x_tip"]
+    yc = (w["y_min"] + w["y_max"]) / 2
+    w["yc"] = yc
+    # Fingers swept from the pre-grasp down to the grasp, on both sides of the slice.
+    swept_x = (X >= (x_tip - fl - cfg.approach_corridor_m)[:, None]) & (
+        X <= (x_tip + cfg.fingertip_margin_m)[:, None])
+    yl = (yc - w["width"] / 2)[:, None]
+    yr = (yc + w["width"] / 2)[:, None]
+    finger_hit = (w["slab"] & swept_x & (((Y > yl - ft - inflate) & (Y < yl)) | ((Y > yr) & (
+        Y < yr + ft + inflate)))).any(axis=1)
+    if not keep("finger_collision", ~finger_hit):
+        return None
+    X, Y, x_tip, yc = w["x"], w["y"], w["x_tip"], w["yc"]
+    palm_x = (X >= (x_tip - fl - gripper.palm_depth_m - cfg.approach_corridor_m)[:, None]) & (
+        X < (x_tip - fl)[:, None])
+    palm_hit = (w["palm_slab"] & palm_x & (np.abs(Y - yc[:, None]) < gripper.palm_span_m / 2 + inflate)
+                ).any(axis=1)
+    if not keep("palm_collision", ~palm_hit):
+        return None
+    rows = w["row"]
+    hand_widths = np.clip(w["width"], 0.0, gripper.max_width_m)
+    occluded = _behind_surface(center, frames[rows], w["x_tip"], w["yc"], hand_widths, observation, gripper,
+                               cfg.occlusion_tolerance_m)
+    if not keep("inside_occluded_space", ~occluded):
+        return None
+    rows = w["row"]
+    w["table_distance"] = np.full(len(rows), np.inf)
+    if table is not None:
+        corners = _hand_corners(gripper, np.clip(w["width"], 0.0, gripper.max_width_m))  # (n, 24, 3)
+        corners[..., 0] += w["x_tip"][:, None]
+        corners[..., 1] += w["yc"][:, None]
+        retreat = corners.copy()
+        retreat[..., 0] -= cfg.approach_corridor_m
+        both = np.concatenate([corners, retreat], axis=1)
+        world = center + np.matmul(both, frames[rows].transpose(0, 2, 1))
+        w["table_distance"] = table.signed_distance(world.reshape(-1, 3)).reshape(len(rows), -1).min(axis=1)
+        if not keep("table_collision", w["table_distance"] >= cfg.table_clearance_m):
+            return None
+    rows = w["row"]
+    (left_q, right_q), off_centre = _contact_alignment(local_normals[rows], w["held"], w["y"], w["z"],
+                                                        w["y_min"], w["y_max"], cfg.voxel_size_m)
+    w["left_q"], w["right_q"] = left_q, right_q
+    bad_cone = np.zeros(len(rows), bool)
+    for q in (left_q, right_q):
+        bad_cone |= np.isfinite(q) & (np.arccos(np.clip(np.nan_to_num(q, nan=1.0), -1, 1)) > cone + slack)
+    if not keep("non_antipodal_contact", ~bad_cone):
+        return None
+    # a jaw that touches the object only at the edge of its pad (an off-centre chord) tips it out
+    off_centre = off_centre[~bad_cone]
+    if not keep("edge_of_pad_contact", off_centre <= cfg.max_contact_offset * gripper.finger_width_m / 2):
+        return None
+    idx = w["row"]
+    antipodal = 0.5 * (_contact_quality(w["left_q"], cone) + _contact_quality(w["right_q"], cone))
+    # full enclosure only when the tips pass the deepest visible point (a handle's widest section) by 5 mm
+    x_tip, yc = w["x_tip"], w["yc"]
+    enclosure = np.clip((x_tip - x0[idx]) / (np.maximum(x_deep[idx] - x0[idx], 0.0) + 0.005), 0, 1)
+    scores = _scores(antipodal, enclosure, w["support"], w["width"], w["table_distance"], frames[idx], center,
+                     x0[idx], x_tip, yc, centroid, gripper, cfg)
+    poses = np.repeat(np.eye(4)[None], len(idx), axis=0)
+    poses[:, :3, :3] = frames[idx]
+    tips_local = np.stack([x_tip, yc, np.zeros(len(idx))], axis=1)
+    poses[:, :3, 3] = center + np.einsum("ojc,oc->oj", frames[idx], tips_local)
+    return {"poses": poses, "widths": np.clip(w["width"], 0.0, gripper.max_width_m), "depths": w["depth"],
+            "scores": scores}
+
+
+def _table_limited_depth(center, frames, x0, table: Plane, gripper: GripperGeometry,
+                         cfg: AntipodalConfig) -> NDArray[np.float64]:
+    """(O,) the deepest insertion that keeps the open hand above the table clearance (a per-frame depth)."""
+    corners = _hand_corners(gripper, np.full(len(frames), gripper.max_width_m))
+    corners[..., 0] += np.where(np.isfinite(x0), x0, 0.0)[:, None]
+    world = center + np.matmul(corners, frames.transpose(0, 2, 1))
+    height = table.signed_distance(world.reshape(-1, 3)).reshape(len(frames), -1).min(axis=1)
+    rate = frames[:, :, 0] @ table.normal  # change of height per metre along the approach
+    limit = gripper.finger_length_m * 0.9
+    with np.errstate(divide="ignore", invalid="ignore"):
+        depth = np.where(rate < -1e-3, (height - cfg.table_clearance_m - 0.001) / -rate, limit)
+    return np.clip(np.nan_to_num(depth, nan=0.0), min(cfg.insertion_depths_m, default=0.005), limit)
 
 
 def _to_hand_axes(vectors: NDArray[np.float64], frames: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -504,36 +571,68 @@ def _hand_corners(gripper: GripperGeometry, widths: NDArray[np.float64]) -> NDAr
 
 #: A contact whose best normal is within 60 degrees of the closing axis is a visible side contact.
 _VISIBLE_CONTACT_COS = 0.5
-#: Score of a contact whose side is not seen (single view): neither good nor bad.
-_HIDDEN_CONTACT_QUALITY = 0.3
+#: Score of a contact whose geometry could not be estimated (too few points): neither good nor bad.
+_UNKNOWN_CONTACT_QUALITY = 0.3
 
 
-def _contact_alignment(local_normals, held, y, y_min, y_max, band):
-    """Best cosine between each jaw's closing direction and the outward normals of the held points at that jaw."""
+def _contact_alignment(local_normals, held, y, z, y_min, y_max, voxel):
+    """Cosine between each jaw's closing direction and the object's surface normal at that jaw.
+
+    A side whose points are seen (normals within 60 degrees of the closing axis) uses
+    the normals. A side that is not seen (single view: the top of a box, the rim of a
+    cup) uses the contour of the held slice in the jaw plane: a line fitted to the
+    slice's points at that jaw, whose slope against the finger's width axis is the
+    in-plane angle of the contact normal (a flat side gives 0, an off-centre chord of
+    a cylinder a large angle). NaN when neither can be estimated.
+
+    Returns
+    -------
+    (left, right) : tuple of numpy.ndarray, shape (O,)
+        The cosines (NaN when unknown).
+    offset : numpy.ndarray, shape (O,)
+        Largest distance, along the finger's width axis, of either jaw's contact centre
+        from the pad's middle, metres.
+    """
+    band = voxel + 0.002
     ny = local_normals[..., 1]
-    left = held & (y < (y_min + band)[:, None])
-    right = held & (y > (y_max - band)[:, None])
-    return np.where(left, -ny, -1.0).max(axis=1), np.where(right, ny, -1.0).max(axis=1)
+    result = []
+    offset = np.zeros(len(held))
+    for sign, edge in ((-1.0, y_min), (1.0, y_max)):
+        side = held & ((y < (edge + band)[:, None]) if sign < 0 else (y > (edge - band)[:, None]))
+        q_normal = np.where(side, sign * ny, -1.0).max(axis=1)
+        n = side.sum(axis=1)
+        zs, ys = np.where(side, z, 0.0), np.where(side, y, 0.0)
+        sz, sy = zs.sum(axis=1), ys.sum(axis=1)
+        var = n * (zs * zs).sum(axis=1) - sz ** 2
+        z_range = np.where(side, z, -np.inf).max(axis=1) - np.where(side, z, np.inf).min(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            slope = (n * (zs * ys).sum(axis=1) - sz * sy) / var
+        fitted = (n >= 4) & (z_range >= 2 * voxel) & (var > 0)
+        q_contour = np.where(fitted, 1.0 / np.sqrt(1.0 + np.nan_to_num(slope) ** 2), np.nan)
+        result.append(np.where(q_normal > _VISIBLE_CONTACT_COS, q_normal, q_contour))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            offset = np.maximum(offset, np.abs(np.where(n > 0, sz / n, 0.0)))
+    return (result[0], result[1]), offset
 
 
 def _contact_quality(q: NDArray[np.float64], cone_rad: float) -> NDArray[np.float64]:
-    """1 inside the friction cone, falling linearly to 0 at 60 degrees; hidden contacts get a neutral value."""
-    angle = np.arccos(np.clip(q, -1.0, 1.0))
-    visible = np.clip(1.0 - np.maximum(angle - cone_rad, 0.0) / (np.pi / 3 - cone_rad), 0.0, 1.0)
-    return np.where(q > _VISIBLE_CONTACT_COS, visible, _HIDDEN_CONTACT_QUALITY)
+    """1 inside the friction cone, falling linearly to 0 at 60 degrees; unknown contacts get a neutral value."""
+    angle = np.arccos(np.clip(np.nan_to_num(q, nan=1.0), -1.0, 1.0))
+    quality = np.clip(1.0 - np.maximum(angle - cone_rad, 0.0) / (np.pi / 3 - cone_rad), 0.0, 1.0)
+    return np.where(np.isfinite(q), quality, _UNKNOWN_CONTACT_QUALITY)
 
 
-def _scores(idx, antipodal, support, width, table_distance, frames, center, x0, x_tip, yc, centroid,
+def _scores(antipodal, enclosure, support, width, table_distance, frames, center, x0, x_tip, yc, centroid,
             gripper: GripperGeometry, cfg: AntipodalConfig) -> NDArray[np.float64]:
-    """Analytic score in [0, 1] for the valid frames ``idx``."""
+    """Analytic score in [0, 1] of the surviving frames (all arrays already restricted to them)."""
     reference = 0.5 * gripper.finger_length_m * gripper.finger_width_m / cfg.voxel_size_m ** 2
-    support_score = np.clip(support[idx] / reference, 0, 1)
-    clearance = np.clip(table_distance[idx] / 0.02, 0, 1)
-    width_score = np.clip((gripper.max_width_m - width[idx]) / (0.5 * gripper.max_width_m), 0, 1)
-    held_center_local = np.stack([(x0[idx] + x_tip[idx]) / 2, yc[idx], np.zeros(len(idx))], axis=1)
-    held_center = center + np.einsum("ojc,oc->oj", frames[idx], held_center_local)
+    support_score = np.clip(support / reference, 0, 1)
+    clearance = np.clip(table_distance / 0.01, 0, 1)
+    width_score = np.clip((gripper.max_width_m - width) / (0.5 * gripper.max_width_m), 0, 1)
+    held_center_local = np.stack([(x0 + x_tip) / 2, yc, np.zeros(len(yc))], axis=1)
+    held_center = center + np.einsum("ojc,oc->oj", frames, held_center_local)
     centroid_score = np.exp(-np.linalg.norm(held_center - centroid, axis=1) / 0.05)
-    parts = np.stack([antipodal, support_score, clearance, width_score, centroid_score], axis=1)
+    parts = np.stack([antipodal, support_score, clearance, width_score, centroid_score, enclosure], axis=1)
     weights = np.asarray(cfg.score_weights, dtype=float)
     return np.clip(parts @ weights / weights.sum(), 0.0, 1.0)
 

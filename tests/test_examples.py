@@ -1,0 +1,27 @@
+"""The numbered examples run as a user would run them."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("mujoco")
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def test_example_01_writes_overlay_and_table(tmp_path):
+    done = subprocess.run([sys.executable, str(EXAMPLES / "01_propose_filter_describe.py"), "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "overlay.png").is_file() and (tmp_path / "candidates.json").is_file()
+    assert "reachable" in done.stdout
+
+
+def test_example_02_runs_a_decision(tmp_path):
+    done = subprocess.run([sys.executable, str(EXAMPLES / "02_decide_and_execute.py"), "--seed", "1"],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert "propose" in done.stdout and "candidate" in done.stdout
