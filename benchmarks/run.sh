@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# Reproduce the numbers in docs/benchmarks.md; results go to benchmarks/results/ as JSON.
+# Run on an otherwise idle machine: the timings are wall-clock.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export OPENBLAS_NUM_THREADS=1 MUJOCO_GL=${MUJOCO_GL:-egl}
+mkdir -p benchmarks/results
+.venv/bin/tograsp sim bench --trials 60 --json > benchmarks/results/sim_bench.json
+.venv/bin/tograsp bench proposers --scenes 40 --json --trials > benchmarks/results/proposers.json
+.venv/bin/tograsp bench proposers --scenes 40 --json --trials --open-fully > benchmarks/results/proposers_open_fully.json
+echo "wrote benchmarks/results/{sim_bench,proposers,proposers_open_fully}.json"
