@@ -78,6 +78,12 @@ def _compile(path: Path) -> Any:
                f'</worldbody></mujoco>')
         return mj.MjModel.from_xml_string(xml)
     try:
+        if path.suffix.lower() == ".urdf":
+            # MuJoCo fuses links joined by fixed joints into the world by default, which would lose the
+            # link names the part map refers to; keep every link a body of its own.
+            spec = mj.MjSpec.from_file(str(path))
+            spec.compiler.fusestatic = False
+            return spec.compile()
         return mj.MjModel.from_xml_path(str(path))
     except ValueError as exc:
         raise FileFormatError(describe(f"object file {path}", "an MJCF or URDF file MuJoCo can compile",
