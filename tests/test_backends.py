@@ -50,3 +50,17 @@ def test_entry_point_backend_is_registered_and_bad_ones_skipped(tmp_path):
     assert result["made"] == "plugged in"
     assert "tograsp-plugin-demo" in result["origin"]
     assert "nonsense" in done.stderr and "teleporter.fast" in done.stderr
+
+
+def test_every_available_builtin_backend_loads():
+    built = build_registries(load_entry_points=False)
+    loaded = []
+    for kind, reg in built.items():
+        for name in reg.names():
+            entry = reg.entry(name)
+            if entry.availability().available:
+                assert callable(reg.load(name)), (kind, name)
+                loaded.append(f"{kind}.{name}")
+            else:
+                assert entry.install_hint(), (kind, name)
+    assert {"grasp_proposer.antipodal", "object_segmenter.tabletop"} <= set(loaded)

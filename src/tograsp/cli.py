@@ -28,7 +28,7 @@ def _format_doctor(report: dict[str, Any]) -> str:
             lines.append(f"  {kind:<18} (none in this version)")
         for row in rows:
             state = "available" if row["available"] else f"unavailable ({row['install']})"
-            lines.append(f"  {kind:<18} {row['name']:<14} {state}")
+            lines.append(f"  {kind:<18} {row['name']:<18} {state}")
     rendering = report["rendering"]
     lines += ["", "headless rendering:"]
     if "skipped" in rendering:

@@ -82,6 +82,9 @@ class BackendEntry:
         The ``tograsp[extra]`` that installs ``requires``.
     origin : str
         ``"builtin"`` or the entry point that added it.
+    install : str or None
+        How to install what it needs, when that is more than ``pip install 'tograsp[extra]'``
+        (a package that is not on PyPI, weights from the authors).
     """
 
     kind: str
@@ -91,9 +94,12 @@ class BackendEntry:
     requires: tuple[str, ...] = ()
     extra: str | None = None
     origin: str = "builtin"
+    install: str | None = None
 
     def install_hint(self) -> str:
-        """The pip command that installs this backend's dependencies."""
+        """How to install this backend's dependencies."""
+        if self.install:
+            return self.install
         return f"pip install 'tograsp[{self.extra}]'" if self.extra else f"pip install {' '.join(self.requires)}"
 
     def availability(self) -> Availability:
@@ -145,6 +151,7 @@ class Registry:
         requires: Iterable[str] = (),
         extra: str | None = None,
         origin: str = "builtin",
+        install: str | None = None,
     ) -> BackendEntry:
         """Add a backend.
 
@@ -162,7 +169,7 @@ class Registry:
                                       "Choose another name; backend names are unique per kind."))
         if isinstance(target, str) and ":" not in target:
             raise InputError(describe("target", "'package.module:attribute' or a callable", repr(target)))
-        entry = BackendEntry(self.kind, name, target, description, tuple(requires), extra, origin)
+        entry = BackendEntry(self.kind, name, target, description, tuple(requires), extra, origin, install)
         self._entries[name] = entry
         return entry
 
