@@ -84,11 +84,17 @@ def _cmd_sim_render(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from tograsp.sim.commands import SimCommandConfig, render_scene_to_dir
+    from tograsp.sim.objects import object_families
 
     config = SimCommandConfig(camera=args.camera)
     if args.clutter:
         config = replace(config, scene=replace(config.scene, clutter=True))
-    result = render_scene_to_dir(args.seed, args.task, args.out, config)
+    family, metadata = args.task, {}
+    if args.task is not None and args.task not in object_families():
+        from tograsp.bench.tasks import family_for_task
+
+        family, metadata = family_for_task(args.task), {"task": args.task}
+    result = render_scene_to_dir(args.seed, family, args.out, config, metadata)
     if args.json:
         _write_json(result)
     else:

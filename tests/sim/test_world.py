@@ -270,7 +270,7 @@ def test_importing_tograsp_and_sim_does_not_import_mujoco():
 def test_render_scene_to_dir_writes_scene_and_pictures(tmp_path):
     from tograsp.sim.commands import render_scene_to_dir
 
-    info = render_scene_to_dir(3, "pour_travel_mug", tmp_path)
+    info = render_scene_to_dir(3, "travel_mug", tmp_path, metadata={"task": "pour_travel_mug"})
     assert info["family"] == "travel_mug"
     for key in ("scene", "rgb", "depth", "parts"):
         assert (tmp_path / info["paths"][key].split("/")[-1]).stat().st_size > 1000

@@ -148,6 +148,19 @@ def task_names() -> tuple[str, ...]:
     return tuple(TASKS)
 
 
+def family_for_task(task: str) -> str:
+    """The object family a task is drawn with (the first of its families).
+
+    Raises
+    ------
+    InputError
+        If the task is not in the table.
+    """
+    if task not in TASKS:
+        raise InputError(describe("task", f"one of {sorted(TASKS)}", repr(task)))
+    return TASKS[task].families[0]
+
+
 def judge(task: str, outcome: TrialOutcome) -> TaskVerdict:
     """The verdict of ``outcome`` for ``task``.
 

@@ -11,39 +11,18 @@ is spent, recording every attempt.
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
 
 from tograsp.core.decision_record import FinalGrasp
 from tograsp.core.errors import ExecutionError, InputError, describe
+from tograsp.core.robot import AttemptOutcome, GraspRobot
 from tograsp.core.serialization import to_jsonable
 
 __all__ = ["AttemptOutcome", "ExecutionReport", "GraspRobot", "execute_ranked"]
 
 logger = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class AttemptOutcome:
-    """What one execution attempt did.
-
-    Attributes
-    ----------
-    success : bool
-        The object was lifted and held.
-    stage_reached : str
-        The last stage that ran: ``"pregrasp"``, ``"approach"``, ``"close"``, ``"lift"`` or ``"hold"``.
-    reason : str or None
-        Why it failed (None on success).
-    details : dict
-        Robot-specific facts (contacts, forces, the simulator's verdicts), as JSON.
-    """
-
-    success: bool
-    stage_reached: str
-    reason: str | None = None
-    details: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -73,15 +52,6 @@ class ExecutionReport:
             "succeeded_id": self.succeeded_id,
             "attempts": [{"candidate_id": cid, **to_jsonable(outcome)} for cid, outcome in self.attempts],
         }
-
-
-@runtime_checkable
-class GraspRobot(Protocol):
-    """Anything that can run the staged grasp routine."""
-
-    def execute_grasp(self, grasp: FinalGrasp) -> AttemptOutcome:
-        """Run pre-grasp -> approach -> close -> lift -> hold for one grasp in the base frame."""
-        ...
 
 
 def execute_ranked(robot: GraspRobot, ranked: Sequence[FinalGrasp], max_attempts: int = 3) -> ExecutionReport:

@@ -26,7 +26,7 @@ _EXPORTS = {
     "ExecutionConfig": "execution", "execute_grasp": "execution", "check_grasp_pose": "execution",
     "load_object_file": "assets", "load_part_map": "assets",
     "SimCommandConfig": "commands", "render_scene_to_dir": "commands", "run_sim_benchmark": "commands",
-    "random_grasp": "commands", "family_for_task": "commands",
+    "random_grasp": "commands",
     "gl_backend": "_backend", "load_mujoco": "_backend",
     "SimRobot": "robot",
 }

@@ -21,7 +21,7 @@ from tograsp.sim.execution import ExecutionConfig
 from tograsp.sim.objects import object_families
 from tograsp.sim.world import SceneConfig, SimWorld, WorldConfig
 
-__all__ = ["SimCommandConfig", "family_for_task", "render_scene_to_dir", "run_sim_benchmark", "random_grasp",
+__all__ = ["SimCommandConfig", "render_scene_to_dir", "run_sim_benchmark", "random_grasp",
            "colorize_depth", "colorize_parts"]
 
 logger = logging.getLogger(__name__)
@@ -50,20 +50,6 @@ class SimCommandConfig:
     execution: ExecutionConfig = field(default_factory=ExecutionConfig)
     camera: str | None = None
     trials_per_scene: int = 5
-
-
-def family_for_task(task: str | None) -> str | None:
-    """The object family of a task of the evaluation's table, or ``task`` itself when it names a family."""
-    if task is None:
-        return None
-    if task in object_families():
-        return task
-    from tograsp.bench.tasks import TASKS  # the evaluation's table; sim and bench are both evaluation-side
-
-    if task not in TASKS:
-        raise InputError(describe("task", f"a task of {sorted(TASKS)} or a family of {list(object_families())}",
-                                  repr(task)))
-    return TASKS[task].family
 
 
 def colorize_depth(depth_m: NDArray[np.floating]) -> NDArray[np.uint8]:
@@ -96,20 +82,23 @@ def colorize_parts(part_mask: NDArray[np.integer], rgb: NDArray[np.uint8] | None
     return out
 
 
-def render_scene_to_dir(seed: int, task: str | None, out_dir: str | Path,
-                        config: SimCommandConfig | None = None) -> dict[str, Any]:
+def render_scene_to_dir(seed: int, family: str | None, out_dir: str | Path,
+                        config: SimCommandConfig | None = None, metadata: dict[str, Any] | None = None
+                        ) -> dict[str, Any]:
     """Render a seeded scene and write ``scene.npz``, ``rgb.png``, ``depth.png`` and ``parts.png`` to ``out_dir``.
 
     Parameters
     ----------
     seed : int
         Scene seed (same seed, same files).
-    task : str or None
-        A task of the evaluation's table (its object family is used) or a family name; None draws one.
+    family : str or None
+        Object family of the (main) object; None draws one.
     out_dir : str or Path
         Output folder (created).
     config : SimCommandConfig, optional
         World, scene and camera options.
+    metadata : dict, optional
+        Extra JSON metadata stored in the scene file (for example the task it was drawn for).
 
     Returns
     -------
@@ -123,13 +112,15 @@ def render_scene_to_dir(seed: int, task: str | None, out_dir: str | Path,
     cfg = config or SimCommandConfig()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    family = family_for_task(task)
+    if family is not None and family not in object_families():
+        raise InputError(describe("family", f"one of {list(object_families())}", repr(family)))
     t0 = time.perf_counter()
     with SimWorld.from_seed(int(seed), family, cfg.world, cfg.scene) as world:
         build_s = time.perf_counter() - t0
         result = world.render(cfg.camera)
         meta = world.metadata()
-    meta.update(task=task, camera=cfg.camera or cfg.world.cameras[0].name, generator="tograsp.sim")
+    meta.update(metadata or {})
+    meta.update(camera=cfg.camera or cfg.world.cameras[0].name, generator="tograsp.sim")
     obs, truth = result.observation, result.ground_truth
     paths = {
         "scene": save_scene(out / "scene.npz", obs, truth, meta),
@@ -139,7 +130,7 @@ def render_scene_to_dir(seed: int, task: str | None, out_dir: str | Path,
     Image.fromarray(colorize_depth(obs.depth_m)).save(paths["depth"])
     Image.fromarray(colorize_parts(truth.part_mask, obs.rgb)).save(paths["parts"])
     return {
-        "paths": {k: str(v) for k, v in paths.items()}, "seed": int(seed), "task": task, "family": family,
+        "paths": {k: str(v) for k, v in paths.items()}, "seed": int(seed), "family": family,
         "objects": meta["objects"], "part_names": dict(truth.part_names), "part_roles": dict(truth.part_roles),
         "camera": meta["camera"], "K": obs.K.tolist(), "T_base_from_cam": obs.T_base_from_cam.tolist(),
         "build_s": build_s, "render_ms": result.timings_ms, "gl_backend": gl_backend(),

@@ -1,4 +1,4 @@
-"""The simulator as a :class:`~tograsp.execution.GraspRobot`: the floating gripper runs the staged routine."""
+"""The simulator as a :class:`~tograsp.core.robot.GraspRobot`: the floating gripper runs the staged routine."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 
 from tograsp.core.decision_record import FinalGrasp
 from tograsp.core.errors import InputError, describe
-from tograsp.execution.routine import AttemptOutcome
+from tograsp.core.robot import AttemptOutcome
 from tograsp.sim.execution import ExecutionConfig
 from tograsp.sim.outcome import TrialOutcome
 
