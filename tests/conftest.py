@@ -9,7 +9,13 @@ import pytest
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+from hypothesis import settings  # noqa: E402
+
 from tograsp.core.observation import Observation  # noqa: E402
+
+# Property tests must not fail on a slow or busy machine: no per-example deadline.
+settings.register_profile("tograsp", deadline=None, print_blob=True)
+settings.load_profile("tograsp")
 
 
 @pytest.fixture
