@@ -57,6 +57,13 @@ def test_arm_feasibility_stage_runs_and_is_recorded(box_observation):
     selection = select_grasp(box_observation, "pick up the box", replace(PipelineConfig(), arm="ur5e"))
     stage = selection.record.stage("arm_feasibility")
     assert stage.output["checked"] >= stage.output["feasible"] >= len(selection.ranked)
+    rows = stage.output["per_grasp"]
+    assert len(rows) == stage.output["checked"]
+    for row in rows:
+        if row["feasible"]:  # never accepted above the IK tolerance (1 mm)
+            assert row["grasp_residual_mm"] <= 1.0 and row["pregrasp_residual_mm"] <= 1.0
+        else:
+            assert row["reason"]
 
 
 def test_config_checks(box_observation):

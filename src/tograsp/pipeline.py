@@ -229,8 +229,18 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
                 feasibility = check_arm_feasibility(shortlist, arm_preset(cfg.arm), gripper.tcp_from_base_m,
                                                     cfg.arm_feasibility)
                 reachable = shortlist.subset(np.flatnonzero(feasibility.feasible))
-                slot["output"] = {"checked": len(shortlist), "feasible": int(feasibility.feasible.sum()),
-                                  "rejections": [r for r in feasibility.reasons if r is not None][:20]}
+                slot["output"] = {
+                    "checked": len(shortlist), "feasible": int(feasibility.feasible.sum()),
+                    "per_grasp": [
+                        {"feasible": bool(ok), "reason": reason,
+                         "grasp_residual_mm": float(gp * 1000), "grasp_residual_deg": float(np.degrees(go)),
+                         "pregrasp_residual_mm": float(pp * 1000), "pregrasp_residual_deg": float(np.degrees(po))}
+                        for ok, reason, gp, go, pp, po in zip(
+                            feasibility.feasible, feasibility.reasons, feasibility.grasp_position_residual_m,
+                            feasibility.grasp_orientation_residual_rad, feasibility.pregrasp_position_residual_m,
+                            feasibility.pregrasp_orientation_residual_rad, strict=True)
+                    ],
+                }
             else:
                 slot["output"] = {"checked": 0, "feasible": 0}
 
