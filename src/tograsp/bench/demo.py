@@ -21,10 +21,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from tograsp.bench.tasks import TASKS, judge
+from tograsp.bench.tasks import judge, task_definition
 from tograsp.core.config import write_resolved_config
 from tograsp.core.decision_record import append_jsonl
-from tograsp.core.errors import InputError, describe
 from tograsp.core.serialization import to_jsonable
 from tograsp.execution.routine import execute_ranked
 from tograsp.grasping.descriptors import descriptor_table
@@ -78,9 +77,7 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None) -> dict[str,
     from tograsp.sim.world import SceneConfig, SimWorld
 
     cfg = config or DemoConfig()
-    if cfg.task not in TASKS:
-        raise InputError(describe("task", f"one of {sorted(TASKS)}", repr(cfg.task)))
-    task = TASKS[cfg.task]
+    task = task_definition(cfg.task)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()

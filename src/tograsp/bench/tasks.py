@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from tograsp.core.errors import InputError, describe
 from tograsp.sim.outcome import TrialOutcome
 
-__all__ = ["TaskVerdict", "TaskDefinition", "TASKS", "task_names", "judge"]
+__all__ = ["TaskVerdict", "TaskDefinition", "TASKS", "task_names", "task_definition", "family_for_task", "judge"]
 
 
 @dataclass(frozen=True)
@@ -148,27 +148,24 @@ def task_names() -> tuple[str, ...]:
     return tuple(TASKS)
 
 
-def family_for_task(task: str) -> str:
-    """The object family a task is drawn with (the first of its families).
+def task_definition(task: str) -> TaskDefinition:
+    """The table's row for ``task``.
 
     Raises
     ------
     InputError
-        If the task is not in the table.
+        If the task is not in the table; the message lists the tasks.
     """
     if task not in TASKS:
         raise InputError(describe("task", f"one of {sorted(TASKS)}", repr(task)))
-    return TASKS[task].families[0]
+    return TASKS[task]
+
+
+def family_for_task(task: str) -> str:
+    """The object family a task is drawn with (the first of its families); see :func:`task_definition`."""
+    return task_definition(task).families[0]
 
 
 def judge(task: str, outcome: TrialOutcome) -> TaskVerdict:
-    """The verdict of ``outcome`` for ``task``.
-
-    Raises
-    ------
-    InputError
-        If the task is not in the table.
-    """
-    if task not in TASKS:
-        raise InputError(describe("task", f"one of {sorted(TASKS)}", repr(task)))
-    return TASKS[task].judge(outcome)
+    """The verdict of ``outcome`` for ``task``; see :func:`task_definition`."""
+    return task_definition(task).judge(outcome)
