@@ -58,10 +58,15 @@ def _write_json(data: Any) -> None:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from tograsp.bench.demo import DemoConfig, run_demo
+    from dataclasses import replace
 
-    summary = run_demo(args.out, DemoConfig(task=args.task, seed=args.seed, camera=args.camera,
-                                            max_attempts=args.attempts))
+    from tograsp.bench.demo import DemoConfig, run_demo
+    from tograsp.core.config import load_toml_config
+
+    config = DemoConfig() if args.config is None else load_toml_config(DemoConfig, args.config, args.section)
+    overrides = {k: v for k, v in (("task", args.task), ("seed", args.seed), ("camera", args.camera),
+                                   ("max_attempts", args.attempts)) if v is not None}
+    summary = run_demo(args.out, replace(config, **overrides))
     if args.json:
         _write_json(summary)
     else:
@@ -144,11 +149,13 @@ def build_parser() -> argparse.ArgumentParser:
     doctor.set_defaults(handler=_cmd_doctor)
 
     demo = commands.add_parser("demo", help="render a simulated scene, choose and execute a grasp, write the record")
-    demo.add_argument("--task", default="pour_travel_mug", help="a task of the benchmark's table")
-    demo.add_argument("--seed", type=int, default=0, help="scene seed")
+    demo.add_argument("--config", default=None, help="TOML file with DemoConfig settings (pipeline sections too)")
+    demo.add_argument("--section", default=None, help="table of the TOML file to read (default: the whole file)")
+    demo.add_argument("--task", default=None, help="a task of the benchmark's table (default pour_travel_mug)")
+    demo.add_argument("--seed", type=int, default=None, help="scene seed (default 0)")
     demo.add_argument("--out", default="out/demo", help="output folder")
-    demo.add_argument("--camera", default="overhead", help="simulated camera (overhead or angled)")
-    demo.add_argument("--attempts", type=int, default=3, help="ranked-retry budget")
+    demo.add_argument("--camera", default=None, help="simulated camera, overhead or angled (default overhead)")
+    demo.add_argument("--attempts", type=int, default=None, help="ranked-retry budget (default 3)")
     demo.add_argument("--json", action="store_true", help="print the summary as JSON")
     demo.set_defaults(handler=_cmd_demo)
 

@@ -59,3 +59,18 @@ def test_sim_render_command(tmp_path):
 def test_unknown_task_is_a_clean_error(tmp_path, caplog):
     assert main(["demo", "--out", str(tmp_path), "--task", "juggle"]) == 2
     assert "juggle" in caplog.text
+
+
+def test_demo_reads_a_toml_config_and_writes_it_back_resolved(tmp_path, capsys):
+    config = tmp_path / "demo.toml"
+    config.write_text('task = "scoop"\nseed = 2\n[pipeline]\nmax_candidates = 4\n'
+                      '[pipeline.antipodal]\nnum_seeds = 40\n')
+    out = tmp_path / "out"
+    assert main(["demo", "--config", str(config), "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["task"] == "scoop" and summary["seed"] == 2 and summary["candidates"] <= 4
+    resolved = json.loads((out / "config.resolved.json").read_text())
+    assert resolved["config"]["pipeline"]["antipodal"]["num_seeds"] == 40
+    assert resolved["config"]["pipeline"]["max_candidates"] == 4
+    config.write_text("[pipeline]\nmax_candidate = 4\n")
+    assert main(["demo", "--config", str(config), "--out", str(out)]) == 2
