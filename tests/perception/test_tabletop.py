@@ -33,3 +33,20 @@ def test_two_objects_are_two_masks_largest_first():
 def test_empty_table_has_no_objects():
     result = TabletopSegmenter().segment(render([], T, K))
     assert len(result.objects) == 0 and result.table is not None and not result.above_table.any()
+
+
+def test_thin_objects_and_depth_holes_are_part_of_the_mask():
+    from tograsp.core.observation import Observation
+
+    blade = Box((0.0, 0.0, 0.003), (0.08, 0.012, 0.003))  # 6 mm high, like a knife blade
+    obs = render([blade], T, K)
+    truth = _true_mask([blade])
+    depth = obs.depth_m.copy()
+    v, u = np.nonzero(truth)
+    holes = np.random.default_rng(0).random(len(v)) < 0.3  # a shiny surface: 30 % invalid pixels
+    depth[v[holes], u[holes]] = 0.0
+    noisy = Observation(obs.rgb, depth, obs.K, obs.T_base_from_cam, base_frame=obs.base_frame)
+    mask = segment_tabletop(noisy).objects.masks[0]
+    iou = (mask & truth).sum() / (mask | truth).sum()
+    assert iou > 0.85, iou
+    assert not (mask & ~truth & noisy.valid_depth).any()  # valid table pixels are never added

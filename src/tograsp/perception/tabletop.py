@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.ndimage import binary_closing, binary_fill_holes
 
 from tograsp.core.observation import Observation
 from tograsp.core.pointcloud import Plane, euclidean_clusters, fit_plane_ransac
@@ -32,7 +33,10 @@ class TabletopSegmenterConfig:
     voxel_size_m : float
         Voxel edge for clustering (pixels inherit their voxel's label).
     table_distance_m : float
-        Plane inlier distance; pixels higher than this above the plane are object pixels.
+        RANSAC inlier distance of the table plane.
+    min_height_m : float
+        Pixels higher than this above the plane are object pixels (thin blades and combs
+        are only a few millimetres high).
     max_height_m : float
         Points higher above the table than this are ignored (arms, walls).
     ransac_iterations : int
@@ -43,6 +47,10 @@ class TabletopSegmenterConfig:
         Points closer than this join one object.
     min_object_pixels : int
         Smaller clusters are dropped.
+    fill_invalid_px : int
+        Closing radius in pixels used to add the invalid-depth pixels (holes, speckle on
+        dark or shiny parts) that an object's mask encloses; 0 turns it off. Pixels with
+        valid depth are never added.
     max_objects : int
         Most candidates returned (largest first).
     seed : int
@@ -51,11 +59,13 @@ class TabletopSegmenterConfig:
 
     voxel_size_m: float = 0.005
     table_distance_m: float = 0.008
+    min_height_m: float = 0.004
     max_height_m: float = 0.5
     ransac_iterations: int = 200
     ransac_sample: int = 20000
     cluster_tolerance_m: float = 0.012
     min_object_pixels: int = 150
+    fill_invalid_px: int = 2
     max_objects: int = 12
     seed: int = 0
 
@@ -95,7 +105,7 @@ def segment_tabletop(observation: Observation, config: TabletopSegmenterConfig |
         logger.warning("tabletop segmenter: no table plane found; no objects")
         return TabletopSegmentation(empty, None, np.zeros((h, w), bool))
     height = table.signed_distance(points)
-    standing = (height > cfg.table_distance_m) & (height < cfg.max_height_m)
+    standing = (height > cfg.min_height_m) & (height < cfg.max_height_m)
     above = np.zeros((h, w), bool)
     above[pixels[standing, 0], pixels[standing, 1]] = True
     obj_pixels, obj_points = pixels[standing], points[standing]
@@ -106,6 +116,7 @@ def segment_tabletop(observation: Observation, config: TabletopSegmenterConfig |
     labels_voxel = euclidean_clusters(_voxel_means(obj_points, inverse.reshape(-1), len(first)),
                                       cfg.cluster_tolerance_m, 1)
     labels_pixel = labels_voxel[inverse.reshape(-1)]
+    invalid = ~observation.valid_depth
     masks, scores = [], []
     for label in range(int(labels_pixel.max()) + 1):
         selected = labels_pixel == label
@@ -114,6 +125,8 @@ def segment_tabletop(observation: Observation, config: TabletopSegmenterConfig |
             continue
         mask = np.zeros((h, w), bool)
         mask[obj_pixels[selected, 0], obj_pixels[selected, 1]] = True
+        if cfg.fill_invalid_px > 0:
+            mask = _fill_invalid(mask, invalid, cfg.fill_invalid_px)
         masks.append(mask)
         scores.append(count)
     order = np.argsort(-np.asarray(scores, dtype=float), kind="stable")[: cfg.max_objects]
@@ -124,6 +137,12 @@ def segment_tabletop(observation: Observation, config: TabletopSegmenterConfig |
     candidates = Candidates(masks_arr, tuple(f"object {i + 1}" for i in range(n)), np.ones(n),
                             ("tabletop-clusters",) * n, kind="object")
     return TabletopSegmentation(candidates, table, above)
+
+
+def _fill_invalid(mask: NDArray[np.bool_], invalid: NDArray[np.bool_], radius_px: int) -> NDArray[np.bool_]:
+    """Add to ``mask`` the invalid-depth pixels it encloses (holes, speckle on shiny parts); valid pixels never."""
+    grown = binary_fill_holes(binary_closing(mask, iterations=radius_px))
+    return mask | (grown & invalid)
 
 
 def _voxel_means(points: NDArray[np.float64], inverse: NDArray[np.int64], count: int) -> NDArray[np.float64]:
