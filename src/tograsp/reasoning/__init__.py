@@ -1,0 +1,1 @@
+"""Reasoning stages: instruction parsing, object and part selection, the structured critic."""
