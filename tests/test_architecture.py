@@ -16,6 +16,7 @@ ALLOWED = {
     "perception": set(),
     "grasping": {"io"},  # graspnetAPI / Contact-GraspNet conversions live at the I/O boundary
     "execution": set(),
+    "reasoning": set(),
     "sim": {"io"},  # scene files
 }
 
