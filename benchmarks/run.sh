@@ -8,4 +8,5 @@ mkdir -p benchmarks/results
 .venv/bin/tograsp sim bench --trials 60 --json > benchmarks/results/sim_bench.json
 .venv/bin/tograsp bench proposers --scenes 40 --json --trials > benchmarks/results/proposers.json
 .venv/bin/tograsp bench proposers --scenes 40 --json --trials --open-fully > benchmarks/results/proposers_open_fully.json
-echo "wrote benchmarks/results/{sim_bench,proposers,proposers_open_fully}.json"
+.venv/bin/tograsp bench segmentation --scenes 22 --json > benchmarks/results/segmentation.json
+echo "wrote benchmarks/results/{sim_bench,proposers,proposers_open_fully,segmentation}.json"

@@ -137,6 +137,18 @@ def _cmd_bench_proposers(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench_segmentation(args: argparse.Namespace) -> int:
+    from tograsp.bench.segmentation import SegmentationBenchConfig, run_segmentation_benchmark
+
+    result = run_segmentation_benchmark(SegmentationBenchConfig(scenes=args.scenes, seed=args.seed))
+    if args.json:
+        _write_json(result)
+    else:
+        sys.stdout.write(f"mIoU {result['mIoU']:.3f}, IoU > 0.5 in {result['success_rate'] * 100:.0f}% of "
+                         f"{len(result['trials'])} scenes\n")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     parser = argparse.ArgumentParser(prog="tograsp", description="Task-oriented 6-DoF grasp selection.")
@@ -187,6 +199,11 @@ def build_parser() -> argparse.ArgumentParser:
                            help="open the jaws fully before the approach instead of to the proposed width")
     proposers.add_argument("--json", action="store_true")
     proposers.set_defaults(handler=_cmd_bench_proposers)
+    segmentation = bench.add_parser("segmentation", help="object-mask IoU of the tabletop segmenter (simulated)")
+    segmentation.add_argument("--scenes", type=int, default=22)
+    segmentation.add_argument("--seed", type=int, default=0)
+    segmentation.add_argument("--json", action="store_true")
+    segmentation.set_defaults(handler=_cmd_bench_segmentation)
     return parser
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from tograsp.cli import main
@@ -74,3 +75,16 @@ def test_demo_reads_a_toml_config_and_writes_it_back_resolved(tmp_path, capsys):
     assert resolved["config"]["pipeline"]["max_candidates"] == 4
     config.write_text("[pipeline]\nmax_candidate = 4\n")
     assert main(["demo", "--config", str(config), "--out", str(out)]) == 2
+
+
+def test_segmentation_benchmark_command(capsys):
+    from tograsp.bench.segmentation import mask_iou
+
+    assert main(["bench", "segmentation", "--scenes", "2", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert len(result["trials"]) == 2 and 0.0 <= result["mIoU"] <= 1.0
+    assert result["mIoU"] > 0.5  # a box and a mug on an empty table are easy
+    a = np.zeros((4, 4), bool)
+    b = a.copy()
+    a[:2], b[1:3] = True, True
+    assert mask_iou(a, b) == pytest.approx(4 / 12)
