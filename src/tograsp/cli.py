@@ -149,6 +149,21 @@ def _cmd_bench_segmentation(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench_protocol(args: argparse.Namespace) -> int:
+    from tograsp.bench.protocol import ProtocolConfig, run_protocol
+
+    result = run_protocol(ProtocolConfig(groups=tuple(args.groups.split(",")), trials=args.trials, seed=args.seed))
+    if not args.trials_out:
+        result.pop("trials")
+    if args.json:
+        _write_json(result)
+    else:
+        for task, cells in result["task_valid_counts"].items():
+            sys.stdout.write(f"{task:<18} " + "  ".join(f"{g}: {c}" for g, c in cells.items()) + "\n")
+        sys.stdout.write(f"{'overall':<18} " + "  ".join(f"{g}: {c}" for g, c in result["overall"].items()) + "\n")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     parser = argparse.ArgumentParser(prog="tograsp", description="Task-oriented 6-DoF grasp selection.")
@@ -204,6 +219,13 @@ def build_parser() -> argparse.ArgumentParser:
     segmentation.add_argument("--seed", type=int, default=0)
     segmentation.add_argument("--json", action="store_true")
     segmentation.set_defaults(handler=_cmd_bench_segmentation)
+    protocol = bench.add_parser("protocol", help="task-valid executed selections: tasks x ablation groups x trials")
+    protocol.add_argument("--groups", default="A", help="comma-separated groups among A-D (this version: A)")
+    protocol.add_argument("--trials", type=int, default=10)
+    protocol.add_argument("--seed", type=int, default=0)
+    protocol.add_argument("--trials-out", action="store_true", help="include every trial in the output")
+    protocol.add_argument("--json", action="store_true")
+    protocol.set_defaults(handler=_cmd_bench_protocol)
     return parser
 
 
