@@ -44,7 +44,7 @@ def main() -> None:
 
     observation = load_observation(args.scene)
     objects = segment_tabletop(observation)                        # table plane + clusters
-    object_mask = objects.above_table
+    object_mask = objects.objects_mask
     grasps = AntipodalProposer().propose(observation, object_mask)  # camera frame, best first
     in_region = filter_by_region(grasps, observation, object_mask).grasps
     in_base = in_region.transformed(observation.T_base_from_cam, observation.base_frame)

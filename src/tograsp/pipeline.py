@@ -36,7 +36,7 @@ from tograsp.core.records import Decision, Descriptor
 from tograsp.grasping.antipodal import AntipodalConfig, AntipodalProposer
 from tograsp.grasping.descriptors import DescriptorConfig, describe_grasps, descriptor_table
 from tograsp.grasping.kinematics import ArmFeasibilityConfig, arm_preset, check_arm_feasibility
-from tograsp.grasping.overlay import draw_candidate_overlay
+from tograsp.grasping.overlay import draw_candidate_overlay, overlay_crop_box
 from tograsp.grasping.reachability import ReachabilityConfig, apply_gate, check_reachable
 from tograsp.grasping.region import RegionFilterConfig, filter_by_region
 from tograsp.perception.tabletop import TabletopSegmenterConfig, segment_tabletop
@@ -80,6 +80,9 @@ class PipelineConfig:
         Most candidates described, drawn and offered to the decision (best scores first).
     pregrasp_offset_m : float
         Retreat of the pre-grasp along the approach, metres.
+    overlay_zoom : bool
+        Zoom the numbered overlay on the object and its candidates (the crop, in
+        full-image pixels, is recorded in the ``describe`` stage).
     """
 
     semantic_isolation: bool = False
@@ -95,6 +98,7 @@ class PipelineConfig:
     descriptors: DescriptorConfig = field(default_factory=DescriptorConfig)
     max_candidates: int = 10
     pregrasp_offset_m: float = 0.10
+    overlay_zoom: bool = True
 
     def __post_init__(self) -> None:
         for switch in ("semantic_isolation", "critic"):
@@ -191,9 +195,9 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
 
     with stages.stage("objects", "tabletop") as slot:
         segmentation = segment_tabletop(observation, cfg.segmenter)
-        object_mask = segmentation.above_table
+        object_mask = segmentation.objects_mask
         slot["output"] = {"objects": len(segmentation.objects), "object_pixels": int(object_mask.sum()),
-                          "region": "all points standing on the table (no object selection in this version)"}
+                          "region": "every object standing on the table (no object selection in this version)"}
         if not object_mask.any():
             slot["fallback_reason"] = "nothing stands on the table; proposing on the whole scene"
             notes.append("no object was isolated")
@@ -248,9 +252,15 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
     with stages.stage("describe", "descriptors") as slot:
         table_z, top_z = _table_and_top_z(observation, segmentation, object_mask)
         descriptors = describe_grasps(candidates, observation, table_z, top_z, None, cfg.descriptors)
+        crop = None
+        if cfg.overlay_zoom and descriptors:
+            v, u = np.nonzero(object_mask)
+            anchors = np.vstack([np.array([d.pixel_uv for d in descriptors]), np.stack([u, v], axis=1)])
+            crop = overlay_crop_box(anchors, (observation.width, observation.height))
         overlay = draw_candidate_overlay(observation, candidates, descriptors, gripper,
-                                         highlight_id=descriptors[0].id if descriptors else None)
-        slot["output"] = {"table_z_m": table_z, "object_top_z_m": top_z, "candidates": descriptor_table(descriptors)}
+                                         highlight_id=descriptors[0].id if descriptors else None, crop=crop)
+        slot["output"] = {"table_z_m": table_z, "object_top_z_m": top_z, "candidates": descriptor_table(descriptors),
+                          "overlay_crop_px": None if crop is None else list(crop)}
 
     with stages.stage("critic", "geometric:best-score") as slot:
         ranked_ids = tuple(d.id for d in sorted(descriptors, key=lambda d: -d.score))

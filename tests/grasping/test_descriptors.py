@@ -80,3 +80,27 @@ def test_overlay_draws_ids_where_the_grasps_are(observation):
     assert not changed[:40, :40].any()  # and nothing in an empty corner
     with pytest.raises(InputError, match="one per grasp"):
         draw_candidate_overlay(observation, grasps, d[:1], gripper_preset("franka"))
+
+
+def test_zoomed_overlay_keeps_labels_on_their_grasps(observation):
+    from tograsp.grasping.overlay import overlay_crop_box
+
+    rng = Rotation.from_euler("y", 90, degrees=True).as_matrix()
+    poses = np.repeat(np.eye(4)[None], 2, axis=0)
+    poses[:, :3, :3] = rng
+    poses[0, :3, 3], poses[1, :3, 3] = [0.48, -0.02, 0.05], [0.52, 0.02, 0.05]
+    grasps = GraspSet(poses, [0.05, 0.05], scores=[0.8, 0.6], frame="base_link")
+    d = describe_grasps(grasps, observation, 0.0, 0.1)
+    uv = np.array([x.pixel_uv for x in d])
+    crop = overlay_crop_box(uv, (640, 480), margin_px=40)
+    u0, v0, u1, v1 = crop
+    assert (u1 - u0) * 480 == pytest.approx((v1 - v0) * 640, abs=640)  # the image's aspect ratio
+    assert np.all((uv >= [u0 + 40, v0 + 40]) & (uv <= [u1 - 40, v1 - 40]))
+    image = draw_candidate_overlay(observation, grasps, d, gripper_preset("franka"), crop=crop)
+    assert image.shape == (480, 640, 3)
+    changed = np.any(image != image[0, 0], axis=2)
+    scale = np.array([640 / (u1 - u0), 480 / (v1 - v0)])
+    for u, v in (uv - [u0, v0]) * scale:
+        assert changed[int(v) - 25:int(v) + 25, int(u) - 25:int(u) + 25].sum() > 50
+    with pytest.raises(InputError, match="inside the 640x480 image"):
+        draw_candidate_overlay(observation, grasps, d, gripper_preset("franka"), crop=(0, 0, 700, 480))

@@ -50,3 +50,16 @@ def test_thin_objects_and_depth_holes_are_part_of_the_mask():
     iou = (mask & truth).sum() / (mask | truth).sum()
     assert iou > 0.85, iou
     assert not (mask & ~truth & noisy.valid_depth).any()  # valid table pixels are never added
+
+
+def test_objects_mask_drops_debris():
+    from tograsp.core.observation import Observation
+
+    box = Box((0.0, 0.0, 0.03), (0.03, 0.03, 0.03))
+    obs = render([box], T, K)
+    depth = obs.depth_m.copy()
+    depth[10:13, 10:13] -= 0.02  # a 3x3 speck of depth noise 2 cm above the table
+    noisy = Observation(obs.rgb, depth, obs.K, obs.T_base_from_cam, base_frame=obs.base_frame)
+    result = segment_tabletop(noisy)
+    assert result.above_table[11, 11] and not result.objects_mask[11, 11]
+    np.testing.assert_array_equal(result.objects_mask, result.objects.masks[0])

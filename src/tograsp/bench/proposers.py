@@ -112,7 +112,7 @@ def run_proposer_benchmark(config: ProposerBenchConfig | None = None) -> dict[st
         with SimWorld.from_seed(seed, family, scene=SceneConfig(family=family)) as world:
             observation = world.render(cfg.camera).observation
             gate = replace(cfg.reachability, base_frame=observation.base_frame)
-            mask = segment_tabletop(observation, cfg.segmenter).above_table
+            mask = segment_tabletop(observation, cfg.segmenter).objects_mask
             for name, proposer in proposers.items():
                 t0 = time.perf_counter()
                 grasps = proposer.propose(observation, mask if mask.any() else None)

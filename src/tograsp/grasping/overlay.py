@@ -15,7 +15,7 @@ from tograsp.core.gripper import GripperGeometry
 from tograsp.core.observation import Observation
 from tograsp.core.records import Descriptor
 
-__all__ = ["draw_candidate_overlay", "gripper_skeleton"]
+__all__ = ["draw_candidate_overlay", "gripper_skeleton", "overlay_crop_box"]
 
 _PALETTE = [(230, 25, 75), (60, 180, 75), (0, 130, 200), (245, 130, 48), (145, 30, 180), (70, 240, 240),
             (240, 50, 230), (210, 245, 60), (250, 190, 212), (0, 128, 128), (220, 190, 255), (170, 110, 40)]
@@ -46,6 +46,30 @@ def _label_position(u: float, v: float, r: float, placed: list[tuple[float, floa
     return float(np.clip(u + 1.6 * r, r, w - r)), float(np.clip(v - 1.6 * r, r, h - r))
 
 
+def overlay_crop_box(
+    points_uv: NDArray[np.float64], image_size: tuple[int, int], margin_px: float = 60.0, min_width_px: float = 200.0
+) -> tuple[int, int, int, int]:
+    """A crop ``(u0, v0, u1, v1)`` of the image's aspect ratio around ``points_uv`` (N, 2), inside the image.
+
+    Used to zoom the overlay on small objects: the crop holds every point with
+    ``margin_px`` to spare and is at least ``min_width_px`` wide.
+    """
+    w, h = image_size
+    pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) == 0:
+        return 0, 0, w, h
+    lo, hi = pts.min(axis=0) - margin_px, pts.max(axis=0) + margin_px
+    aspect = w / h
+    width = max(hi[0] - lo[0], (hi[1] - lo[1]) * aspect, min_width_px)
+    width = min(width, w)
+    height = width / aspect
+    cu, cv = (lo + hi) / 2
+    u0 = int(round(np.clip(cu - width / 2, 0, w - width)))
+    v0 = int(round(np.clip(cv - height / 2, 0, h - height)))
+    return u0, v0, int(round(u0 + width)), int(round(v0 + height))
+
+
 def draw_candidate_overlay(
     observation: Observation,
     grasps_base: GraspSet,
@@ -53,6 +77,7 @@ def draw_candidate_overlay(
     gripper: GripperGeometry,
     highlight_id: int | None = None,
     font_size: int = 15,
+    crop: tuple[int, int, int, int] | None = None,
 ) -> NDArray[np.uint8]:
     """Draw each candidate's gripper and its ID on the RGB image.
 
@@ -70,6 +95,11 @@ def draw_candidate_overlay(
         A candidate drawn thicker, with a ring (the selected one).
     font_size : int
         Label size in pixels (15 is readable at 640x480).
+    crop : tuple of int, optional
+        ``(u0, v0, u1, v1)`` region of the image to zoom to (see :func:`overlay_crop_box`);
+        it is scaled back to the image's size, and drawn at that scale. The descriptors'
+        ``pixel_uv`` stay in full-image pixels: ``u_overlay = (u - u0) * W / (u1 - u0)``,
+        ``v_overlay = (v - v0) * H / (v1 - v0)``.
 
     Returns
     -------
@@ -78,6 +108,17 @@ def draw_candidate_overlay(
     if len(descriptors) != len(grasps_base):
         raise InputError(describe("descriptors", f"{len(grasps_base)} (one per grasp)", len(descriptors)))
     image = Image.fromarray(check_rgb(observation.rgb))
+    full_w, full_h = image.size
+    u0, v0, u1, v1 = crop if crop is not None else (0, 0, full_w, full_h)
+    if not (0 <= u0 < u1 <= full_w and 0 <= v0 < v1 <= full_h):
+        raise InputError(describe("crop", f"(u0, v0, u1, v1) inside the {full_w}x{full_h} image", crop))
+    scale = np.array([full_w / (u1 - u0), full_h / (v1 - v0)])
+    if crop is not None:
+        image = image.crop((u0, v0, u1, v1)).resize((full_w, full_h), Image.BICUBIC)
+
+    def to_view(uv: NDArray[np.float64]) -> NDArray[np.float64]:
+        return (np.asarray(uv, dtype=np.float64) - [u0, v0]) * scale
+
     # Dim the background a little so coloured marks stand out.
     image = Image.blend(image, Image.new("RGB", image.size, (255, 255, 255)), 0.25)
     draw = ImageDraw.Draw(image)
@@ -91,15 +132,16 @@ def draw_candidate_overlay(
         pose_cam = T_cam_from_base @ grasps_base.poses[i]
         uv, in_front = project_points(skeleton @ pose_cam[:3, :3].T + pose_cam[:3, 3], observation.K)
         if in_front.all():
-            line = 4 if d.id == highlight_id else 2
+            uv = to_view(uv)
+            line = 3 if d.id == highlight_id else 1
             draw.line([tuple(p) for p in uv[:4]], fill=colour, width=line)
             draw.line([tuple(uv[4]), tuple(uv[5])], fill=colour, width=line)
     placed: list[tuple[float, float, float]] = []
     for i in sorted(range(len(descriptors)), key=lambda i: (descriptors[i].id != highlight_id, descriptors[i].id)):
         d = descriptors[i]
-        u, v = d.pixel_uv
-        if u < 0 or v < 0:
+        if d.pixel_uv[0] < 0 or d.pixel_uv[1] < 0:
             continue
+        u, v = to_view(d.pixel_uv)
         colour = _PALETTE[(d.id - 1) % len(_PALETTE)]
         selected = d.id == highlight_id
         text = str(d.id)

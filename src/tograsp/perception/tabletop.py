@@ -88,6 +88,13 @@ class TabletopSegmentation:
     table: Plane | None
     above_table: NDArray[np.bool_]
 
+    @property
+    def objects_mask(self) -> NDArray[np.bool_]:
+        """(H, W) union of the object candidates: what stands on the table, without debris and depth noise."""
+        if len(self.objects) == 0:
+            return np.zeros_like(self.above_table)
+        return self.objects.masks.any(axis=0)
+
 
 def segment_tabletop(observation: Observation, config: TabletopSegmenterConfig | None = None) -> TabletopSegmentation:
     """Segment the objects standing on the table; see the module docstring."""
