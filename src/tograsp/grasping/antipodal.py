@@ -78,7 +78,13 @@ class AntipodalConfig:
     min_cluster_points : int
         Smaller clusters are treated as noise (still obstacles, never seeds).
     num_seeds : int
-        Seeds sampled by farthest-point sampling.
+        Seeds per batch, in farthest-point order.
+    min_candidates : int
+        Another batch of seeds is evaluated while fewer valid candidates (before NMS)
+        than this were found, so thin parts of big objects (a kettle's spout) still get
+        seeds without slowing easy scenes.
+    max_seeds : int
+        Most seeds evaluated in all batches.
     tilt_angles_deg : tuple of float
         Tilts of the approach away from the inward normal, about the surface's major axis.
     closing_angles_deg : tuple of float
@@ -145,6 +151,8 @@ class AntipodalConfig:
     cluster_tolerance_m: float = 0.012
     min_cluster_points: int = 15
     num_seeds: int = 72
+    min_candidates: int = 10
+    max_seeds: int = 216
     tilt_angles_deg: tuple[float, ...] = (-45.0, 0.0, 45.0)
     closing_angles_deg: tuple[float, ...] = (0.0, 45.0, 90.0, 135.0)
     top_down: bool = True
@@ -306,33 +314,21 @@ def propose_antipodal(
     if seedable.size == 0:
         stats["seconds"] = time.perf_counter() - started
         return ProposalResult(empty, table, _finish_stats(stats))
-    seeds = seedable[farthest_point_sampling(obstacles[seedable], cfg.num_seeds, rng)]
-    stats["seeds"] = int(len(seeds))
-
+    # Farthest-point order, evaluated in batches: later batches only run while too few grasps were found.
+    all_seeds = seedable[farthest_point_sampling(obstacles[seedable], max(cfg.num_seeds, cfg.max_seeds), rng)]
     tree = cKDTree(obstacles)
     reach = float(np.hypot(gripper.palm_span_m / 2,
                            gripper.finger_length_m + gripper.palm_depth_m + cfg.approach_corridor_m
                            + max(cfg.insertion_depths_m)))
-    neighbourhoods = tree.query_ball_point(obstacles[seeds], reach)
-    local = tree.query_ball_point(obstacles[seeds], cfg.local_radius_m)
 
     poses, widths, depths, scores, objects = [], [], [], [], []
-    for seed_index, nbr, loc in zip(seeds, neighbourhoods, local, strict=True):
-        if len(loc) < 5:
-            stats["rejected"]["sparse_surface"] += 1
-            continue
-        center = obstacles[seed_index]
-        normal, major = _local_frame(obstacles[loc], center)
-        frames = _hand_frames(normal, major, down, cfg)
-        nbr = np.asarray(nbr)
-        result = _evaluate_frames(center, frames, obstacles[nbr], normals[nbr], labels[nbr] == labels[seed_index],
-                                  centroids[labels[seed_index]], table, observation, gripper, cfg,
-                                  stats["rejected"])
-        if result is not None:
-            for name, store in zip(("poses", "widths", "depths", "scores"), (poses, widths, depths, scores),
-                                   strict=True):
-                store.append(result[name])
-            objects.append(np.full(len(result["scores"]), labels[seed_index]))
+    used = 0
+    while used < len(all_seeds) and (used == 0 or sum(len(x) for x in scores) < cfg.min_candidates):
+        batch = all_seeds[used:used + cfg.num_seeds]
+        used += len(batch)
+        _evaluate_seeds(batch, obstacles, normals, labels, centroids, tree, reach, down, table, observation,
+                        gripper, cfg, stats["rejected"], (poses, widths, depths, scores, objects))
+    stats["seeds"] = used
     stats["candidates_valid"] = int(sum(len(s) for s in scores))
     if not scores:
         stats["seconds"] = time.perf_counter() - started
@@ -345,6 +341,29 @@ def propose_antipodal(
     stats["seconds"] = time.perf_counter() - started
     logger.debug("antipodal proposer: %s", stats)
     return ProposalResult(grasps, table, _finish_stats(stats))
+
+
+def _evaluate_seeds(seeds, obstacles, normals, labels, centroids, tree, reach, down, table, observation,
+                    gripper: GripperGeometry, cfg: AntipodalConfig, rejected: Counter, out: tuple) -> None:
+    """Evaluate the hand frames of a batch of seeds; append valid grasps to the lists in ``out``."""
+    poses, widths, depths, scores, objects = out
+    neighbourhoods = tree.query_ball_point(obstacles[seeds], reach)
+    local = tree.query_ball_point(obstacles[seeds], cfg.local_radius_m)
+    for seed_index, nbr, loc in zip(seeds, neighbourhoods, local, strict=True):
+        if len(loc) < 5:
+            rejected["sparse_surface"] += 1
+            continue
+        center = obstacles[seed_index]
+        normal, major = _local_frame(obstacles[loc], center)
+        frames = _hand_frames(normal, major, down, cfg)
+        nbr = np.asarray(nbr)
+        result = _evaluate_frames(center, frames, obstacles[nbr], normals[nbr], labels[nbr] == labels[seed_index],
+                                  centroids[labels[seed_index]], table, observation, gripper, cfg, rejected)
+        if result is not None:
+            for name, store in zip(("poses", "widths", "depths", "scores"), (poses, widths, depths, scores),
+                                   strict=True):
+                store.append(result[name])
+            objects.append(np.full(len(result["scores"]), labels[seed_index]))
 
 
 def _finish_stats(stats: dict) -> dict:
