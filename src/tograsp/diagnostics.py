@@ -16,6 +16,7 @@ from typing import Any
 
 from tograsp.backends import registries
 from tograsp.core.registry import module_available
+from tograsp.reasoning.vlm_client import VLM_ENV  # re-exported: the variables live with the client
 
 __all__ = ["EXTRAS", "VLM_ENV", "collect_diagnostics", "check_mujoco_rendering", "vlm_endpoint_status"]
 
@@ -27,13 +28,6 @@ EXTRAS: dict[str, tuple[tuple[str, str], ...]] = {
     "cgn": (("torch", "torch"), ("cgn_pytorch", "cgn-pytorch")),
     "web": (),
     "dev": (("pytest", "pytest"), ("hypothesis", "hypothesis"), ("ruff", "ruff")),
-}
-
-#: Environment variables that configure the VLM endpoint, tograsp's first, then OpenAI's.
-VLM_ENV = {
-    "base_url": ("TOGRASP_VLM_BASE_URL", "OPENAI_BASE_URL"),
-    "model": ("TOGRASP_VLM_MODEL",),
-    "api_key": ("TOGRASP_VLM_API_KEY", "OPENAI_API_KEY"),
 }
 
 _CORE_DISTRIBUTIONS = ("numpy", "scipy", "pyyaml", "pillow")

@@ -21,7 +21,8 @@ def to_jsonable(value: Any) -> Any:
     Dataclasses become dicts of their fields, numpy arrays nested lists (bool masks
     are summarised as ``{"shape", "count", "sha256"}`` instead of being dumped),
     numpy scalars Python numbers, paths strings, and non-finite floats ``None``
-    (JSON has no NaN).
+    (JSON has no NaN). A dataclass field marked ``metadata={"secret": True}`` (an
+    API key) is left out, so a secret never reaches a record or a resolved config.
 
     Parameters
     ----------
@@ -52,7 +53,8 @@ def to_jsonable(value: Any) -> Any:
     if isinstance(value, PurePath):
         return str(value)
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: to_jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        return {f.name: to_jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)
+                if not f.metadata.get("secret", False)}
     if isinstance(value, Mapping):
         return {str(k): to_jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple, set, frozenset)):
