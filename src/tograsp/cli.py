@@ -152,7 +152,8 @@ def _cmd_bench_segmentation(args: argparse.Namespace) -> int:
 def _cmd_bench_protocol(args: argparse.Namespace) -> int:
     from tograsp.bench.protocol import ProtocolConfig, run_protocol
 
-    result = run_protocol(ProtocolConfig(groups=tuple(args.groups.split(",")), trials=args.trials, seed=args.seed))
+    result = run_protocol(ProtocolConfig(groups=tuple(args.groups.split(",")), trials=args.trials, seed=args.seed,
+                                         camera=args.camera))
     if not args.trials_out:
         result.pop("trials")
     if args.json:
@@ -220,7 +221,9 @@ def build_parser() -> argparse.ArgumentParser:
     segmentation.add_argument("--json", action="store_true")
     segmentation.set_defaults(handler=_cmd_bench_segmentation)
     protocol = bench.add_parser("protocol", help="task-valid executed selections: tasks x ablation groups x trials")
-    protocol.add_argument("--groups", default="A", help="comma-separated groups among A-D (this version: A)")
+    protocol.add_argument("--groups", default="A,B,C,D", help="comma-separated groups among A-D")
+    protocol.add_argument("--camera", default="angled", choices=("angled", "overhead"),
+                          help="simulated camera (default: the angled one, which sees the containers' sides)")
     protocol.add_argument("--trials", type=int, default=10)
     protocol.add_argument("--seed", type=int, default=0)
     protocol.add_argument("--trials-out", action="store_true", help="include every trial in the output")

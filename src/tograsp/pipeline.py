@@ -1,16 +1,21 @@
 """The one module that wires the stages into a decision.
 
-``select_grasp`` runs, for one observation and instruction: object isolation ->
-grasp proposal -> task-region filter -> camera->base -> reachability gate ->
-optional arm feasibility -> descriptors and the numbered overlay -> decision ->
-pre-grasps, and returns the ranked grasps with a :class:`DecisionRecord` that
-holds every stage's output, timing and fallback. Execution is separate
+``select_grasp`` runs, for one observation and instruction: instruction parsing ->
+object isolation -> part candidates and task-region selection -> grasp proposal ->
+task-region filter -> camera->base -> reachability gate -> optional arm feasibility
+-> descriptors and the numbered overlay -> critic -> pre-grasps, and returns the
+ranked grasps with a :class:`DecisionRecord` that holds every stage's output,
+timing, prompts, raw model replies and fallbacks. Execution is separate
 (:func:`tograsp.execution.execute_ranked`) so that the caller chooses the robot.
 
-Stages implemented so far: the geometric baseline of the structured-critic paper
-(group A: semantic isolation off, critic off). The task region is the whole object
-isolated by the offline tabletop segmenter (all points standing on the table until
-object selection lands); the decision is the best reachable proposal score.
+The two ablation switches of the structured-critic paper are options, not forks:
+``semantic_isolation`` (off: the task region is the whole object) and ``critic``
+(off: the best reachable proposal score). Groups A-D are their four combinations.
+Offline defaults: the rule parser and rule critic of :mod:`tograsp.reasoning` and the
+geometric part cues of :mod:`tograsp.perception.parts`; ``critic_backend="vlm"`` asks
+an OpenAI-compatible VLM instead (the client is passed in, never configured here).
+Object isolation takes every object standing on the table; the parts stage reads the
+largest one (there is no object recognition yet, so clutter is not handled).
 """
 
 from __future__ import annotations
@@ -28,18 +33,24 @@ from numpy.typing import NDArray
 
 from tograsp.core.config import config_to_mapping
 from tograsp.core.decision_record import DecisionRecord, FinalGrasp, StageRecord, observation_hashes
-from tograsp.core.errors import ConfigError, describe
+from tograsp.core.errors import ConfigError, InputError, describe
 from tograsp.core.grasps import GraspSet
 from tograsp.core.gripper import gripper_preset
 from tograsp.core.observation import Observation
-from tograsp.core.records import Decision, Descriptor
+from tograsp.core.records import Candidates, Decision, Descriptor, TaskSpec
 from tograsp.grasping.antipodal import AntipodalConfig, AntipodalProposer
 from tograsp.grasping.descriptors import DescriptorConfig, describe_grasps, descriptor_table
 from tograsp.grasping.kinematics import ArmFeasibilityConfig, arm_preset, check_arm_feasibility
 from tograsp.grasping.overlay import draw_candidate_overlay, overlay_crop_box
 from tograsp.grasping.reachability import ReachabilityConfig, apply_gate, check_reachable
 from tograsp.grasping.region import RegionFilterConfig, filter_by_region
+from tograsp.perception.parts import PartsConfig, geometric_parts
 from tograsp.perception.tabletop import TabletopSegmenterConfig, segment_tabletop
+from tograsp.reasoning.critic import vlm_critic
+from tograsp.reasoning.parse import parse_instruction
+from tograsp.reasoning.rule_critic import RuleCriticConfig, rule_critic
+from tograsp.reasoning.select import select_task_region
+from tograsp.reasoning.vlm_client import ChatClient
 
 __all__ = ["PipelineConfig", "Selection", "select_grasp"]
 
@@ -53,11 +64,16 @@ class PipelineConfig:
     Attributes
     ----------
     semantic_isolation : bool
-        Ablation switch: restrict grasps to the task region (off: the whole object).
-        Only ``False`` is implemented in this version.
+        Ablation switch: propose and filter in the task region (off: the whole object).
     critic : bool
         Ablation switch: rank candidates with the critic (off: best reachable score).
-        Only ``False`` is implemented in this version.
+    critic_backend : {"rule", "vlm"}
+        The critic: the offline rule critic, or a VLM through the ``client`` given to
+        :func:`select_grasp`.
+    rule_critic : RuleCriticConfig
+        Thresholds of the rule critic.
+    parts : PartsConfig
+        Geometric part cues (used when either switch is on).
     gripper : str
         Gripper preset (:data:`tograsp.core.gripper.GRIPPER_PRESETS`).
     segmenter : TabletopSegmenterConfig
@@ -87,6 +103,9 @@ class PipelineConfig:
 
     semantic_isolation: bool = False
     critic: bool = False
+    critic_backend: str = "rule"
+    rule_critic: RuleCriticConfig = field(default_factory=RuleCriticConfig)
+    parts: PartsConfig = field(default_factory=PartsConfig)
     gripper: str = "franka"
     segmenter: TabletopSegmenterConfig = field(default_factory=TabletopSegmenterConfig)
     proposer: str = "antipodal"
@@ -101,10 +120,8 @@ class PipelineConfig:
     overlay_zoom: bool = True
 
     def __post_init__(self) -> None:
-        for switch in ("semantic_isolation", "critic"):
-            if getattr(self, switch):
-                raise ConfigError(describe(f"PipelineConfig.{switch}", "False in this version (group A only)",
-                                           True, "Semantic isolation and the critic land in later versions."))
+        if self.critic_backend not in ("rule", "vlm"):
+            raise ConfigError(describe("PipelineConfig.critic_backend", "'rule' or 'vlm'", repr(self.critic_backend)))
         if self.max_candidates < 1:
             raise ConfigError(describe("PipelineConfig.max_candidates", "an integer >= 1", self.max_candidates))
         gripper_preset(self.gripper)
@@ -130,6 +147,10 @@ class Selection:
         The numbered candidate image.
     object_mask : numpy.ndarray of bool, shape (H, W)
         The isolated object region.
+    parts : Candidates or None
+        The part candidates (labels are geometric cues), when either switch is on.
+    region_mask : numpy.ndarray of bool, shape (H, W)
+        The task region grasps were proposed in and filtered by.
     """
 
     record: DecisionRecord
@@ -139,6 +160,8 @@ class Selection:
     ranked: tuple[FinalGrasp, ...]
     overlay: NDArray[np.uint8]
     object_mask: NDArray[np.bool_]
+    parts: Candidates | None = None
+    region_mask: NDArray[np.bool_] | None = None
 
     @property
     def final_grasp(self) -> FinalGrasp | None:
@@ -154,10 +177,12 @@ class _Stages:
 
     @contextmanager
     def stage(self, name: str, backend: str) -> Iterator[dict[str, Any]]:
-        slot: dict[str, Any] = {"output": {}, "fallback_reason": None}
+        slot: dict[str, Any] = {"output": {}, "fallback_reason": None, "prompts": (), "raw_replies": (),
+                                "backend": backend}
         started = time.perf_counter()
         yield slot
-        self.records.append(StageRecord(name, backend, time.perf_counter() - started, slot["output"],
+        self.records.append(StageRecord(name, slot["backend"], time.perf_counter() - started, slot["output"],
+                                        tuple(slot["prompts"]), tuple(slot["raw_replies"]),
                                         fallback_reason=slot["fallback_reason"]))
 
 
@@ -169,7 +194,8 @@ def _proposer(config: PipelineConfig) -> Callable[[Observation, NDArray[np.bool_
     return registry("grasp_proposer").create(config.proposer).propose
 
 
-def select_grasp(observation: Observation, instruction: str, config: PipelineConfig | None = None) -> Selection:
+def select_grasp(observation: Observation, instruction: str, config: PipelineConfig | None = None, *,
+                 client: ChatClient | None = None) -> Selection:
     """Choose ranked grasps for one observation and instruction (see the module docstring).
 
     Parameters
@@ -177,38 +203,74 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
     observation : Observation
         RGB-D frame with intrinsics and ``T_base_from_cam``.
     instruction : str
-        The task sentence (recorded; group A does not reason about it).
+        The task sentence.
     config : PipelineConfig, optional
+    client : ChatClient, optional
+        The VLM for ``critic_backend="vlm"`` (for example
+        ``OpenAICompatibleClient(VLMConfig.from_env())``); required then, unused otherwise.
 
     Returns
     -------
     Selection
         Never contains a grasp outside the configured workspace.
+
+    Raises
+    ------
+    ConfigError
+        If the gate's base frame differs from the observation's, or the VLM critic has no client.
+    InputError
+        If a rule-based stage is on and the instruction names no object the rule reasoner knows.
     """
     cfg = config or PipelineConfig()
     if cfg.reachability.base_frame != observation.base_frame:
         raise ConfigError(describe("reachability.base_frame", f"the observation's base frame "
                                    f"{observation.base_frame!r}", repr(cfg.reachability.base_frame)))
+    use_vlm = cfg.critic and cfg.critic_backend == "vlm"
+    if use_vlm and client is None:
+        raise ConfigError(describe("client", "a ChatClient for critic_backend='vlm'", None,
+                                   "Pass client=OpenAICompatibleClient(VLMConfig.from_env()), or use the rule critic."))
     gripper = gripper_preset(cfg.gripper)
     stages = _Stages()
     notes: list[str] = []
+    needs_task = cfg.semantic_isolation or (cfg.critic and not use_vlm)
+
+    with stages.stage("parse", "rule") as slot:
+        task: TaskSpec | None
+        try:
+            task = parse_instruction(instruction)
+            slot["output"] = {"task": task}
+        except InputError as exc:
+            if needs_task:
+                raise
+            task = None
+            slot["output"] = {"task": None}
+            slot["fallback_reason"] = f"instruction not parsed ({exc}); no stage here needs it"
 
     with stages.stage("objects", "tabletop") as slot:
         segmentation = segment_tabletop(observation, cfg.segmenter)
         object_mask = segmentation.objects_mask
         slot["output"] = {"objects": len(segmentation.objects), "object_pixels": int(object_mask.sum()),
-                          "region": "every object standing on the table (no object selection in this version)"}
+                          "region": "every object standing on the table (no object recognition in this version)"}
         if not object_mask.any():
             slot["fallback_reason"] = "nothing stands on the table; proposing on the whole scene"
             notes.append("no object was isolated")
+    table_z, top_z = _table_and_top_z(observation, segmentation, object_mask)
 
-    with stages.stage("parts", "none") as slot:
-        region_mask = object_mask
-        slot["output"] = {"task_region": "whole object (semantic isolation off)"}
+    parts: Candidates | None = None
+    region_mask = object_mask
+    if cfg.semantic_isolation or cfg.critic:
+        with stages.stage("parts", "geometric-cues+rule") as slot:
+            parts, region_mask, slot["output"], slot["fallback_reason"] = _parts_stage(
+                observation, segmentation, object_mask, table_z, task, cfg)
+    else:
+        with stages.stage("parts", "none") as slot:
+            slot["output"] = {"task_region": "whole object (semantic isolation off)"}
 
     with stages.stage("propose", cfg.proposer) as slot:
-        grasps_cam = _proposer(cfg)(observation, object_mask if object_mask.any() else None)
+        seeds = region_mask if region_mask.any() else (object_mask if object_mask.any() else None)
+        grasps_cam = _proposer(cfg)(observation, seeds)
         slot["output"] = {"grasps": len(grasps_cam),
+                          "seed_region": "task region" if cfg.semantic_isolation else "whole object",
                           "best_score": float(grasps_cam.scores.max()) if len(grasps_cam) else None}
 
     with stages.stage("filter", "region+reachability") as slot:
@@ -228,53 +290,32 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
 
     if cfg.arm is not None:
         with stages.stage("arm_feasibility", cfg.arm) as slot:
-            shortlist = reachable.subset(np.arange(min(len(reachable), 3 * cfg.max_candidates)))
-            if len(shortlist):
-                feasibility = check_arm_feasibility(shortlist, arm_preset(cfg.arm), gripper.tcp_from_base_m,
-                                                    cfg.arm_feasibility)
-                reachable = shortlist.subset(np.flatnonzero(feasibility.feasible))
-                slot["output"] = {
-                    "checked": len(shortlist), "feasible": int(feasibility.feasible.sum()),
-                    "per_grasp": [
-                        {"feasible": bool(ok), "reason": reason,
-                         "grasp_residual_mm": float(gp * 1000), "grasp_residual_deg": float(np.degrees(go)),
-                         "pregrasp_residual_mm": float(pp * 1000), "pregrasp_residual_deg": float(np.degrees(po))}
-                        for ok, reason, gp, go, pp, po in zip(
-                            feasibility.feasible, feasibility.reasons, feasibility.grasp_position_residual_m,
-                            feasibility.grasp_orientation_residual_rad, feasibility.pregrasp_position_residual_m,
-                            feasibility.pregrasp_orientation_residual_rad, strict=True)
-                    ],
-                }
-            else:
-                slot["output"] = {"checked": 0, "feasible": 0}
+            reachable, slot["output"] = _arm_stage(reachable, gripper, cfg)
 
     candidates = reachable.subset(np.arange(min(len(reachable), cfg.max_candidates)))
     with stages.stage("describe", "descriptors") as slot:
-        table_z, top_z = _table_and_top_z(observation, segmentation, object_mask)
-        descriptors = describe_grasps(candidates, observation, table_z, top_z, None, cfg.descriptors)
+        descriptors = describe_grasps(candidates, observation, table_z, top_z, parts, cfg.descriptors)
         crop = None
         if cfg.overlay_zoom and descriptors:
             v, u = np.nonzero(object_mask)
             anchors = np.vstack([np.array([d.pixel_uv for d in descriptors]), np.stack([u, v], axis=1)])
             crop = overlay_crop_box(anchors, (observation.width, observation.height))
-        overlay = draw_candidate_overlay(observation, candidates, descriptors, gripper,
-                                         highlight_id=descriptors[0].id if descriptors else None, crop=crop)
-        slot["output"] = {"table_z_m": table_z, "object_top_z_m": top_z, "candidates": descriptor_table(descriptors),
+        table = descriptor_table(descriptors)
+        critic_image = draw_candidate_overlay(observation, candidates, descriptors, gripper, None, crop=crop)
+        slot["output"] = {"table_z_m": table_z, "object_top_z_m": top_z, "candidates": table,
                           "overlay_crop_px": None if crop is None else list(crop)}
 
     with stages.stage("critic", "geometric:best-score") as slot:
-        ranked_ids = tuple(d.id for d in sorted(descriptors, key=lambda d: -d.score))
-        decision = Decision(ranked_ids, ranked_ids[0] if ranked_ids else None,
-                            functional_constraint="none (critic off: group A)",
-                            kinematic_analysis="candidates ranked by proposal score",
-                            reasoning="the critic is disabled; the best reachable proposal score is taken",
-                            source="geometric:best-score")
-        slot["output"] = {"decision": decision}
-        if not ranked_ids:
-            slot["fallback_reason"] = "no reachable candidate; nothing to execute"
+        decision, slot["output"] = _decide(cfg, task, instruction, descriptors, table, critic_image, client, slot,
+                                           top_z - table_z)
+        if not decision.ranked_ids and slot["fallback_reason"] is None:
+            slot["fallback_reason"] = decision.fallback_reason or "no reachable candidate; nothing to execute"
 
+    overlay = draw_candidate_overlay(observation, candidates, descriptors, gripper,
+                                     highlight_id=decision.selected_id, crop=crop)
+    decision.check_ids({d.id for d in descriptors})  # the critic may only pick IDs the geometry produced
     by_id = {d.id: i for i, d in enumerate(descriptors)}
-    ranked_poses = candidates.subset([by_id[i] for i in decision.ranked_ids]) if ranked_ids else candidates
+    ranked_poses = candidates.subset([by_id[i] for i in decision.ranked_ids])
     check_reachable(ranked_poses, cfg.reachability)  # the last gate: nothing outside ever leaves
     pre = ranked_poses.pregrasp_poses(cfg.pregrasp_offset_m)
     ranked = tuple(FinalGrasp(cid, ranked_poses.poses[k], pre[k], float(ranked_poses.widths_m[k]),
@@ -287,7 +328,92 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
         final_grasp=ranked[0] if ranked else None,
         notes=tuple(notes),
     )
-    return Selection(record, candidates, descriptors, decision, ranked, overlay, object_mask)
+    return Selection(record, candidates, descriptors, decision, ranked, overlay, object_mask, parts, region_mask)
+
+
+def _parts_stage(observation: Observation, segmentation, object_mask: NDArray[np.bool_], table_z: float,
+                 task: TaskSpec | None, cfg: PipelineConfig
+                 ) -> tuple[Candidates | None, NDArray[np.bool_], dict[str, Any], str | None]:
+    """Part candidates of the largest object and the task region chosen among them."""
+    if len(segmentation.objects) == 0:
+        return None, object_mask, {"task_region": "whole scene (no object)"}, "no object to cut into parts"
+    target = segmentation.objects.masks[0]  # largest first; no recognition yet
+    try:
+        found = geometric_parts(observation, target, table_z, cfg.parts)
+    except InputError as exc:
+        return None, object_mask, {"task_region": "whole object"}, f"no part candidates ({exc})"
+    parts = found.candidates
+    output: dict[str, Any] = {
+        "object_shape": found.shape, "object_height_m": found.height_m,
+        "candidates": [{"id": int(i), "label": cue.label, "points": cue.points,
+                        "extent_across_m": round(cue.extent_across_m, 4), "height_m": round(cue.height_m, 4)}
+                       for i, cue in zip(parts.ids, found.cues, strict=True)],
+    }
+    if not cfg.semantic_isolation:
+        output["task_region"] = "whole object (semantic isolation off; parts only label the descriptors)"
+        return parts, object_mask, output, None
+    if task is None or len(parts) == 0:
+        output["task_region"] = "whole object"
+        return parts, object_mask, output, "no task or no part candidates; region = whole object"
+    choice = select_task_region(task, parts)
+    region = parts.masks[[i - parts.first_id for i in choice.region_ids]].any(axis=0) if choice.region_ids \
+        else object_mask
+    output.update({"selection": choice, "task_region": f"part candidates {list(choice.region_ids)}",
+                   "region_pixels": int(region.sum())})
+    if not region.any():
+        return parts, object_mask, output, "the selected region is empty; region = whole object"
+    return parts, region, output, choice.fallback_reason
+
+
+def _arm_stage(reachable: GraspSet, gripper, cfg: PipelineConfig) -> tuple[GraspSet, dict[str, Any]]:
+    shortlist = reachable.subset(np.arange(min(len(reachable), 3 * cfg.max_candidates)))
+    if not len(shortlist):
+        return shortlist, {"checked": 0, "feasible": 0}
+    feasibility = check_arm_feasibility(shortlist, arm_preset(cfg.arm), gripper.tcp_from_base_m, cfg.arm_feasibility)
+    output = {
+        "checked": len(shortlist), "feasible": int(feasibility.feasible.sum()),
+        "per_grasp": [
+            {"feasible": bool(ok), "reason": reason,
+             "grasp_residual_mm": float(gp * 1000), "grasp_residual_deg": float(np.degrees(go)),
+             "pregrasp_residual_mm": float(pp * 1000), "pregrasp_residual_deg": float(np.degrees(po))}
+            for ok, reason, gp, go, pp, po in zip(
+                feasibility.feasible, feasibility.reasons, feasibility.grasp_position_residual_m,
+                feasibility.grasp_orientation_residual_rad, feasibility.pregrasp_position_residual_m,
+                feasibility.pregrasp_orientation_residual_rad, strict=True)
+        ],
+    }
+    return shortlist.subset(np.flatnonzero(feasibility.feasible)), output
+
+
+def _decide(cfg: PipelineConfig, task: TaskSpec | None, instruction: str, descriptors: tuple[Descriptor, ...],
+            table: list[dict], image: NDArray[np.uint8], client: ChatClient | None, slot: dict[str, Any],
+            object_height_m: float) -> tuple[Decision, dict[str, Any]]:
+    """The critic stage: group A's best score, the rule critic, or the VLM critic."""
+    if not cfg.critic:
+        ranked_ids = tuple(d.id for d in sorted(descriptors, key=lambda d: (-d.score, d.id)))
+        decision = Decision(ranked_ids, ranked_ids[0] if ranked_ids else None,
+                            functional_constraint="none (critic off)",
+                            kinematic_analysis="candidates ranked by proposal score",
+                            reasoning="the critic is disabled; the best reachable proposal score is taken",
+                            source="geometric:best-score")
+        return decision, {"decision": decision}
+    if not descriptors:
+        slot["backend"] = cfg.critic_backend
+        return Decision((), None, source=cfg.critic_backend), {"decision": None, "note": "no candidate to judge"}
+    if cfg.critic_backend == "rule":
+        assert task is not None  # parse raised otherwise
+        slot["backend"] = "rule"
+        result = rule_critic(task, descriptors, cfg.rule_critic, object_height_m)
+        if result.decision.fallback_reason:
+            slot["fallback_reason"] = result.decision.fallback_reason
+        return result.decision, {"decision": result.decision, "audit": list(result.audits)}
+    assert client is not None
+    slot["backend"] = client.name
+    answer = vlm_critic(client, instruction, task, descriptors, table, image)
+    slot["prompts"], slot["raw_replies"] = answer.prompts, answer.raw_replies
+    if answer.decision.fallback_reason:
+        slot["fallback_reason"] = answer.decision.fallback_reason
+    return answer.decision, {"decision": answer.decision, "problems": list(answer.problems)}
 
 
 def _table_and_top_z(observation: Observation, segmentation, object_mask: NDArray[np.bool_]) -> tuple[float, float]:

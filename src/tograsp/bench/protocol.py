@@ -7,8 +7,12 @@ counts when the executed grasp is lifted and held **and** task-valid (the paper'
 task-valid executed-selection rate). Results are raw counts, as in the paper's Table I.
 
 Groups: A = {semantic isolation off, critic off}, B = {on, off}, C = {off, on},
-D = {on, on}. This version implements group A only; asking for another group raises
-:class:`~tograsp.core.errors.ConfigError` from the pipeline's configuration.
+D = {on, on}, with the pipeline's offline reasoners (rule parser, geometric part cues,
+rule critic) unless the pipeline configuration names the VLM critic.
+
+The default camera is the world's angled one, mounted above the table and looking
+down at the object from the robot's side: a camera straight overhead sees only the lid
+of a travel mug, so no candidate could take its body.
 """
 
 from __future__ import annotations
@@ -48,7 +52,7 @@ class ProtocolConfig:
         Seed of the first trial; trial ``i`` of every task and group uses ``seed + i``,
         so the groups see the same scenes.
     camera : str
-        Simulated camera (the paper's fixed overhead camera).
+        Simulated camera (``"angled"``, or ``"overhead"``: straight down).
     max_attempts : int
         Ranked-retry budget per trial.
     pipeline : PipelineConfig
@@ -56,10 +60,10 @@ class ProtocolConfig:
     """
 
     tasks: tuple[str, ...] = ("pour_travel_mug", "pour_kettle", "hammer_nail")
-    groups: tuple[str, ...] = ("A",)
+    groups: tuple[str, ...] = ("A", "B", "C", "D")
     trials: int = 10
     seed: int = 0
-    camera: str = "overhead"
+    camera: str = "angled"
     max_attempts: int = 3
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
 
@@ -75,7 +79,7 @@ def run_protocol(config: ProtocolConfig | None = None) -> dict[str, Any]:
         raise InputError(describe("groups/trials", f"groups among {sorted(GROUPS)} and trials >= 1",
                                   (list(cfg.groups), cfg.trials)))
     pipelines = {g: replace(cfg.pipeline, semantic_isolation=GROUPS[g][0], critic=GROUPS[g][1])
-                 for g in cfg.groups}  # raises ConfigError for groups this version does not implement
+                 for g in cfg.groups}
     rows: list[dict[str, Any]] = []
     started = time.perf_counter()
     for task_name in cfg.tasks:
@@ -89,7 +93,8 @@ def run_protocol(config: ProtocolConfig | None = None) -> dict[str, Any]:
                     gate = replace(pipeline_cfg.reachability, base_frame=observation.base_frame)
                     selection = select_grasp(observation, task.instruction, replace(pipeline_cfg, reachability=gate))
                     row: dict[str, Any] = {"task": task_name, "group": group, "seed": seed,
-                                           "selected_id": selection.decision.selected_id, "attempts": 0,
+                                           "selected_id": selection.decision.selected_id,
+                                           "decision_source": selection.decision.source, "attempts": 0,
                                            "held": False, "task_valid": False, "reasons": ["no reachable candidate"]}
                     if selection.ranked:
                         robot = SimRobot(world)

@@ -1,0 +1,325 @@
+"""Geometric part candidates of one object from its depth points (offline, no learned model).
+
+The object's valid points are lifted to the base frame (z up) and read by shape:
+
+* **elongated** objects lying on the table (tools: hammer, knife, spoon ...): the
+  footprint's principal axis is cut into slices (GHS, Hi-RAGrasp 2.3); the two ends
+  (``end_fraction`` of the length each) become candidates, each tagged by comparing
+  them: ``"wide"``/``"narrow"`` (extent across the axis) and ``"thick"``/``"thin"``
+  (height above the table), labelled e.g. ``"narrow thick end"``;
+* **upright** objects (containers): ``"top"`` (the highest band: lid, rim, opening),
+  ``"lower body"`` and ``"upper body"`` (the rest within the body radius, split at
+  half the height), and each side protrusion beyond it,
+  labelled ``"handle-like protrusion"`` when its outermost points sit lower than its
+  top (a loop attached above and below) or ``"spout-like protrusion"`` when its tip is
+  its highest part.
+
+These are cues, not recognition: which cue is which part of which object is the
+reasoner's knowledge (:mod:`tograsp.reasoning.knowledge`). Masks hold the pixels of
+valid depth only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tograsp.core.errors import InputError, describe
+from tograsp.core.geometry import transform_points
+from tograsp.core.observation import Observation
+from tograsp.core.records import Candidates
+
+__all__ = ["PartsConfig", "PartCue", "GeometricParts", "geometric_parts"]
+
+
+@dataclass(frozen=True)
+class PartsConfig:
+    """Settings of the geometric part cues.
+
+    Attributes
+    ----------
+    elongation_ratio : float
+        Footprint length / width above which an object counts as elongated ...
+    max_elongated_height_m : float
+        ... provided it is also lower than this (a tool lying flat).
+    end_fraction : float
+        Share of the length each end candidate covers (elongated objects).
+    top_band_m : float
+        Least depth of the ``"top"`` band below the highest point (upright objects) ...
+    top_band_fraction : float
+        ... or this fraction of the object's height, whichever is larger.
+    body_split_fraction : float
+        The body (below the top band) is split at this fraction of the object's height
+        into ``"lower body"`` and ``"upper body"``.
+    protrusion_margin_m : float
+        Points farther than the body radius plus this margin from the vertical axis are protrusions.
+    min_part_points : int
+        Candidates with fewer valid points are dropped.
+    first_id : int
+        ID of the first candidate.
+    """
+
+    elongation_ratio: float = 2.2
+    max_elongated_height_m: float = 0.07
+    end_fraction: float = 0.5
+    top_band_m: float = 0.02
+    top_band_fraction: float = 0.15
+    body_split_fraction: float = 0.5
+    protrusion_margin_m: float = 0.012
+    min_part_points: int = 15
+    first_id: int = 1
+
+
+@dataclass(frozen=True)
+class PartCue:
+    """Measured geometry of one part candidate (base frame, metres).
+
+    Attributes
+    ----------
+    label : str
+        The cue label (``"narrow thick end"``, ``"handle-like protrusion"``, ``"body"``, ``"top"``).
+    tags : tuple of str
+        All tags that describe it (``("narrow", "thick", "end")``).
+    extent_across_m : float
+        Extent across the object's main axis (elongated) or radial extent (protrusions).
+    height_m : float
+        95th percentile of the part's height above the table.
+    points : int
+        Valid depth points in the part.
+    """
+
+    label: str
+    tags: tuple[str, ...]
+    extent_across_m: float
+    height_m: float
+    points: int
+
+
+@dataclass(frozen=True, eq=False)
+class GeometricParts:
+    """Part candidates of one object with their cues.
+
+    Attributes
+    ----------
+    candidates : Candidates
+        ``kind="part"`` masks with consecutive IDs; ``labels`` are the cue labels.
+    cues : tuple of PartCue
+        One per candidate, in ID order.
+    shape : {"elongated", "upright"}
+        How the object was read.
+    height_m : float
+        Object height above the table.
+    """
+
+    candidates: Candidates
+    cues: tuple[PartCue, ...]
+    shape: Literal["elongated", "upright"]
+    height_m: float
+
+
+def _mask_from(pixels_vu: NDArray[np.int64], keep: NDArray[np.bool_], shape: tuple[int, int]) -> NDArray[np.bool_]:
+    mask = np.zeros(shape, bool)
+    mask[pixels_vu[keep, 0], pixels_vu[keep, 1]] = True
+    return mask
+
+
+def _robust_range(values: NDArray[np.float64]) -> float:
+    if len(values) < 2:
+        return 0.0
+    low, high = np.percentile(values, [5, 95])
+    return float(high - low)
+
+
+def geometric_parts(observation: Observation, object_mask: NDArray[np.bool_], table_z_m: float,
+                    config: PartsConfig | None = None) -> GeometricParts:
+    """Part candidates of the object in ``object_mask`` (see the module docstring).
+
+    Parameters
+    ----------
+    observation : Observation
+        The RGB-D frame (depth and ``T_base_from_cam`` are used).
+    object_mask : numpy.ndarray of bool, shape (H, W)
+        The object's pixels.
+    table_z_m : float
+        Height of the table surface in the base frame, metres.
+    config : PartsConfig, optional
+
+    Returns
+    -------
+    GeometricParts
+
+    Raises
+    ------
+    InputError
+        If the mask holds fewer than ``3 * min_part_points`` valid depth points.
+    """
+    cfg = config or PartsConfig()
+    mask = observation.check_mask(object_mask)
+    pixels, points_cam = observation.points_cam(mask)
+    if len(points_cam) < 3 * cfg.min_part_points:
+        raise InputError(describe("object_mask", f"at least {3 * cfg.min_part_points} pixels of valid depth",
+                                  len(points_cam), "Isolate the object first; a tiny or depth-less mask has no parts."))
+    points = transform_points(observation.T_base_from_cam, points_cam)
+    z = points[:, 2] - float(table_z_m)
+    height = float(np.percentile(z, 99))
+    xy = points[:, :2]
+    centre = xy.mean(axis=0)
+    _, vecs = np.linalg.eigh(np.cov((xy - centre).T))
+    major, minor = vecs[:, 1], vecs[:, 0]
+    along, across = (xy - centre) @ major, (xy - centre) @ minor
+    length, width = _robust_range(along), max(_robust_range(across), 1e-3)
+    if length / width >= cfg.elongation_ratio and height <= cfg.max_elongated_height_m:
+        masks, cues = _elongated(pixels, along, across, z, cfg, mask.shape)
+        shape: Literal["elongated", "upright"] = "elongated"
+    else:
+        masks, cues = _upright(pixels, xy, z, height, cfg, mask.shape)
+        shape = "upright"
+    stack = np.stack(masks) if masks else np.zeros((0,) + mask.shape, bool)
+    candidates = Candidates(stack, tuple(c.label for c in cues), np.ones(len(cues)), ("geometric-cues",) * len(cues),
+                            first_id=cfg.first_id, kind="part")
+    return GeometricParts(candidates, tuple(cues), shape, height)
+
+
+def _elongated(pixels: NDArray[np.int64], along: NDArray[np.float64], across: NDArray[np.float64],
+               z: NDArray[np.float64], cfg: PartsConfig, shape: tuple[int, int]
+               ) -> tuple[list[NDArray[np.bool_]], list[PartCue]]:
+    low, high = np.percentile(along, [1, 99])
+    span = high - low
+    ends = [along <= low + cfg.end_fraction * span, along >= high - cfg.end_fraction * span]
+    widths = [_robust_range(across[e]) for e in ends]
+    heights = [float(np.percentile(z[e], 95)) if e.any() else 0.0 for e in ends]
+    masks, cues = [], []
+    for k, keep in enumerate(ends):
+        if keep.sum() < cfg.min_part_points:
+            continue
+        other = 1 - k
+        wide = "wide" if widths[k] > widths[other] else "narrow"
+        thick = "thick" if heights[k] > heights[other] else "thin"
+        masks.append(_mask_from(pixels, keep, shape))
+        cues.append(PartCue(f"{wide} {thick} end", (wide, thick, "end"), widths[k], heights[k], int(keep.sum())))
+    return masks, cues
+
+
+def _upright(pixels: NDArray[np.int64], xy: NDArray[np.float64], z: NDArray[np.float64], height: float,
+             cfg: PartsConfig, shape: tuple[int, int]) -> tuple[list[NDArray[np.bool_]], list[PartCue]]:
+    band = max(cfg.top_band_m, cfg.top_band_fraction * height)
+    top = z >= height - band
+    middle = (z > 0.2 * height) & (z < 0.7 * height)
+    axis_xy, body_radius = _vertical_axis(xy, top, middle, cfg.min_part_points)
+    radial = np.linalg.norm(xy - axis_xy, axis=1)
+    outside = (radial > body_radius + cfg.protrusion_margin_m) & ~top
+    masks, cues = [], []
+    body = ~top & ~outside
+    for name, band in (("lower body", z < cfg.body_split_fraction * height),
+                       ("upper body", z >= cfg.body_split_fraction * height)):
+        keep = body & band
+        if keep.sum() >= cfg.min_part_points:
+            masks.append(_mask_from(pixels, keep, shape))
+            cues.append(PartCue(name, tuple(name.split()), 2 * body_radius, float(np.percentile(z[keep], 95)),
+                                int(keep.sum())))
+    top_core = top
+    if top_core.sum() >= cfg.min_part_points:
+        masks.append(_mask_from(pixels, top_core, shape))
+        cues.append(PartCue("top", ("top",), _robust_range(radial[top_core]), float(np.percentile(z[top_core], 95)),
+                            int(top_core.sum())))
+    for group in _azimuth_groups(xy - axis_xy, outside, cfg.min_part_points):
+        r, h = radial[group], z[group]
+        outer = r >= np.percentile(r, 80)
+        tip_height, top_height = float(np.median(h[outer])), float(np.percentile(h, 95))
+        kind = "spout-like" if tip_height >= top_height - 0.2 * max(top_height - float(h.min()), 1e-3) \
+            else "handle-like"
+        masks.append(_mask_from(pixels, group, shape))
+        cues.append(PartCue(f"{kind} protrusion", (kind, "protrusion", "side"), _robust_range(r), top_height,
+                            int(group.sum())))
+    return masks, cues
+
+
+def _fit_circle(xy: NDArray[np.float64]) -> tuple[NDArray[np.float64], float] | None:
+    """Algebraic (Kasa) least-squares circle through 2D points; None when degenerate."""
+    a = np.column_stack([2 * xy, np.ones(len(xy))])
+    b = (xy**2).sum(axis=1)
+    try:
+        solution, *_ = np.linalg.lstsq(a, b, rcond=None)
+    except np.linalg.LinAlgError:
+        return None
+    centre = solution[:2]
+    radius_sq = solution[2] + centre @ centre
+    if not np.isfinite(radius_sq) or radius_sq <= 0:
+        return None
+    return centre, float(np.sqrt(radius_sq))
+
+
+def _ransac_circle(points: NDArray[np.float64], iterations: int = 150, tolerance_m: float = 0.004,
+                   max_points: int = 3000) -> tuple[NDArray[np.float64], float] | None:
+    """A circle through most of ``points`` (seeded RANSAC on 3-point circles, then a least-squares refit).
+
+    Returns None when no circle explains at least half of the points with a radius
+    below the points' own extent (a flat patch or scattered points).
+    """
+    rng = np.random.default_rng(0)
+    if len(points) > max_points:
+        points = points[rng.choice(len(points), max_points, replace=False)]
+    extent = float(np.ptp(points, axis=0).max())
+    best: NDArray[np.bool_] | None = None
+    for _ in range(iterations):
+        fit = _fit_circle(points[rng.choice(len(points), 3, replace=False)])
+        if fit is None or fit[1] > extent:
+            continue
+        inliers = np.abs(np.linalg.norm(points - fit[0], axis=1) - fit[1]) < tolerance_m
+        if best is None or inliers.sum() > best.sum():
+            best = inliers
+    if best is None or best.sum() < 0.5 * len(points):
+        return None
+    return _fit_circle(points[best])
+
+
+def _vertical_axis(xy: NDArray[np.float64], top: NDArray[np.bool_], middle: NDArray[np.bool_], min_points: int
+                   ) -> tuple[NDArray[np.float64], float]:
+    """Centre (x, y) and radius of the body: a robust circle fit to the middle band, else the top band's median.
+
+    One view sees only part of a round body's side; a circle through those points
+    finds its axis where a mean would be pulled towards the camera; RANSAC keeps
+    protrusions (handles, spouts) and depth noise out of the fit.
+    """
+    fallback_centre = np.median(xy[top], axis=0) if top.sum() >= min_points else np.median(xy, axis=0)
+    if middle.sum() >= 3 * min_points:
+        fit = _ransac_circle(xy[middle])
+        if fit is not None:
+            return fit
+    radial = np.linalg.norm(xy - fallback_centre, axis=1)
+    radius = float(np.median(radial[middle])) if middle.sum() >= min_points else float(np.median(radial))
+    return fallback_centre, radius
+
+
+def _azimuth_groups(offsets: NDArray[np.float64], outside: NDArray[np.bool_], min_points: int,
+                    gap_rad: float = np.radians(25.0)) -> list[NDArray[np.bool_]]:
+    """Split the protruding points into groups separated by azimuth gaps, largest first."""
+    index = np.flatnonzero(outside)
+    if len(index) < min_points:
+        return []
+    angle = np.arctan2(offsets[index, 1], offsets[index, 0])
+    order = np.argsort(angle)
+    sorted_angle = angle[order]
+    gaps = np.diff(np.concatenate([sorted_angle, sorted_angle[:1] + 2 * np.pi]))
+    cuts = np.flatnonzero(gaps > gap_rad)
+    groups: list[NDArray[np.bool_]] = []
+    if len(cuts) == 0:
+        labels = np.zeros(len(index), int)
+    else:
+        # start each group after a gap; wrap the last run onto the first
+        labels = np.zeros(len(index), int)
+        starts = (cuts + 1) % len(index)
+        for g, start in enumerate(np.sort(starts)):
+            labels[order[start:]] = g
+        labels[order[: np.sort(starts)[0]]] = len(starts) - 1
+    for g in np.unique(labels):
+        members = index[labels == g]
+        if len(members) >= min_points:
+            group = np.zeros(len(outside), bool)
+            group[members] = True
+            groups.append(group)
+    groups.sort(key=lambda m: -int(m.sum()))
+    return groups

@@ -1,0 +1,200 @@
+"""The offline reasoner's own task knowledge: objects, their parts, and what each task needs.
+
+This is the rule reasoner's knowledge, written for reasoning, not for judging: it
+names objects and their parts as a person would ("the kettle's handle"), says which
+parts a task uses and which must stay free, and ties each part to a **geometric cue**
+that :mod:`tograsp.perception.parts` can find in a depth image without any learned
+model ("handle-like protrusion", "narrow end", "top"). It shares nothing with the
+evaluation's task table (in the benchmark package), which judges outcomes from physics.
+
+The cues are heuristics and say so: a hammer's handle is its narrow end, a knife's
+its thick end (the blade is a thin plate), a kettle's handle is a side protrusion
+whose outermost point is lower than its top (a loop), a spout one whose tip is its
+highest point. A retrieved experience or a VLM replaces them when available.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Literal
+
+from tograsp.core.errors import InputError, describe
+
+__all__ = ["ObjectKnowledge", "ActionKnowledge", "OBJECTS", "ACTIONS", "find_object", "find_action",
+           "part_cue", "Approach"]
+
+Approach = Literal["side", "top", "any"]
+
+
+@dataclass(frozen=True)
+class ObjectKnowledge:
+    """What the reasoner knows about one kind of object.
+
+    Attributes
+    ----------
+    name : str
+        Canonical name (``"travel mug"``).
+    aliases : tuple of str
+        Other words for it, lower case (``("tumbler", "thermos")``).
+    shape : {"upright", "elongated"}
+        How it usually stands on a table: upright containers, or tools lying flat.
+    part_cues : Mapping[str, str]
+        Part name -> the geometric cue label that finds it (see the module docstring).
+    default_grasp : tuple of str
+        Parts to take when the task does not say (most preferred first).
+    """
+
+    name: str
+    aliases: tuple[str, ...]
+    shape: Literal["upright", "elongated"]
+    part_cues: Mapping[str, str]
+    default_grasp: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class ActionKnowledge:
+    """What one task verb needs of the grasp.
+
+    Attributes
+    ----------
+    action : str
+        Canonical verb (``"pour"``).
+    verbs : tuple of str
+        Words of the instruction that name it (lower case, matched as whole words).
+    grasp_parts : Mapping[str, tuple of str]
+        Object name -> parts to take (``"*"`` = any object not listed).
+    avoid_parts : Mapping[str, tuple of str]
+        Object name -> functional parts that must stay free (``"*"`` as above).
+    approach : {"side", "top", "any"}
+        Preferred approach: ``"side"`` keeps the top clear (pouring).
+    preferred_heights : tuple of str
+        Height tags (``"lower"``, ``"middle"``, ``"upper"``) preferred, best first.
+    rationale : str
+        One sentence the record carries.
+    """
+
+    action: str
+    verbs: tuple[str, ...]
+    grasp_parts: Mapping[str, tuple[str, ...]]
+    avoid_parts: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    approach: Approach = "any"
+    preferred_heights: tuple[str, ...] = ()
+    rationale: str = ""
+
+    def parts_for(self, object_name: str, which: Literal["grasp", "avoid"]) -> tuple[str, ...]:
+        """The grasp or avoid parts for ``object_name`` (falling back to the ``"*"`` entry)."""
+        table = self.grasp_parts if which == "grasp" else self.avoid_parts
+        return tuple(table.get(object_name, table.get("*", ())))
+
+
+_TOOL_HANDLE_NARROW = {"handle": "narrow end"}
+
+
+def _objects() -> dict[str, ObjectKnowledge]:
+    rows = [
+        ObjectKnowledge("travel mug", ("tumbler", "thermos", "flask", "bottle", "travel cup"), "upright",
+                        {"body": "body", "lid": "top", "opening": "top"}, ("body",)),
+        ObjectKnowledge("kettle", ("teapot", "pot", "jug", "pitcher"), "upright",
+                        {"handle": "handle-like protrusion", "spout": "spout-like protrusion", "lid": "top",
+                         "body": "body", "opening": "top"}, ("handle", "body")),
+        ObjectKnowledge("mug", ("coffee mug",), "upright",
+                        {"handle": "handle-like protrusion", "body": "body", "opening": "top"}, ("handle", "body")),
+        ObjectKnowledge("cup", ("teacup", "glass"), "upright",
+                        {"handle": "handle-like protrusion", "body": "body", "opening": "top"}, ("body", "handle")),
+        ObjectKnowledge("box", ("block", "carton", "package"), "upright", {"body": "body", "top": "top"}, ("body",)),
+        ObjectKnowledge("hammer", ("mallet",), "elongated", {"handle": "narrow end", "head": "wide end"}, ("handle",)),
+        ObjectKnowledge("knife", ("blade", "cleaver"), "elongated", {"handle": "thick end", "blade": "thin end"},
+                        ("handle",)),
+        ObjectKnowledge("fork", (), "elongated", {"handle": "thick end", "tines": "thin end"}, ("handle",)),
+        ObjectKnowledge("spoon", ("ladle", "scoop"), "elongated", {"handle": "narrow end", "bowl": "wide end"},
+                        ("handle",)),
+        ObjectKnowledge("comb", (), "elongated", {"grip": "narrow end", "handle": "narrow end", "teeth": "wide end"},
+                        ("grip",)),
+        ObjectKnowledge("brush", ("paintbrush", "pastry brush"), "elongated",
+                        {"handle": "narrow end", "bristles": "wide end"}, ("handle",)),
+    ]
+    return {row.name: row for row in rows}
+
+
+def _actions() -> dict[str, ActionKnowledge]:
+    rows = [
+        ActionKnowledge("pour", ("pour", "pouring", "empty", "serve"),
+                        grasp_parts={"kettle": ("handle",), "mug": ("handle", "body"), "*": ("body",)},
+                        avoid_parts={"kettle": ("spout", "lid"), "*": ("opening", "lid")},
+                        approach="side", preferred_heights=("middle", "lower"),
+                        rationale="pouring needs the opening (or spout) clear: take the container from the side, "
+                                  "below its top, or by its handle"),
+        ActionKnowledge("hammer", ("hammer", "hit", "beat", "pound", "nail", "strike", "knock"),
+                        grasp_parts={"*": ("handle",)}, avoid_parts={"*": ("head",)},
+                        rationale="the head strikes, so the hand takes the handle"),
+        ActionKnowledge("sweep", ("sweep", "wipe", "push"), grasp_parts={"hammer": ("head",), "*": ("handle",)},
+                        rationale="sweeping with a hammer across the table: holding the head gives the largest "
+                                  "contact area (Hi-RAGrasp); other tools are held by the handle"),
+        ActionKnowledge("cut", ("cut", "slice", "chop", "carve"), grasp_parts={"*": ("handle",)},
+                        avoid_parts={"*": ("blade",)}, rationale="the blade cuts, so it must stay free"),
+        ActionKnowledge("poke", ("poke", "stab", "pierce", "spear"), grasp_parts={"*": ("handle",)},
+                        avoid_parts={"*": ("tines",)}, rationale="the tines pierce, so they must stay free"),
+        ActionKnowledge("scoop", ("scoop", "stir", "spoon"), grasp_parts={"*": ("handle",)},
+                        avoid_parts={"*": ("bowl",)}, rationale="the bowl holds what is scooped"),
+        ActionKnowledge("comb", ("comb", "groom"), grasp_parts={"*": ("grip",)}, avoid_parts={"*": ("teeth",)},
+                        rationale="the teeth go through the hair"),
+        ActionKnowledge("brush", ("brush", "paint", "baste", "spread"), grasp_parts={"*": ("handle",)},
+                        avoid_parts={"*": ("bristles",)}, rationale="the bristles carry the oil"),
+        ActionKnowledge("hang", ("hang", "hook"), grasp_parts={"*": ("body",)}, avoid_parts={"*": ("handle",)},
+                        approach="side", rationale="the handle goes on the hook, so the hand takes the body"),
+        ActionKnowledge("hand over", ("hand", "give", "pass", "handover"), grasp_parts={"*": ("head", "body")},
+                        avoid_parts={"*": ("handle",)}, rationale="the receiver takes the handle"),
+        ActionKnowledge("pick", ("pick", "grasp", "grab", "take", "lift", "hold", "move", "place", "put"),
+                        grasp_parts={}, rationale="no task constraint: any stable grasp"),
+    ]
+    return {row.action: row for row in rows}
+
+
+#: Canonical object name -> knowledge.
+OBJECTS: Mapping[str, ObjectKnowledge] = _objects()
+#: Canonical action -> knowledge.
+ACTIONS: Mapping[str, ActionKnowledge] = _actions()
+
+
+def _words(text: str) -> list[str]:
+    return re.findall(r"[a-z]+", text.lower().replace("'s", ""))
+
+
+def find_object(text: str) -> ObjectKnowledge | None:
+    """The known object named in ``text`` (longest name wins: "travel mug" before "mug"), or None."""
+    if not isinstance(text, str):
+        raise InputError(describe("text", "a string", type(text).__name__))
+    words = " " + " ".join(_words(text)) + " "
+    best: tuple[int, int, ObjectKnowledge] | None = None
+    for order, obj in enumerate(OBJECTS.values()):
+        for name in (obj.name, *obj.aliases):
+            for form in (name, name + "s", name + "es"):
+                if f" {form} " in words and (best is None or len(name) > best[0]):
+                    best = (len(name), order, obj)
+    return None if best is None else best[2]
+
+
+def find_action(text: str) -> ActionKnowledge | None:
+    """The first known task verb in ``text`` (in word order), or None.
+
+    The generic "pick" verbs only count when no task verb appears ("grasp the hammer
+    to beat the nail" is hammering).
+    """
+    words = _words(text)
+    generic = ACTIONS["pick"]
+    for word in words:
+        for action in ACTIONS.values():
+            if action is not generic and word in action.verbs:
+                return action
+    for word in words:
+        if word in generic.verbs:
+            return generic
+    return None
+
+
+def part_cue(object_name: str, part: str) -> str | None:
+    """The geometric cue label of ``part`` of ``object_name``, or None when unknown."""
+    obj = OBJECTS.get(object_name)
+    return None if obj is None else obj.part_cues.get(part)

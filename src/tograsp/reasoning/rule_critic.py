@@ -1,0 +1,198 @@
+"""The offline critic: the structured critic's decision hierarchy (S1 III-D) as explicit rules.
+
+It reads the same inputs the VLM critic gets, minus the picture: the parsed task and
+the candidate descriptors (with the part cue each grasp centre falls in), and applies
+the paper's hierarchy in order:
+
+1. **Safety**: reject approaches from below (tilt above ``max_tilt_deg``) and grasp
+   centres within ``min_height_m`` of the table (tabletop contact risk).
+2. **Task validity**: reject grasps whose centre lies on a part to avoid; when the
+   task keeps the top clear (``approach="side"`` in the reasoner's knowledge, e.g.
+   pouring), reject steep top-down approaches (tilt below ``top_down_tilt_deg``) in
+   the upper third of the object, which would cover the opening, and grasps whose
+   centre lies within ``top_clearance_m`` of the object's top (the hand body would
+   reach up to the lid). Grasps on the task's
+   grasp part rank before grasps whose part is unknown or neutral.
+3. **Optimisation**: within a tier, rank by proposal score plus small bonuses for the
+   task's preferred height tags and for an outward-facing arm alignment.
+
+The reply is a :class:`~tograsp.core.records.Decision` with the same fields as the
+VLM's, plus a per-candidate audit. When every candidate is rejected, the configured
+policy applies (``"fallback"``: the best proposal score, recorded as a fallback;
+``"abstain"``: nothing to execute).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+from tograsp.core.errors import ConfigError, describe
+from tograsp.core.records import Decision, Descriptor, TaskSpec
+from tograsp.reasoning.critic_reply import best_score_decision
+from tograsp.reasoning.knowledge import ACTIONS
+from tograsp.reasoning.select import part_roles_by_label
+
+__all__ = ["RuleCriticConfig", "CandidateAudit", "RuleCriticResult", "rule_critic"]
+
+
+@dataclass(frozen=True)
+class RuleCriticConfig:
+    """Thresholds of the rule critic (see the module docstring).
+
+    Attributes
+    ----------
+    max_tilt_deg : float
+        Approaches tilted more than this from straight down (i.e. from below) are unsafe.
+    min_height_m : float
+        Grasp centres lower than this above the table risk table contact.
+    top_down_tilt_deg : float
+        Approaches steeper than this (tilt below it) in the upper third cover the top.
+    top_clearance_m : float
+        For tasks that keep the top clear: least distance from the grasp centre down to
+        it from the object's top. The default 7.5 cm is a lid or rim band of about
+        2.5 cm, half the Franka hand's 6 cm palm, and 2 cm of clearance; scale it with
+        the gripper.
+    height_bonus : float
+        Added to the score for the task's most preferred height tag (half for the second).
+    outward_bonus : float
+        Added for ``facing_outwards`` alignment (a natural reach of the arm).
+    when_none_valid : {"fallback", "abstain"}
+        What to do when every candidate is rejected.
+    """
+
+    max_tilt_deg: float = 110.0
+    min_height_m: float = 0.004
+    top_down_tilt_deg: float = 45.0
+    top_clearance_m: float = 0.075
+    height_bonus: float = 0.1
+    outward_bonus: float = 0.05
+    when_none_valid: Literal["fallback", "abstain"] = "fallback"
+
+    def __post_init__(self) -> None:
+        if self.when_none_valid not in ("fallback", "abstain"):
+            raise ConfigError(describe("RuleCriticConfig.when_none_valid", "'fallback' or 'abstain'",
+                                       repr(self.when_none_valid)))
+        if not 0.0 <= self.top_down_tilt_deg <= 90.0 or not 90.0 <= self.max_tilt_deg <= 180.0:
+            raise ConfigError(describe("RuleCriticConfig tilts", "top_down_tilt_deg in [0, 90], max_tilt_deg "
+                                       "in [90, 180]", (self.top_down_tilt_deg, self.max_tilt_deg)))
+
+
+@dataclass(frozen=True)
+class CandidateAudit:
+    """The rule critic's verdict on one candidate.
+
+    Attributes
+    ----------
+    id : int
+        Candidate ID.
+    level : int
+        1 rejected for safety, 2 rejected for the task, 3 accepted.
+    tier : int
+        0 on the grasp part, 1 part unknown or neutral (accepted candidates only).
+    utility : float
+        Score plus bonuses (accepted candidates only).
+    reason : str
+        The verdict in words.
+    """
+
+    id: int
+    level: int
+    tier: int
+    utility: float
+    reason: str
+
+
+@dataclass(frozen=True)
+class RuleCriticResult:
+    """Decision plus audit.
+
+    Attributes
+    ----------
+    decision : Decision
+    audits : tuple of CandidateAudit
+        One per candidate, in ID order.
+    """
+
+    decision: Decision
+    audits: tuple[CandidateAudit, ...]
+
+
+def _audit(d: Descriptor, task: TaskSpec, role: str, side_only: bool, heights: tuple[str, ...],
+           object_height_m: float | None, cfg: RuleCriticConfig) -> CandidateAudit:
+    where = f"on the {d.part_label}" if d.part_label else "part unknown"
+    if d.approach_tilt_deg > cfg.max_tilt_deg:
+        return CandidateAudit(d.id, 1, 0, 0.0, f"approaches from below ({d.approach_tilt_deg:.0f} deg)")
+    if d.z_m < cfg.min_height_m:
+        return CandidateAudit(d.id, 1, 0, 0.0, f"{d.z_m * 100:.1f} cm above the table: tabletop contact risk")
+    if role.startswith("avoid:"):
+        return CandidateAudit(d.id, 2, 0, 0.0, f"{where}, which is the {role[6:]} to keep free")
+    if side_only and d.z_tag == "upper" and d.approach_tilt_deg < cfg.top_down_tilt_deg:
+        return CandidateAudit(d.id, 2, 0, 0.0, f"top-down ({d.approach_tilt_deg:.0f} deg) over the upper third "
+                                               f"would cover the top, which the {task.action} task needs clear")
+    if side_only and object_height_m is not None and object_height_m - d.z_m < cfg.top_clearance_m:
+        return CandidateAudit(d.id, 2, 0, 0.0, f"{(object_height_m - d.z_m) * 100:.1f} cm below the top: the hand "
+                                               f"would reach the top, which the {task.action} task needs clear")
+    utility = d.score
+    if heights and d.z_tag in heights:
+        utility += cfg.height_bonus * (1.0 if d.z_tag == heights[0] else 0.5)
+    if d.arm_alignment == "facing_outwards":
+        utility += cfg.outward_bonus
+    tier = 0 if role.startswith("grasp:") else 1
+    what = f"on the {role[6:]} ({d.part_label})" if tier == 0 else where
+    return CandidateAudit(d.id, 3, tier, utility, f"{what}, tilt {d.approach_tilt_deg:.0f} deg, {d.z_tag} third, "
+                                                  f"{d.arm_alignment.replace('_', ' ')}")
+
+
+def rule_critic(task: TaskSpec, descriptors: Sequence[Descriptor], config: RuleCriticConfig | None = None,
+                object_height_m: float | None = None) -> RuleCriticResult:
+    """Rank the candidates for ``task`` by the decision hierarchy (see the module docstring).
+
+    Parameters
+    ----------
+    task : TaskSpec
+        The parsed task (its action selects the reasoner's knowledge).
+    descriptors : sequence of Descriptor
+        The reachable candidates, with ``part_label`` set where parts are known.
+    config : RuleCriticConfig, optional
+    object_height_m : float, optional
+        Height of the object's top above the table (from the depth), for the top clearance rule.
+
+    Returns
+    -------
+    RuleCriticResult
+        ``decision.source == "rule"``, or ``"fallback:best-score"`` when everything was rejected
+        and the policy is ``"fallback"``.
+    """
+    cfg = config or RuleCriticConfig()
+    action = ACTIONS.get(task.action)
+    side_only = action is not None and action.approach == "side"
+    heights = action.preferred_heights if action is not None else ()
+    roles = part_roles_by_label(task, [d.part_label for d in descriptors if d.part_label])
+    audits = tuple(_audit(d, task, roles.get(d.part_label or "", "other"), side_only, heights, object_height_m,
+                          cfg) for d in sorted(descriptors, key=lambda d: d.id))
+    accepted = sorted((a for a in audits if a.level == 3), key=lambda a: (a.tier, -a.utility, a.id))
+    keep = list(task.avoid_parts)
+    constraint = (f"keep the {', '.join(keep)} of the {task.target_object} free" if keep
+                  else f"hold the {task.target_object} stably")
+    if side_only:
+        constraint += "; do not cover the top from above"
+    if task.grasp_parts:
+        constraint += f"; take it by the {' or '.join(task.grasp_parts)}"
+    verdicts = {1: "rejected (safety)", 2: "rejected (task)", 3: "ok"}
+    analysis = "; ".join(f"{a.id}: {verdicts[a.level]} - {a.reason}" for a in audits)
+    if not accepted:
+        reason = "the rule critic rejected every candidate"
+        if cfg.when_none_valid == "abstain":
+            decision = Decision((), None, constraint, analysis, f"{reason}; abstaining", "rule", reason)
+        else:
+            fallback = best_score_decision(descriptors, f"{reason}; best proposal score taken", "fallback:best-score")
+            decision = Decision(fallback.ranked_ids, fallback.selected_id, constraint, analysis, fallback.reasoning,
+                                fallback.source, fallback.fallback_reason)
+        return RuleCriticResult(decision, audits)
+    ranked = tuple(a.id for a in accepted)
+    best = accepted[0]
+    reasoning = (f"{len(accepted)} of {len(audits)} candidates pass safety and task validity; "
+                 f"ID {best.id} is first: {best.reason} (utility {best.utility:.3f}). {task.rationale}".strip())
+    return RuleCriticResult(Decision(ranked, ranked[0], constraint, analysis, reasoning, "rule"), audits)

@@ -1,0 +1,97 @@
+"""Fine-stage selection (Hi-RAGrasp 2.2, S1 III-A): which part candidates are the task region.
+
+The part candidates come labelled with geometric cues ("handle-like protrusion",
+"narrow thick end", "body", "top"); the rule reasoner maps the task's grasp and avoid
+parts to cues through its knowledge (:func:`tograsp.reasoning.knowledge.part_cue`)
+and picks the candidates whose labels carry every word of the cue. When no
+candidate carries the grasp part's cue (it is hidden, or the cue failed), the region
+becomes the object minus the avoided parts, and the selection says so. For tasks that
+keep the top clear (pouring), candidates tagged ``upper`` are left out of the region
+when others carry the cue: the hand body would reach the lid from there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from tograsp.core.records import Candidates, TaskSpec
+from tograsp.reasoning.knowledge import ACTIONS, part_cue
+
+__all__ = ["PartSelection", "label_matches", "select_task_region", "part_roles_by_label"]
+
+
+@dataclass(frozen=True)
+class PartSelection:
+    """The reasoner's choice among part candidates.
+
+    Attributes
+    ----------
+    grasp_ids : tuple of int
+        Candidates that form the task (grasp) region; empty when the region falls back.
+    avoid_ids : tuple of int
+        Candidates of functional parts to keep free.
+    region_ids : tuple of int
+        Candidates whose union is the region handed to the proposer.
+    reasoning : str
+        Why, in words.
+    source : str
+        Who chose (``"rule"``, ``"vlm:<model>"``, ``"experience:<id>"``).
+    fallback_reason : str or None
+        Set when the grasp part was not found and a wider region was used.
+    """
+
+    grasp_ids: tuple[int, ...]
+    avoid_ids: tuple[int, ...]
+    region_ids: tuple[int, ...]
+    reasoning: str
+    source: str = "rule"
+    fallback_reason: str | None = None
+
+
+def label_matches(label: str, cue: str) -> bool:
+    """True when ``label`` contains every word of ``cue`` (``"thick end"`` matches ``"narrow thick end"``)."""
+    words = label.lower().split()
+    return all(word in words for word in cue.lower().split())
+
+
+def part_roles_by_label(task: TaskSpec, labels: tuple[str, ...] | list[str]) -> dict[str, str]:
+    """Label -> ``"grasp:<part>"``, ``"avoid:<part>"`` or ``"other"`` for the task (first match wins)."""
+    roles: dict[str, str] = {}
+    for label in labels:
+        role = "other"
+        for kind, parts in (("grasp", task.grasp_parts), ("avoid", task.avoid_parts)):
+            for part in parts:
+                cue = part_cue(task.target_object, part)
+                if cue is not None and label_matches(label, cue) and role == "other":
+                    role = f"{kind}:{part}"
+        roles[label] = role
+    return roles
+
+
+def select_task_region(task: TaskSpec, parts: Candidates) -> PartSelection:
+    """Choose the task region among ``parts`` for ``task`` (see the module docstring)."""
+    ids = [int(i) for i in parts.ids]
+    roles = part_roles_by_label(task, parts.labels)
+    grasp_ids: tuple[int, ...] = ()
+    for part in task.grasp_parts:  # most preferred part first; take the first one that is visible
+        cue = part_cue(task.target_object, part)
+        found = tuple(i for i, label in zip(ids, parts.labels, strict=True)
+                      if cue is not None and label_matches(label, cue))
+        action = ACTIONS.get(task.action)
+        if action is not None and action.approach == "side":
+            lower = tuple(i for i in found if "upper" not in parts.labels[i - parts.first_id].split())
+            found = lower or found
+        if found:
+            grasp_ids, chosen = found, part
+            break
+    avoid_ids = tuple(i for i, label in zip(ids, parts.labels, strict=True) if roles[label].startswith("avoid:"))
+    if grasp_ids:
+        labels = sorted({parts.labels[i - parts.first_id] for i in grasp_ids})
+        return PartSelection(grasp_ids, avoid_ids, grasp_ids,
+                             f"the {task.action} task takes the {chosen} of the {task.target_object}; "
+                             f"candidates {list(grasp_ids)} ({', '.join(labels)}) carry its cue", "rule")
+    region = tuple(i for i in ids if i not in avoid_ids)
+    wanted = ", ".join(task.grasp_parts) or "any part"
+    reason = (f"no part candidate carries the cue of the {wanted} (labels: {list(parts.labels)}); "
+              f"region = the object minus the parts to avoid {list(avoid_ids)}")
+    return PartSelection((), avoid_ids, region, reason, "rule", fallback_reason=reason)
