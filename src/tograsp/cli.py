@@ -57,6 +57,13 @@ def _write_json(data: Any) -> None:
     sys.stdout.write(json.dumps(to_jsonable(data), indent=2) + "\n")
 
 
+def _task_line(task: dict[str, Any] | None) -> str:
+    if not task:
+        return "not parsed"
+    line = f"{task['action']} / {task['target_object']}, grasp {list(task['grasp_parts'])}"
+    return line + (f", keep free {list(task['avoid_parts'])}" if task["avoid_parts"] else "")
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
@@ -64,15 +71,28 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from tograsp.core.config import load_toml_config
 
     config = DemoConfig() if args.config is None else load_toml_config(DemoConfig, args.config, args.section)
-    overrides = {k: v for k, v in (("task", args.task), ("seed", args.seed), ("camera", args.camera),
-                                   ("max_attempts", args.attempts)) if v is not None}
-    summary = run_demo(args.out, replace(config, **overrides))
+    overrides: dict[str, Any] = {k: v for k, v in (("task", args.task), ("seed", args.seed), ("camera", args.camera),
+                                                   ("max_attempts", args.attempts)) if v is not None}
+    pipeline = config.pipeline
+    if args.group is not None:
+        from tograsp.bench.protocol import GROUPS
+
+        isolation, critic = GROUPS[args.group]
+        pipeline = replace(pipeline, semantic_isolation=isolation, critic=critic)
+    client = None
+    if args.vlm:
+        from tograsp.reasoning.vlm_client import OpenAICompatibleClient, VLMConfig
+
+        client = OpenAICompatibleClient(VLMConfig.from_env())
+        pipeline = replace(pipeline, critic=True, critic_backend="vlm")
+    summary = run_demo(args.out, replace(config, pipeline=pipeline, **overrides), client=client)
     if args.json:
         _write_json(summary)
     else:
         attempts = summary["executed"].get("attempts", [])
         lines = [
             f"task: {summary['task']} ({summary['instruction']}), seed {summary['seed']}",
+            f"task spec: {_task_line(summary.get('task_spec'))}",
             f"candidates: {summary['candidates']}, selected ID {summary['selected_id']} "
             f"by {summary['decision_source']}",
             f"executed: {len(attempts)} attempt(s), lifted and held: {summary['lifted_and_held']}",
@@ -182,7 +202,11 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--task", default=None, help="a task of the benchmark's table (default pour_travel_mug)")
     demo.add_argument("--seed", type=int, default=None, help="scene seed (default 0)")
     demo.add_argument("--out", default="out/demo", help="output folder")
-    demo.add_argument("--camera", default=None, help="simulated camera, overhead or angled (default overhead)")
+    demo.add_argument("--camera", default=None, help="simulated camera, angled or overhead (default angled)")
+    demo.add_argument("--group", default=None, choices=("A", "B", "C", "D"),
+                      help="ablation group of the critic paper (default D: isolation and critic on)")
+    demo.add_argument("--vlm", action="store_true",
+                      help="use the VLM critic configured by TOGRASP_VLM_BASE_URL / TOGRASP_VLM_MODEL")
     demo.add_argument("--attempts", type=int, default=None, help="ranked-retry budget (default 3)")
     demo.add_argument("--json", action="store_true", help="print the summary as JSON")
     demo.set_defaults(handler=_cmd_demo)

@@ -5,7 +5,11 @@ It renders a seeded single-object scene for a task of the evaluation's table, ru
 never sees the simulator's ground truth), executes the ranked grasps in MuJoCo with
 ranked retry, and judges the executed grasp with the task table.
 
+By default the pipeline is the full system (group D: semantic isolation and the
+critic on) with the offline reasoners; a VLM critic is used when a client is given.
+
 Files written to ``out_dir``: ``scene.npz`` (observation + ground truth), ``rgb.png``,
+``parts.png`` (the numbered part candidates, when the parts stage ran),
 ``overlay.png`` (numbered candidates, the selected one ringed), ``candidates.json``,
 ``decisions.jsonl`` (the :class:`~tograsp.core.decision_record.DecisionRecord`,
 appended), ``outcome.json`` (attempts, physics outcome, task verdict) and
@@ -27,7 +31,9 @@ from tograsp.core.decision_record import append_jsonl
 from tograsp.core.serialization import to_jsonable
 from tograsp.execution.routine import execute_ranked
 from tograsp.grasping.descriptors import descriptor_table
+from tograsp.perception.marks import draw_marks
 from tograsp.pipeline import PipelineConfig, select_grasp
+from tograsp.reasoning.vlm_client import ChatClient
 
 __all__ = ["DemoConfig", "run_demo"]
 
@@ -46,7 +52,7 @@ class DemoConfig:
     seed : int
         Scene seed (object size, colour, pose, lighting, depth noise).
     camera : str
-        Simulated camera (``"overhead"`` or ``"angled"``).
+        Simulated camera (``"angled"``, or ``"overhead"``: straight down).
     max_attempts : int
         Ranked-retry budget.
     pipeline : PipelineConfig
@@ -55,13 +61,21 @@ class DemoConfig:
 
     task: str = "pour_travel_mug"
     seed: int = 0
-    camera: str = "overhead"
+    camera: str = "angled"
     max_attempts: int = 3
-    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    pipeline: PipelineConfig = field(default_factory=lambda: PipelineConfig(semantic_isolation=True, critic=True))
 
 
-def run_demo(out_dir: str | Path, config: DemoConfig | None = None) -> dict[str, Any]:
+def run_demo(out_dir: str | Path, config: DemoConfig | None = None, client: ChatClient | None = None
+             ) -> dict[str, Any]:
     """Run the demo and write its files; returns the summary that ``outcome.json`` holds.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+    config : DemoConfig, optional
+    client : ChatClient, optional
+        The VLM for ``pipeline.critic_backend="vlm"``.
 
     Raises
     ------
@@ -89,8 +103,13 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None) -> dict[str,
 
         pipeline_cfg = replace(cfg.pipeline, reachability=replace(cfg.pipeline.reachability,
                                                                   base_frame=observation.base_frame))
-        selection = select_grasp(observation, task.instruction, pipeline_cfg)
+        selection = select_grasp(observation, task.instruction, pipeline_cfg, client=client)
         Image.fromarray(selection.overlay).save(out / "overlay.png")
+        written = ["scene.npz", "rgb.png", "overlay.png", "candidates.json", "decisions.jsonl", "outcome.json",
+                   "config.resolved.json"]
+        if selection.parts is not None and len(selection.parts):
+            Image.fromarray(draw_marks(observation.rgb, selection.parts)).save(out / "parts.png")
+            written.append("parts.png")
         (out / "candidates.json").write_text(json.dumps(descriptor_table(selection.descriptors), indent=2) + "\n")
 
         robot = SimRobot(world)
@@ -112,14 +131,14 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None) -> dict[str,
         "candidates": len(selection.descriptors),
         "selected_id": selection.decision.selected_id,
         "decision_source": selection.decision.source,
+        "task_spec": selection.record.stage("parse").output.get("task"),
         "executed": execution,
         "lifted_and_held": bool(report and report.success),
         "task_valid": None if verdict is None else verdict.valid,
         "verdict_reasons": [] if verdict is None else list(verdict.reasons),
         "timings_s": {**selection.record.timings_s, "total": time.perf_counter() - started},
         "record_id": record.record_id,
-        "files": {name: str(out / name) for name in ("scene.npz", "rgb.png", "overlay.png", "candidates.json",
-                                                     "decisions.jsonl", "outcome.json", "config.resolved.json")},
+        "files": {name: str(out / name) for name in sorted(written)},
     }
     (out / "outcome.json").write_text(json.dumps(to_jsonable(summary), indent=2) + "\n")
     return summary

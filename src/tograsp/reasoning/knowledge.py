@@ -67,8 +67,9 @@ class ActionKnowledge:
         Object name -> parts to take (``"*"`` = any object not listed).
     avoid_parts : Mapping[str, tuple of str]
         Object name -> functional parts that must stay free (``"*"`` as above).
-    approach : {"side", "top", "any"}
-        Preferred approach: ``"side"`` keeps the top clear (pouring).
+    approach : Mapping[str, {"side", "top", "any"}]
+        Object name -> preferred approach (``"*"`` = any object not listed): ``"side"``
+        keeps the top clear (pouring from a container held by its body).
     preferred_heights : tuple of str
         Height tags (``"lower"``, ``"middle"``, ``"upper"``) preferred, best first.
     rationale : str
@@ -79,7 +80,7 @@ class ActionKnowledge:
     verbs: tuple[str, ...]
     grasp_parts: Mapping[str, tuple[str, ...]]
     avoid_parts: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
-    approach: Approach = "any"
+    approach: Mapping[str, Approach] = field(default_factory=dict)
     preferred_heights: tuple[str, ...] = ()
     rationale: str = ""
 
@@ -87,6 +88,10 @@ class ActionKnowledge:
         """The grasp or avoid parts for ``object_name`` (falling back to the ``"*"`` entry)."""
         table = self.grasp_parts if which == "grasp" else self.avoid_parts
         return tuple(table.get(object_name, table.get("*", ())))
+
+    def approach_for(self, object_name: str) -> Approach:
+        """The preferred approach for ``object_name`` (falling back to ``"*"``, then ``"any"``)."""
+        return self.approach.get(object_name, self.approach.get("*", "any"))
 
 
 _TOOL_HANDLE_NARROW = {"handle": "narrow end"}
@@ -123,7 +128,8 @@ def _actions() -> dict[str, ActionKnowledge]:
         ActionKnowledge("pour", ("pour", "pouring", "empty", "serve"),
                         grasp_parts={"kettle": ("handle",), "mug": ("handle", "body"), "*": ("body",)},
                         avoid_parts={"kettle": ("spout", "lid"), "*": ("opening", "lid")},
-                        approach="side", preferred_heights=("middle", "lower"),
+                        approach={"kettle": "any", "mug": "any", "*": "side"},
+                        preferred_heights=("middle", "lower"),
                         rationale="pouring needs the opening (or spout) clear: take the container from the side, "
                                   "below its top, or by its handle"),
         ActionKnowledge("hammer", ("hammer", "hit", "beat", "pound", "nail", "strike", "knock"),
@@ -143,7 +149,7 @@ def _actions() -> dict[str, ActionKnowledge]:
         ActionKnowledge("brush", ("brush", "paint", "baste", "spread"), grasp_parts={"*": ("handle",)},
                         avoid_parts={"*": ("bristles",)}, rationale="the bristles carry the oil"),
         ActionKnowledge("hang", ("hang", "hook"), grasp_parts={"*": ("body",)}, avoid_parts={"*": ("handle",)},
-                        approach="side", rationale="the handle goes on the hook, so the hand takes the body"),
+                        rationale="the handle goes on the hook, so the hand takes the body"),
         ActionKnowledge("hand over", ("hand", "give", "pass", "handover"), grasp_parts={"*": ("head", "body")},
                         avoid_parts={"*": ("handle",)}, rationale="the receiver takes the handle"),
         ActionKnowledge("pick", ("pick", "grasp", "grab", "take", "lift", "hold", "move", "place", "put"),

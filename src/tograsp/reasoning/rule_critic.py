@@ -167,7 +167,7 @@ def rule_critic(task: TaskSpec, descriptors: Sequence[Descriptor], config: RuleC
     """
     cfg = config or RuleCriticConfig()
     action = ACTIONS.get(task.action)
-    side_only = action is not None and action.approach == "side"
+    side_only = action is not None and action.approach_for(task.target_object) == "side"
     heights = action.preferred_heights if action is not None else ()
     roles = part_roles_by_label(task, [d.part_label for d in descriptors if d.part_label])
     audits = tuple(_audit(d, task, roles.get(d.part_label or "", "other"), side_only, heights, object_height_m,

@@ -78,7 +78,7 @@ def select_task_region(task: TaskSpec, parts: Candidates) -> PartSelection:
         found = tuple(i for i, label in zip(ids, parts.labels, strict=True)
                       if cue is not None and label_matches(label, cue))
         action = ACTIONS.get(task.action)
-        if action is not None and action.approach == "side":
+        if action is not None and action.approach_for(task.target_object) == "side":
             lower = tuple(i for i in found if "upper" not in parts.labels[i - parts.first_id].split())
             found = lower or found
         if found:
