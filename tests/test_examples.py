@@ -25,3 +25,11 @@ def test_example_02_runs_a_decision(tmp_path):
                           capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "propose" in done.stdout and "candidate" in done.stdout
+
+
+def test_example_03_explains_the_task_reasoning():
+    done = subprocess.run([sys.executable, str(EXAMPLES / "03_task_reasoning.py")], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "task: pour the kettle; grasp ('handle',)" in done.stdout
+    assert "handle-like protrusion" in done.stdout and "ranked:" in done.stdout

@@ -126,9 +126,10 @@ def _objects() -> dict[str, ObjectKnowledge]:
 def _actions() -> dict[str, ActionKnowledge]:
     rows = [
         ActionKnowledge("pour", ("pour", "pouring", "empty", "serve"),
-                        grasp_parts={"kettle": ("handle",), "mug": ("handle", "body"), "*": ("body",)},
+                        grasp_parts={"kettle": ("handle",), "mug": ("handle", "body"), "cup": ("handle", "body"),
+                                     "*": ("body",)},
                         avoid_parts={"kettle": ("spout", "lid"), "*": ("opening", "lid")},
-                        approach={"kettle": "any", "mug": "any", "*": "side"},
+                        approach={"kettle": "any", "mug": "any", "cup": "any", "*": "side"},
                         preferred_heights=("middle", "lower"),
                         rationale="pouring needs the opening (or spout) clear: take the container from the side, "
                                   "below its top, or by its handle"),
@@ -164,37 +165,95 @@ OBJECTS: Mapping[str, ObjectKnowledge] = _objects()
 ACTIONS: Mapping[str, ActionKnowledge] = _actions()
 
 
+_DETERMINERS = frozenset({"the", "a", "an", "this", "that", "these", "those", "my", "your", "its", "his", "her",
+                          "their", "our", "some", "each", "every"})
+
+
+@dataclass(frozen=True)
+class _Mention:
+    start: int
+    end: int
+    obj: ObjectKnowledge
+    name_length: int
+    after_determiner: bool
+
+
 def _words(text: str) -> list[str]:
+    if not isinstance(text, str):
+        raise InputError(describe("text", "a string", type(text).__name__))
     return re.findall(r"[a-z]+", text.lower().replace("'s", ""))
 
 
-def find_object(text: str) -> ObjectKnowledge | None:
-    """The known object named in ``text`` (longest name wins: "travel mug" before "mug"), or None."""
-    if not isinstance(text, str):
-        raise InputError(describe("text", "a string", type(text).__name__))
-    words = " " + " ".join(_words(text)) + " "
-    best: tuple[int, int, ObjectKnowledge] | None = None
-    for order, obj in enumerate(OBJECTS.values()):
+def _forms(name: str) -> set[str]:
+    forms = {name, name + "s", name + "es"}
+    if name.endswith("fe"):
+        forms.add(name[:-2] + "ves")  # knife -> knives
+    return forms
+
+
+def _is_verb(word: str) -> bool:
+    return any(word in action.verbs for action in ACTIONS.values())
+
+
+def _mentions(words: list[str]) -> list[_Mention]:
+    found = []
+    for obj in OBJECTS.values():
         for name in (obj.name, *obj.aliases):
-            for form in (name, name + "s", name + "es"):
-                if f" {form} " in words and (best is None or len(name) > best[0]):
-                    best = (len(name), order, obj)
-    return None if best is None else best[2]
+            tokens = name.split()
+            for last in _forms(tokens[-1]):
+                pattern = tokens[:-1] + [last]
+                for i in range(len(words) - len(pattern) + 1):
+                    if words[i: i + len(pattern)] == pattern:
+                        found.append(_Mention(i, i + len(pattern), obj, len(name),
+                                              i > 0 and words[i - 1] in _DETERMINERS))
+    return found
+
+
+def _nouns(mentions: list[_Mention]) -> list[_Mention]:
+    """Mentions read as nouns: after a determiner, or not a task verb ("hammer the nail" is a verb)."""
+    return [m for m in mentions if m.after_determiner or m.end - m.start > 1 or not _is_verb(m.obj.name)]
+
+
+def _target(words: list[str]) -> _Mention | None:
+    mentions = _mentions(words)
+    pool = [m for m in _nouns(mentions) if m.after_determiner] or _nouns(mentions) or mentions
+    if not pool:
+        return None
+    return max(pool, key=lambda m: (m.name_length, -m.start))
+
+
+def find_object(text: str) -> ObjectKnowledge | None:
+    """The known object named in ``text``, or None.
+
+    Words that are both a task verb and an object ("hammer", "brush", "comb",
+    "scoop") are read as the object after a determiner ("use *the* hammer") and as the
+    verb otherwise ("hammer a nail"). Among the nouns the longest name wins ("travel
+    mug" before "mug"), then the first.
+    """
+    target = _target(_words(text))
+    return None if target is None else target.obj
 
 
 def find_action(text: str) -> ActionKnowledge | None:
-    """The first known task verb in ``text`` (in word order), or None.
+    """The first known task verb in ``text`` (in word order) that is not part of an object's name, or None.
 
-    The generic "pick" verbs only count when no task verb appears ("grasp the hammer
-    to beat the nail" is hammering).
+    A word after a determiner is a noun, never the verb ("use the brush to pour" is
+    pouring). The generic "pick" verbs only count when no task verb appears ("grasp the
+    hammer to beat the nail" is hammering).
     """
     words = _words(text)
+    taken: set[int] = set()
+    target = _target(words)
+    for mention in _mentions(words):
+        if mention.after_determiner or mention == target:
+            taken.update(range(mention.start, mention.end))
+    free = [(i, w) for i, w in enumerate(words) if i not in taken and not (i > 0 and words[i - 1] in _DETERMINERS)]
     generic = ACTIONS["pick"]
-    for word in words:
+    for _, word in free:
         for action in ACTIONS.values():
             if action is not generic and word in action.verbs:
                 return action
-    for word in words:
+    for _, word in free:
         if word in generic.verbs:
             return generic
     return None

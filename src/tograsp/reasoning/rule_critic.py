@@ -10,16 +10,17 @@ the paper's hierarchy in order:
    task keeps the top clear (``approach="side"`` in the reasoner's knowledge, e.g.
    pouring), reject steep top-down approaches (tilt below ``top_down_tilt_deg``) in
    the upper third of the object, which would cover the opening, and grasps whose
-   centre lies within ``top_clearance_m`` of the object's top (the hand body would
-   reach up to the lid). Grasps on the task's
+   centre lies within ``min(top_clearance_m, top_clearance_fraction * height)`` of the
+   object's top (the hand body would reach up to the lid). Grasps on the task's
    grasp part rank before grasps whose part is unknown or neutral.
 3. **Optimisation**: within a tier, rank by proposal score plus small bonuses for the
    task's preferred height tags and for an outward-facing arm alignment.
 
 The reply is a :class:`~tograsp.core.records.Decision` with the same fields as the
 VLM's, plus a per-candidate audit. When every candidate is rejected, the configured
-policy applies (``"fallback"``: the best proposal score, recorded as a fallback;
-``"abstain"``: nothing to execute).
+policy applies (``"fallback"``: the candidates that passed safety, best proposal score
+first, recorded as a fallback; safety rejections are never executed; ``"abstain"``:
+nothing to execute).
 """
 
 from __future__ import annotations
@@ -54,6 +55,8 @@ class RuleCriticConfig:
         it from the object's top. The default 7.5 cm is a lid or rim band of about
         2.5 cm, half the Franka hand's 6 cm palm, and 2 cm of clearance; scale it with
         the gripper.
+    top_clearance_fraction : float
+        ... but never more than this fraction of the object's height (short cups).
     height_bonus : float
         Added to the score for the task's most preferred height tag (half for the second).
     outward_bonus : float
@@ -66,6 +69,7 @@ class RuleCriticConfig:
     min_height_m: float = 0.004
     top_down_tilt_deg: float = 45.0
     top_clearance_m: float = 0.075
+    top_clearance_fraction: float = 0.5
     height_bonus: float = 0.1
     outward_bonus: float = 0.05
     when_none_valid: Literal["fallback", "abstain"] = "fallback"
@@ -74,6 +78,13 @@ class RuleCriticConfig:
         if self.when_none_valid not in ("fallback", "abstain"):
             raise ConfigError(describe("RuleCriticConfig.when_none_valid", "'fallback' or 'abstain'",
                                        repr(self.when_none_valid)))
+        for name in ("min_height_m", "top_clearance_m", "height_bonus", "outward_bonus"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not value >= 0:
+                raise ConfigError(describe(f"RuleCriticConfig.{name}", "a number >= 0", value))
+        if not 0.0 <= self.top_clearance_fraction <= 1.0:
+            raise ConfigError(describe("RuleCriticConfig.top_clearance_fraction", "a fraction in [0, 1]",
+                                       self.top_clearance_fraction))
         if not 0.0 <= self.top_down_tilt_deg <= 90.0 or not 90.0 <= self.max_tilt_deg <= 180.0:
             raise ConfigError(describe("RuleCriticConfig tilts", "top_down_tilt_deg in [0, 90], max_tilt_deg "
                                        "in [90, 180]", (self.top_down_tilt_deg, self.max_tilt_deg)))
@@ -90,7 +101,8 @@ class CandidateAudit:
     level : int
         1 rejected for safety, 2 rejected for the task, 3 accepted.
     tier : int
-        0 on the grasp part, 1 part unknown or neutral (accepted candidates only).
+        Index of the task's grasp part the centre is on (0 = most preferred part);
+        ``len(task.grasp_parts)`` when the part is unknown or neutral (accepted candidates only).
     utility : float
         Score plus bonuses (accepted candidates only).
     reason : str
@@ -131,7 +143,9 @@ def _audit(d: Descriptor, task: TaskSpec, role: str, side_only: bool, heights: t
     if side_only and d.z_tag == "upper" and d.approach_tilt_deg < cfg.top_down_tilt_deg:
         return CandidateAudit(d.id, 2, 0, 0.0, f"top-down ({d.approach_tilt_deg:.0f} deg) over the upper third "
                                                f"would cover the top, which the {task.action} task needs clear")
-    if side_only and object_height_m is not None and object_height_m - d.z_m < cfg.top_clearance_m:
+    clearance = None if object_height_m is None else min(cfg.top_clearance_m,
+                                                         cfg.top_clearance_fraction * object_height_m)
+    if side_only and clearance is not None and object_height_m - d.z_m < clearance:
         return CandidateAudit(d.id, 2, 0, 0.0, f"{(object_height_m - d.z_m) * 100:.1f} cm below the top: the hand "
                                                f"would reach the top, which the {task.action} task needs clear")
     utility = d.score
@@ -139,8 +153,9 @@ def _audit(d: Descriptor, task: TaskSpec, role: str, side_only: bool, heights: t
         utility += cfg.height_bonus * (1.0 if d.z_tag == heights[0] else 0.5)
     if d.arm_alignment == "facing_outwards":
         utility += cfg.outward_bonus
-    tier = 0 if role.startswith("grasp:") else 1
-    what = f"on the {role[6:]} ({d.part_label})" if tier == 0 else where
+    on_grasp_part = role.startswith("grasp:") and role[6:] in task.grasp_parts
+    tier = task.grasp_parts.index(role[6:]) if on_grasp_part else len(task.grasp_parts)
+    what = f"on the {role[6:]} ({d.part_label})" if on_grasp_part else where
     return CandidateAudit(d.id, 3, tier, utility, f"{what}, tilt {d.approach_tilt_deg:.0f} deg, {d.z_tag} third, "
                                                   f"{d.arm_alignment.replace('_', ' ')}")
 
@@ -184,10 +199,13 @@ def rule_critic(task: TaskSpec, descriptors: Sequence[Descriptor], config: RuleC
     analysis = "; ".join(f"{a.id}: {verdicts[a.level]} - {a.reason}" for a in audits)
     if not accepted:
         reason = "the rule critic rejected every candidate"
-        if cfg.when_none_valid == "abstain":
-            decision = Decision((), None, constraint, analysis, f"{reason}; abstaining", "rule", reason)
+        safe = [d for d, a in zip(sorted(descriptors, key=lambda d: d.id), audits, strict=True) if a.level > 1]
+        if cfg.when_none_valid == "abstain" or not safe:
+            why = f"{reason}; abstaining" if safe or not audits else f"{reason}, all for safety; abstaining"
+            decision = Decision((), None, constraint, analysis, why, "rule", reason)
         else:
-            fallback = best_score_decision(descriptors, f"{reason}; best proposal score taken", "fallback:best-score")
+            fallback = best_score_decision(safe, f"{reason}; best proposal score among the {len(safe)} that passed "
+                                                 f"safety taken", "fallback:best-score")
             decision = Decision(fallback.ranked_ids, fallback.selected_id, constraint, analysis, fallback.reasoning,
                                 fallback.source, fallback.fallback_reason)
         return RuleCriticResult(decision, audits)

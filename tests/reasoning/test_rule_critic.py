@@ -1,0 +1,330 @@
+"""The offline rule critic: safety > task validity > optimisation (structured critic, S1 III-D)."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from tograsp.core.errors import ConfigError
+from tograsp.core.records import Descriptor
+from tograsp.reasoning.parse import parse_instruction
+from tograsp.reasoning.rule_critic import CandidateAudit, RuleCriticConfig, RuleCriticResult, rule_critic
+
+POUR = parse_instruction("Pour water from the travel mug.")
+HAMMER = parse_instruction("Hammer a nail with the hammer.")
+
+
+def desc(id, score=0.5, tilt=90.0, align="neutral", z=0.08, tag="middle", part=None):
+    return Descriptor(id, (10.0 * id, 20.0), score, tilt, align, z, tag, part)
+
+
+def table_ii():
+    """S1 Table II: the five candidates of "Pour water from the travel mug"."""
+    rows = [(1, 0.575, 10, "facing_outwards", 0.152, "upper"),
+            (2, 0.364, 87, "facing_outwards", 0.106, "middle"),
+            (3, 0.232, 92, "neutral", 0.066, "lower"),
+            (4, 0.065, 85, "facing_outwards", 0.112, "middle"),
+            (5, 0.038, 81, "facing_inwards", 0.036, "lower")]
+    return [desc(i, s, t, a, z, tag) for i, s, t, a, z, tag in rows]
+
+
+def audit_of(result, id):
+    (audit,) = [a for a in result.audits if a.id == id]
+    return audit
+
+
+# ---------------------------------------------------------------------------------------- smoke
+
+
+def test_result_shape():
+    result = rule_critic(POUR, table_ii())
+    assert isinstance(result, RuleCriticResult)
+    assert [a.id for a in result.audits] == [1, 2, 3, 4, 5]
+    assert all(isinstance(a, CandidateAudit) and a.level in (1, 2, 3) for a in result.audits)
+    assert result.decision.source == "rule"
+    assert result.decision.fallback_reason is None
+    assert result.decision.selected_id == result.decision.ranked_ids[0]
+    assert result.decision.functional_constraint and result.decision.kinematic_analysis and result.decision.reasoning
+
+
+# ---------------------------------------------------------------------------------------- the paper's case
+
+
+def test_table_ii_rejects_the_top_down_grasp_and_ranks_id_2_first():
+    result = rule_critic(POUR, table_ii(), object_height_m=None)
+    one = audit_of(result, 1)
+    assert one.level == 2  # a task rejection, not a safety one
+    assert "top-down" in one.reason
+    assert 1 not in result.decision.ranked_ids
+    assert result.decision.selected_id == 2
+    assert set(result.decision.ranked_ids) == {2, 3, 4, 5}
+
+
+def test_table_ii_utilities_add_the_height_and_alignment_bonuses():
+    cfg = RuleCriticConfig()
+    result = rule_critic(POUR, table_ii(), cfg)
+    # pouring prefers the middle third, then the lower third (half the bonus)
+    expected = {2: 0.364 + cfg.height_bonus + cfg.outward_bonus,
+                3: 0.232 + 0.5 * cfg.height_bonus,
+                4: 0.065 + cfg.height_bonus + cfg.outward_bonus,
+                5: 0.038 + 0.5 * cfg.height_bonus}
+    for i, utility in expected.items():
+        assert audit_of(result, i).utility == pytest.approx(utility)
+        assert audit_of(result, i).tier == 1  # no part labels: part unknown
+    assert result.decision.ranked_ids == tuple(sorted(expected, key=lambda i: -expected[i]))
+
+
+def test_table_ii_without_the_task_rule_the_top_down_grasp_wins():
+    # the same descriptors for a task that does not keep the top clear: ID 1 has the best score
+    result = rule_critic(parse_instruction("pick up the travel mug"), table_ii())
+    assert audit_of(result, 1).level == 3
+    assert result.decision.selected_id == 1
+
+
+@pytest.mark.parametrize("height", [0.18, 0.2])
+def test_top_clearance_rejects_grasps_near_the_top(height):
+    cfg = RuleCriticConfig()
+    result = rule_critic(POUR, table_ii(), cfg, object_height_m=height)
+    for d in table_ii()[1:]:  # ID 1 is rejected by the top-down rule first
+        audit = audit_of(result, d.id)
+        if height - d.z_m < cfg.top_clearance_m:
+            assert audit.level == 2 and "below the top" in audit.reason, (d.id, audit)
+        else:
+            assert audit.level == 3, (d.id, audit)
+    # at 18 cm IDs 2 (7.4 cm below the top) and 4 (6.8 cm) are too close; 3 and 5 remain
+    if height == 0.18:
+        assert result.decision.ranked_ids == (3, 5)
+
+
+def test_top_clearance_follows_the_config():
+    result = rule_critic(POUR, table_ii(), RuleCriticConfig(top_clearance_m=0.05), object_height_m=0.18)
+    assert result.decision.ranked_ids[0] == 2
+    assert {a.id for a in result.audits if a.level == 2} == {1}
+
+
+def test_top_clearance_only_applies_to_side_tasks():
+    result = rule_critic(HAMMER, [desc(1, z=0.02, tag="upper")], object_height_m=0.03)
+    assert audit_of(result, 1).level == 3
+
+
+# ---------------------------------------------------------------------------------------- safety (level 1)
+
+
+def test_approach_from_below_is_a_safety_rejection():
+    cfg = RuleCriticConfig()
+    result = rule_critic(HAMMER, [desc(1, tilt=cfg.max_tilt_deg + 1), desc(2, tilt=cfg.max_tilt_deg)], cfg)
+    assert audit_of(result, 1).level == 1 and "below" in audit_of(result, 1).reason
+    assert audit_of(result, 2).level == 3  # the limit itself is allowed
+    assert result.decision.ranked_ids == (2,)
+
+
+def test_grasp_too_close_to_the_table_is_a_safety_rejection():
+    cfg = RuleCriticConfig()
+    result = rule_critic(HAMMER, [desc(1, z=cfg.min_height_m / 2, tag="lower"), desc(2, z=cfg.min_height_m)], cfg)
+    assert audit_of(result, 1).level == 1 and "table" in audit_of(result, 1).reason
+    assert audit_of(result, 2).level == 3
+
+
+def test_safety_is_checked_before_the_task():
+    # from below and on the part to avoid: the safety verdict is the one recorded
+    result = rule_critic(POUR, [desc(1, tilt=150, part="top"), desc(2, part="top")])
+    assert audit_of(result, 1).level == 1
+    assert audit_of(result, 2).level == 2
+
+
+def test_max_tilt_config_moves_the_safety_limit():
+    ds = [desc(1, tilt=100)]
+    assert audit_of(rule_critic(HAMMER, ds), 1).level == 3
+    assert audit_of(rule_critic(HAMMER, ds, RuleCriticConfig(max_tilt_deg=95)), 1).level == 1
+
+
+# ---------------------------------------------------------------------------------------- task validity (level 2)
+
+
+def test_grasp_on_an_avoided_part_is_rejected():
+    result = rule_critic(POUR, [desc(1, score=0.9, part="top"), desc(2, score=0.1, part="lower body")])
+    audit = audit_of(result, 1)
+    assert audit.level == 2
+    assert "opening" in audit.reason and "top" in audit.reason
+    assert result.decision.ranked_ids == (2,)
+
+
+def test_hammer_head_is_avoided_and_handle_preferred():
+    ds = [desc(1, score=0.9, part="wide thick end"), desc(2, score=0.2, part="narrow thin end")]
+    result = rule_critic(HAMMER, ds)
+    assert audit_of(result, 1).level == 2 and "head" in audit_of(result, 1).reason
+    assert result.decision.ranked_ids == (2,)
+
+
+def test_top_down_in_the_upper_third_is_only_rejected_when_steep():
+    cfg = RuleCriticConfig()
+    ds = [desc(1, tilt=cfg.top_down_tilt_deg - 1, tag="upper"), desc(2, tilt=cfg.top_down_tilt_deg, tag="upper"),
+          desc(3, tilt=10, tag="middle")]
+    result = rule_critic(POUR, ds, cfg)
+    assert [audit_of(result, i).level for i in (1, 2, 3)] == [2, 3, 3]
+
+
+# ---------------------------------------------------------------------------------------- optimisation (tiers)
+
+
+def test_grasp_part_tier_ranks_before_unknown_part_even_with_a_lower_score():
+    ds = [desc(1, score=0.95), desc(2, score=0.2, part="narrow thin end"), desc(3, score=0.5, part="part 7")]
+    result = rule_critic(HAMMER, ds)
+    assert audit_of(result, 2).tier == 0
+    assert audit_of(result, 1).tier == 1 and audit_of(result, 3).tier == 1
+    assert result.decision.ranked_ids == (2, 1, 3)
+    assert "handle" in audit_of(result, 2).reason
+
+
+def test_ties_are_broken_by_id():
+    result = rule_critic(HAMMER, [desc(3), desc(1), desc(2)])
+    assert result.decision.ranked_ids == (1, 2, 3)
+
+
+def test_outward_alignment_bonus_decides_between_equal_scores():
+    result = rule_critic(HAMMER, [desc(1, align="facing_inwards"), desc(2, align="facing_outwards")])
+    assert result.decision.ranked_ids == (2, 1)
+
+
+# ---------------------------------------------------------------------------------------- nothing valid
+
+
+def everything_rejected():
+    return [desc(1, score=0.2, tilt=150), desc(2, score=0.7, part="top"), desc(3, score=0.4, tilt=5, tag="upper")]
+
+
+def test_fallback_policy_takes_the_best_score_and_records_why():
+    result = rule_critic(POUR, everything_rejected(), RuleCriticConfig(when_none_valid="fallback"))
+    assert all(a.level < 3 for a in result.audits)
+    decision = result.decision
+    assert decision.source == "fallback:best-score"
+    assert decision.fallback_reason and "rejected every candidate" in decision.fallback_reason
+    assert decision.ranked_ids == (2, 3)  # by proposal score; 1 (from below) failed safety: never executed
+    assert decision.selected_id == 2
+    assert decision.kinematic_analysis  # the audit is kept even on fallback
+
+
+def test_abstain_policy_returns_an_empty_ranking():
+    result = rule_critic(POUR, everything_rejected(), RuleCriticConfig(when_none_valid="abstain"))
+    assert result.decision.ranked_ids == ()
+    assert result.decision.selected_id is None
+    assert result.decision.source == "rule"
+    assert result.decision.fallback_reason
+
+
+@pytest.mark.parametrize("policy", ["fallback", "abstain"])
+def test_no_descriptors(policy):
+    result = rule_critic(POUR, [], RuleCriticConfig(when_none_valid=policy))
+    assert result.audits == ()
+    assert result.decision.ranked_ids == () and result.decision.selected_id is None
+
+
+def test_fallback_abstains_when_everything_failed_safety():
+    result = rule_critic(POUR, [desc(1, score=0.9, tilt=150), desc(2, score=0.5, z=0.001)],
+                         RuleCriticConfig(when_none_valid="fallback"))
+    assert [a.level for a in result.audits] == [1, 1]
+    assert result.decision.ranked_ids == () and "safety" in result.decision.reasoning
+
+
+def test_cup_pour_takes_the_handle_first():
+    task = parse_instruction("Pour water from the cup.")
+    assert task.grasp_parts[0] == "handle"
+    result = rule_critic(task, [desc(1, score=0.9, tilt=90, z=0.04, tag="middle", part="upper body"),
+                                desc(2, score=0.3, tilt=60, z=0.04, tag="middle", part="handle-like protrusion")],
+                         object_height_m=0.07)
+    assert result.decision.ranked_ids[0] == 2
+
+
+# ---------------------------------------------------------------------------------------- config
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"when_none_valid": "guess"}, "when_none_valid"),
+    ({"top_down_tilt_deg": 91.0}, "top_down_tilt_deg in \\[0, 90\\]"),
+    ({"top_down_tilt_deg": -1.0}, "top_down_tilt_deg"),
+    ({"max_tilt_deg": 80.0}, "max_tilt_deg in \\[90, 180\\]"),
+    ({"max_tilt_deg": 181.0}, "max_tilt_deg"),
+    ({"max_tilt_deg": float("nan")}, "max_tilt_deg"),
+])
+def test_bad_config_is_rejected(kwargs, match):
+    with pytest.raises(ConfigError, match=match):
+        RuleCriticConfig(**kwargs)
+
+
+# ---------------------------------------------------------------------------------------- properties
+
+_PARTS = [None, "top", "lower body", "upper body", "handle-like protrusion", "spout-like protrusion",
+          "narrow thin end", "wide thick end", "part 2"]
+_TASKS = [POUR, HAMMER, parse_instruction("Pour water from the kettle."), parse_instruction("pick up the box"),
+          parse_instruction("Cut with the knife")]
+
+descriptor_lists = st.lists(
+    st.tuples(st.floats(0, 1), st.floats(0, 180), st.sampled_from(["facing_outwards", "facing_inwards", "neutral"]),
+              st.floats(-0.01, 0.3), st.sampled_from(["upper", "middle", "lower"]), st.sampled_from(_PARTS)),
+    max_size=10,
+).flatmap(lambda rows: st.permutations(range(1, 40)).map(
+    lambda ids: [desc(i, s, t, a, z, tag, p) for i, (s, t, a, z, tag, p) in zip(ids[:len(rows)], rows, strict=True)]))
+
+
+@given(descriptors=descriptor_lists, task=st.sampled_from(_TASKS), policy=st.sampled_from(["fallback", "abstain"]),
+       height=st.one_of(st.none(), st.floats(0.01, 0.3)))
+def test_decision_invariants(descriptors, task, policy, height):
+    cfg = RuleCriticConfig(when_none_valid=policy)
+    result = rule_critic(task, descriptors, cfg, object_height_m=height)
+    given_ids = {d.id for d in descriptors}
+    by_id = {d.id: d for d in descriptors}
+    ranked = result.decision.ranked_ids
+    assert set(ranked) <= given_ids  # never an ID the geometry did not produce
+    assert [a.id for a in result.audits] == sorted(given_ids)
+    assert all(a.reason.strip() for a in result.audits)
+    accepted = {a.id for a in result.audits if a.level == 3}
+    for a in result.audits:  # the safety rules always hold
+        d = by_id[a.id]
+        if d.approach_tilt_deg > cfg.max_tilt_deg or d.z_m < cfg.min_height_m:
+            assert a.level == 1
+    if accepted:
+        assert result.decision.source == "rule" and result.decision.fallback_reason is None
+        assert set(ranked) == accepted  # never a rejected one
+        keys = [(audit_of(result, i).tier, -audit_of(result, i).utility) for i in ranked]
+        assert keys == sorted(keys)
+    elif policy == "abstain":
+        assert ranked == ()
+    else:
+        safe = {a.id for a in result.audits if a.level > 1}  # a safety rejection is never executed
+        if safe:
+            assert result.decision.source == "fallback:best-score" and set(ranked) == safe
+            assert [by_id[i].score for i in ranked] == sorted((by_id[i].score for i in safe), reverse=True)
+        else:
+            assert ranked == ()
+
+
+@given(descriptors=descriptor_lists, task=st.sampled_from(_TASKS), seed=st.integers(0, 1000))
+def test_decision_does_not_depend_on_the_input_order(descriptors, task, seed):
+    shuffled = list(descriptors)
+    random.Random(seed).shuffle(shuffled)
+    a, b = rule_critic(task, descriptors), rule_critic(task, shuffled)
+    assert a.decision.ranked_ids == b.decision.ranked_ids
+    assert a.audits == b.audits
+
+
+# ---------------------------------------------------------------------------------------- containers of other sizes
+
+
+def test_mug_pour_accepts_a_grasp_on_the_handle_half_way_up():
+    # a 9 cm mug held by its handle (the task's grasp part) keeps the opening clear
+    task = parse_instruction("Pour water from the mug.")
+    result = rule_critic(task, [desc(1, score=0.3, z=0.05, part="handle-like protrusion"),
+                                desc(2, score=0.9, z=0.05, part="top")], object_height_m=0.09)
+    assert audit_of(result, 1).level == 3 and audit_of(result, 1).tier == 0
+    assert result.decision.ranked_ids == (1,)
+
+
+def test_cup_pour_accepts_a_low_side_grasp_on_the_body():
+    task = parse_instruction("Pour water from the cup.")
+    result = rule_critic(task, [desc(1, score=0.5, tilt=90, z=0.02, tag="lower", part="lower body")],
+                         object_height_m=0.07)
+    assert audit_of(result, 1).level == 3
+    assert result.decision.source == "rule"

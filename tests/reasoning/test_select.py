@@ -1,0 +1,232 @@
+"""Fine-stage selection of the task region among labelled part candidates (Hi-RAGrasp 2.2)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from tograsp.core.records import Candidates, TaskSpec
+from tograsp.reasoning.knowledge import ACTIONS, OBJECTS, part_cue
+from tograsp.reasoning.parse import parse_instruction
+from tograsp.reasoning.select import PartSelection, label_matches, part_roles_by_label, select_task_region
+
+CONTAINER = ("lower body", "upper body", "top", "handle-like protrusion", "spout-like protrusion")
+TOOL = ("narrow thick end", "wide thin end")
+
+
+def parts(labels, first_id=1, size=8):
+    """Candidates with one disjoint row band per label on a size x size image."""
+    masks = np.zeros((len(labels), size, size), bool)
+    for k in range(len(labels)):
+        masks[k, k % size, :] = True
+    return Candidates(masks, tuple(labels), np.ones(len(labels)), ("test",) * len(labels), first_id=first_id,
+                      kind="part")
+
+
+def ids_of(candidates, *labels):
+    return tuple(int(i) for i, label in zip(candidates.ids, candidates.labels, strict=True) if label in labels)
+
+
+# ---------------------------------------------------------------------------------------- label_matches
+
+
+@pytest.mark.parametrize(("label", "cue", "expected"), [
+    ("narrow thick end", "thick end", True),
+    ("narrow thick end", "narrow end", True),
+    ("wide thin end", "thick end", False),
+    ("lower body", "body", True),
+    ("upper body", "body", True),
+    ("top", "body", False),
+    ("handle-like protrusion", "handle-like protrusion", True),
+    ("spout-like protrusion", "handle-like protrusion", False),
+    ("Lower Body", "BODY", True),  # case-insensitive
+    ("bodywork", "body", False),  # whole words, not substrings
+    ("thick", "thick end", False),  # every word of the cue is needed
+])
+def test_label_matches(label, cue, expected):
+    assert label_matches(label, cue) is expected
+
+
+# ---------------------------------------------------------------------------------------- selection
+
+
+def test_kettle_pour_takes_the_handle_and_avoids_spout_and_top():
+    task = parse_instruction("Pour water from the kettle.")
+    cands = parts(CONTAINER)
+    sel = select_task_region(task, cands)
+    assert isinstance(sel, PartSelection)
+    assert sel.grasp_ids == ids_of(cands, "handle-like protrusion") == (4,)
+    assert sel.region_ids == sel.grasp_ids
+    assert set(sel.avoid_ids) == set(ids_of(cands, "spout-like protrusion", "top"))
+    assert sel.fallback_reason is None
+    assert sel.source == "rule"
+    assert "handle" in sel.reasoning and "kettle" in sel.reasoning
+
+
+def test_travel_mug_pour_takes_the_lower_body_only():
+    task = parse_instruction("Pour water from the travel mug.")
+    cands = parts(("lower body", "upper body", "top"))
+    sel = select_task_region(task, cands)
+    assert sel.grasp_ids == ids_of(cands, "lower body")
+    assert ids_of(cands, "upper body")[0] not in sel.region_ids
+    assert sel.avoid_ids == ids_of(cands, "top")  # opening and lid share the "top" cue
+    assert sel.fallback_reason is None
+
+
+def test_travel_mug_pour_falls_back_to_the_upper_body_when_it_is_the_only_body():
+    task = parse_instruction("Pour water from the travel mug.")
+    cands = parts(("top", "upper body"))
+    sel = select_task_region(task, cands)
+    assert sel.grasp_ids == ids_of(cands, "upper body") == (2,)
+    assert sel.avoid_ids == (1,)
+    assert sel.fallback_reason is None
+
+
+def test_upper_body_is_kept_when_the_task_does_not_need_a_side_approach():
+    task = parse_instruction("pick up the box")
+    cands = parts(("lower body", "upper body", "top"))
+    sel = select_task_region(task, cands)
+    assert sel.grasp_ids == ids_of(cands, "lower body", "upper body")
+    assert sel.avoid_ids == ()
+
+
+def test_knife_cut_takes_the_thick_end_and_avoids_the_thin_end():
+    task = parse_instruction("Cut with the knife")
+    cands = parts(TOOL[::-1])  # order does not matter
+    sel = select_task_region(task, cands)
+    assert sel.grasp_ids == ids_of(cands, "narrow thick end") == (2,)
+    assert sel.avoid_ids == ids_of(cands, "wide thin end") == (1,)
+
+
+@pytest.mark.parametrize(("sentence", "wanted", "avoided"), [
+    ("Hammer a nail with the hammer.", "narrow thick end", "wide thin end"),
+    ("Use a brush to brush some oil", "narrow thick end", "wide thin end"),
+])
+def test_tools_held_by_the_narrow_end(sentence, wanted, avoided):
+    cands = parts(TOOL)
+    sel = select_task_region(parse_instruction(sentence), cands)
+    assert sel.grasp_ids == ids_of(cands, wanted)
+    assert sel.avoid_ids == ids_of(cands, avoided)
+
+
+def test_sweep_with_a_hammer_takes_the_wide_end():
+    cands = parts(TOOL)
+    sel = select_task_region(parse_instruction("Sweep the hammer across the table"), cands)
+    assert sel.grasp_ids == ids_of(cands, "wide thin end")
+    assert sel.avoid_ids == ()
+
+
+def test_ids_follow_first_id():
+    task = parse_instruction("Pour water from the kettle.")
+    cands = parts(CONTAINER, first_id=10)
+    sel = select_task_region(task, cands)
+    assert sel.grasp_ids == (13,)
+    assert set(sel.avoid_ids) == {12, 14}
+
+
+def test_second_preferred_part_is_used_when_the_first_is_hidden():
+    task = parse_instruction("Pour water from the mug.")  # handle first, then body
+    assert task.grasp_parts[:2] == ("handle", "body")
+    with_handle = parts(("lower body", "top", "handle-like protrusion"))
+    without = parts(("lower body", "top"))
+    assert select_task_region(task, with_handle).grasp_ids == (3,)
+    sel = select_task_region(task, without)
+    assert sel.grasp_ids == (1,) and sel.fallback_reason is None
+
+
+def test_no_candidate_with_the_grasp_cue_falls_back_to_the_object_minus_avoided_parts():
+    task = parse_instruction("Pour water from the kettle.")  # the handle is the only grasp part
+    cands = parts(("lower body", "top", "spout-like protrusion", "upper body"))
+    sel = select_task_region(task, cands)
+    assert sel.grasp_ids == ()
+    assert set(sel.avoid_ids) == {2, 3}
+    assert sel.region_ids == (1, 4)
+    assert sel.fallback_reason is not None and sel.fallback_reason == sel.reasoning
+    assert "handle" in sel.fallback_reason
+
+
+def test_fallback_without_avoided_parts_is_the_whole_object():
+    task = parse_instruction("Hammer a nail with the hammer.")
+    cands = parts(("lower body", "upper body", "top"))  # a hammer read as upright: no "end" cues
+    sel = select_task_region(task, cands)
+    assert sel.grasp_ids == () and sel.avoid_ids == ()
+    assert sel.region_ids == (1, 2, 3)
+    assert sel.fallback_reason
+
+
+def test_no_candidates_at_all_is_an_empty_fallback():
+    task = parse_instruction("Cut with the knife")
+    empty = Candidates(np.zeros((0, 8, 8), bool), (), np.zeros(0), (), kind="part")
+    sel = select_task_region(task, empty)
+    assert sel.grasp_ids == sel.avoid_ids == sel.region_ids == ()
+    assert sel.fallback_reason
+
+
+def test_object_outside_the_knowledge_falls_back():
+    task = TaskSpec("pour from the bottle", "pour", "bottle", ("body",), ("opening",), "", "vlm:test")
+    cands = parts(("lower body", "top"))
+    sel = select_task_region(task, cands)
+    assert sel.grasp_ids == () and sel.region_ids == (1, 2)
+    assert sel.fallback_reason
+
+
+# ---------------------------------------------------------------------------------------- roles
+
+
+def test_part_roles_by_label_for_a_kettle_pour():
+    task = parse_instruction("Pour water from the kettle.")
+    roles = part_roles_by_label(task, list(CONTAINER))
+    assert roles == {"lower body": "other", "upper body": "other", "top": "avoid:lid",
+                     "handle-like protrusion": "grasp:handle", "spout-like protrusion": "avoid:spout"}
+
+
+def test_part_roles_first_match_wins_and_grasp_beats_avoid():
+    # "opening" and "lid" share the "top" cue: the first avoided part names the role
+    task = parse_instruction("Pour water from the travel mug.")
+    assert part_roles_by_label(task, ("top",)) == {"top": "avoid:opening"}
+    # a part that is both taken and listed to avoid cannot occur (TaskSpec forbids it), but a
+    # cue shared by a grasp part and an avoided part resolves to the grasp part
+    task = TaskSpec("comb", "comb", "comb", ("grip",), ("handle",), "", "test")  # both "narrow end"
+    assert part_roles_by_label(task, ("narrow thin end",)) == {"narrow thin end": "grasp:grip"}
+
+
+def test_part_roles_of_unknown_labels_are_other():
+    task = parse_instruction("Cut with the knife")
+    assert part_roles_by_label(task, ["part 3", "lower body"]) == {"part 3": "other", "lower body": "other"}
+    assert part_roles_by_label(task, []) == {}
+
+
+# ---------------------------------------------------------------------------------------- properties
+
+_LABELS = CONTAINER + TOOL + ("part 1", "upper thick end")
+
+
+@given(obj=st.sampled_from(sorted(OBJECTS)),
+       sentence=st.sampled_from(["Pour water from the {}.", "Hammer a nail with the {}.", "Cut with the {}",
+                                 "Hang the {} up", "pick up the {}", "Sweep the {} across the table"]),
+       labels=st.lists(st.sampled_from(_LABELS), max_size=7), first_id=st.integers(0, 5))
+def test_selection_invariants(obj, sentence, labels, first_id):
+    task = parse_instruction(sentence.format(obj))
+    cands = parts(labels, first_id=first_id)
+    sel = select_task_region(task, cands)
+    all_ids = {int(i) for i in cands.ids}
+    assert set(sel.grasp_ids) <= all_ids and set(sel.avoid_ids) <= all_ids and set(sel.region_ids) <= all_ids
+    assert not set(sel.region_ids) & set(sel.avoid_ids)
+    assert not set(sel.grasp_ids) & set(sel.avoid_ids)
+    roles = part_roles_by_label(task, labels)
+    # the avoided candidates are exactly those whose label carries an avoided part's cue
+    assert set(sel.avoid_ids) == {i for i, lab in zip(cands.ids, labels, strict=True)
+                                  if roles[lab].startswith("avoid:")}
+    if sel.grasp_ids:
+        assert sel.fallback_reason is None and sel.region_ids == sel.grasp_ids
+        cues = [part_cue(task.target_object, p) for p in task.grasp_parts]
+        for i in sel.grasp_ids:
+            assert any(c is not None and label_matches(cands.labels[i - first_id], c) for c in cues)
+        chosen = [cands.labels[i - first_id] for i in sel.grasp_ids]
+        if ACTIONS[task.action].approach_for(task.target_object) == "side" and any("upper" in c for c in chosen):
+            assert all("upper" in c.split() for c in chosen)  # upper ones only when nothing else carries the cue
+    else:
+        assert sel.fallback_reason
+        assert set(sel.region_ids) == all_ids - set(sel.avoid_ids)
