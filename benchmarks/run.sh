@@ -9,5 +9,8 @@ mkdir -p benchmarks/results
 .venv/bin/tograsp bench proposers --scenes 40 --json --trials > benchmarks/results/proposers.json
 .venv/bin/tograsp bench proposers --scenes 40 --json --trials --open-fully > benchmarks/results/proposers_open_fully.json
 .venv/bin/tograsp bench segmentation --scenes 22 --json > benchmarks/results/segmentation.json
-.venv/bin/tograsp bench protocol --groups A --trials 10 --json --trials-out > benchmarks/results/protocol.json
-echo "wrote benchmarks/results/{sim_bench,proposers,proposers_open_fully,segmentation,protocol}.json"
+.venv/bin/tograsp bench protocol --groups A,B,C,D --trials 10 --json --trials-out \
+  > benchmarks/results/protocol_angled.json
+.venv/bin/tograsp bench protocol --groups A,B,C,D --trials 10 --camera overhead --json --trials-out \
+  > benchmarks/results/protocol_overhead.json
+echo "wrote benchmarks/results/{sim_bench,proposers,proposers_open_fully,segmentation,protocol_angled,protocol_overhead}.json"

@@ -53,3 +53,35 @@ def test_console_entry_and_module_run():
     assert json.loads(done.stdout)["tograsp"]
     bad = subprocess.run([sys.executable, "-m", "tograsp", "nosuchcommand"], capture_output=True, text=True)
     assert bad.returncode == 2 and "invalid choice" in bad.stderr
+
+
+def test_demo_then_select_on_its_scene_file(tmp_path, capsys):
+    pytest.importorskip("mujoco")
+    from tograsp.core.decision_record import read_jsonl
+    from tograsp.core.geometry import check_transform
+
+    demo_dir, select_dir = tmp_path / "demo", tmp_path / "select"
+    assert main(["demo", "--task", "hammer_nail", "--out", str(demo_dir), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["decision_source"] in ("rule", "fallback:best-score")  # the full system by default
+    assert {"parts.png", "overlay.png", "selection.json", "decisions.jsonl"} <= set(summary["files"])
+    code = main(["select", str(demo_dir / "scene.npz"), "Use the hammer to hit the nail.", "--out", str(select_dir),
+                 "--group", "A", "--json"])
+    result = json.loads(capsys.readouterr().out)
+    assert code == (0 if result["ranked_grasps"] else 1)
+    assert result["decision"]["source"] == "geometric:best-score"
+    written = json.loads((select_dir / "selection.json").read_text())
+    assert [g["candidate_id"] for g in written["ranked_grasps"]] == result["decision"]["ranked_ids"]
+    for grasp in written["ranked_grasps"]:
+        check_transform(grasp["T_base_from_grasp"], "grasp")
+        check_transform(grasp["T_base_from_pregrasp"], "pregrasp")
+    (record,) = list(read_jsonl(select_dir / "decisions.jsonl"))
+    assert record.instruction == "Use the hammer to hit the nail."
+    assert (select_dir / "config.resolved.json").is_file() and (select_dir / "overlay.png").is_file()
+
+
+def test_select_reports_a_bad_scene_file(tmp_path, caplog):
+    bad = tmp_path / "scene.npz"
+    bad.write_bytes(b"not a zip")
+    assert main(["select", str(bad), "pick up the box", "--out", str(tmp_path / "o")]) == 2
+    assert "FileFormatError" in caplog.text and "save_scene" in caplog.text  # says what was expected

@@ -73,18 +73,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     config = DemoConfig() if args.config is None else load_toml_config(DemoConfig, args.config, args.section)
     overrides: dict[str, Any] = {k: v for k, v in (("task", args.task), ("seed", args.seed), ("camera", args.camera),
                                                    ("max_attempts", args.attempts)) if v is not None}
-    pipeline = config.pipeline
-    if args.group is not None:
-        from tograsp.bench.protocol import GROUPS
-
-        isolation, critic = GROUPS[args.group]
-        pipeline = replace(pipeline, semantic_isolation=isolation, critic=critic)
-    client = None
-    if args.vlm:
-        from tograsp.reasoning.vlm_client import OpenAICompatibleClient, VLMConfig
-
-        client = OpenAICompatibleClient(VLMConfig.from_env())
-        pipeline = replace(pipeline, critic=True, critic_backend="vlm")
+    pipeline, client = _pipeline_from_args(args, config.pipeline)
     summary = run_demo(args.out, replace(config, pipeline=pipeline, **overrides), client=client)
     if args.json:
         _write_json(summary)
@@ -103,6 +92,57 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         ]
         sys.stdout.write("\n".join(lines) + "\n")
     return 0
+
+
+def _pipeline_from_args(args: argparse.Namespace, pipeline):
+    """Apply --group and --vlm to a PipelineConfig; returns (config, client or None)."""
+    from dataclasses import replace
+
+    if args.group is not None:
+        from tograsp.bench.protocol import GROUPS
+
+        isolation, critic = GROUPS[args.group]
+        pipeline = replace(pipeline, semantic_isolation=isolation, critic=critic)
+    client = None
+    if args.vlm:
+        from tograsp.reasoning.vlm_client import OpenAICompatibleClient, VLMConfig
+
+        client = OpenAICompatibleClient(VLMConfig.from_env())
+        pipeline = replace(pipeline, critic=True, critic_backend="vlm")
+    return pipeline, client
+
+
+def _cmd_select(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from tograsp.core.config import load_toml_config, write_resolved_config
+    from tograsp.io.scene import load_scene
+    from tograsp.outputs import write_selection
+    from tograsp.pipeline import PipelineConfig, select_grasp
+
+    scene = load_scene(args.scene)
+    observation = scene.observation
+    config = PipelineConfig(semantic_isolation=True, critic=True) if args.config is None else load_toml_config(
+        PipelineConfig, args.config, args.section)
+    if args.config is None or config.reachability.base_frame != observation.base_frame:
+        config = replace(config, reachability=replace(config.reachability, base_frame=observation.base_frame))
+    config, client = _pipeline_from_args(args, config)
+    selection = select_grasp(observation, args.instruction, config, client=client)
+    written = write_selection(args.out, selection, observation)
+    write_resolved_config(config, args.out)
+    written.append("config.resolved.json")
+    if args.json:
+        _write_json({"decision": selection.decision, "ranked_grasps": [g.to_json() for g in selection.ranked],
+                     "fallbacks": selection.record.fallbacks, "files": sorted(written)})
+    else:
+        decision = selection.decision
+        sys.stdout.write(f"task: {_task_line(selection.record.stage('parse').output.get('task'))}\n"
+                         f"candidates: {len(selection.descriptors)}, ranked {list(decision.ranked_ids)} by "
+                         f"{decision.source}\n")
+        for stage, reason in selection.record.fallbacks.items():
+            sys.stdout.write(f"fallback in {stage}: {reason}\n")
+        sys.stdout.write(f"wrote: {', '.join(sorted(written))} in {args.out}\n")
+    return 0 if selection.ranked else 1
 
 
 def _cmd_sim_render(args: argparse.Namespace) -> int:
@@ -185,6 +225,13 @@ def _cmd_bench_protocol(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_group_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--group", default=None, choices=("A", "B", "C", "D"),
+                        help="ablation group of the critic paper (default D: isolation and critic on)")
+    parser.add_argument("--vlm", action="store_true",
+                        help="use the VLM critic configured by TOGRASP_VLM_BASE_URL / TOGRASP_VLM_MODEL")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     parser = argparse.ArgumentParser(prog="tograsp", description="Task-oriented 6-DoF grasp selection.")
@@ -203,13 +250,20 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=int, default=None, help="scene seed (default 0)")
     demo.add_argument("--out", default="out/demo", help="output folder")
     demo.add_argument("--camera", default=None, help="simulated camera, angled or overhead (default angled)")
-    demo.add_argument("--group", default=None, choices=("A", "B", "C", "D"),
-                      help="ablation group of the critic paper (default D: isolation and critic on)")
-    demo.add_argument("--vlm", action="store_true",
-                      help="use the VLM critic configured by TOGRASP_VLM_BASE_URL / TOGRASP_VLM_MODEL")
+    _add_group_arguments(demo)
     demo.add_argument("--attempts", type=int, default=None, help="ranked-retry budget (default 3)")
     demo.add_argument("--json", action="store_true", help="print the summary as JSON")
     demo.set_defaults(handler=_cmd_demo)
+
+    select = commands.add_parser("select", help="choose ranked grasps for a scene file and an instruction")
+    select.add_argument("scene", help="scene .npz (rgb, depth, K, T_base_from_cam; see tograsp.io.scene)")
+    select.add_argument("instruction", help='the task sentence, e.g. "Pour water from the travel mug."')
+    select.add_argument("--out", required=True, help="output folder")
+    select.add_argument("--config", default=None, help="TOML file with PipelineConfig settings")
+    select.add_argument("--section", default=None, help="table of the TOML file to read (default: the whole file)")
+    _add_group_arguments(select)
+    select.add_argument("--json", action="store_true", help="print the decision and grasps as JSON")
+    select.set_defaults(handler=_cmd_select)
 
     sim = commands.add_parser("sim", help="the simulated world").add_subparsers(dest="sim_command", required=True,
                                                                                  metavar="SIM_COMMAND")

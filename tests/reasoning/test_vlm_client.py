@@ -19,6 +19,7 @@ from tograsp.core.errors import BackendUnavailableError, ConfigError, InputError
 from tograsp.core.serialization import to_jsonable
 from tograsp.reasoning.critic_reply import critic_json_schema
 from tograsp.reasoning.vlm_client import (
+    OPENAI_BASE_URL,
     VLM_ENV,
     ChatClient,
     ChatReply,
@@ -251,11 +252,20 @@ def test_from_env_reads_os_environ_by_default(monkeypatch):
 def test_from_env_lists_what_is_missing():
     with pytest.raises(ConfigError, match=r"got unset: TOGRASP_VLM_BASE_URL, OPENAI_BASE_URL, TOGRASP_VLM_MODEL\. "
                                           r"Export"):
+        VLMConfig.from_env({})
+    with pytest.raises(ConfigError, match=r"got unset: TOGRASP_VLM_MODEL\. Export"):
         VLMConfig.from_env({"OPENAI_API_KEY": KEY})
     with pytest.raises(ConfigError) as info:
         VLMConfig.from_env({"OPENAI_BASE_URL": "http://h/v1", "TOGRASP_VLM_MODEL": "", "TOGRASP_VLM_API_KEY": KEY})
     assert "got unset: TOGRASP_VLM_MODEL." in str(info.value)
     _assert_no_key(str(info.value))
+
+
+def test_a_key_without_a_base_url_means_openai():
+    config = VLMConfig.from_env({"OPENAI_API_KEY": KEY, "TOGRASP_VLM_MODEL": "gpt-4o"})
+    assert config.base_url == OPENAI_BASE_URL and config.api_key == KEY
+    local = VLMConfig.from_env({"TOGRASP_VLM_BASE_URL": "http://127.0.0.1:8000/v1", "TOGRASP_VLM_MODEL": "m"})
+    assert local.base_url == "http://127.0.0.1:8000/v1" and local.api_key is None
 
 
 def test_the_key_stays_out_of_repr_and_records():

@@ -11,6 +11,7 @@ critic on) with the offline reasoners; a VLM critic is used when a client is giv
 Files written to ``out_dir``: ``scene.npz`` (observation + ground truth), ``rgb.png``,
 ``parts.png`` (the numbered part candidates, when the parts stage ran),
 ``overlay.png`` (numbered candidates, the selected one ringed), ``candidates.json``,
+``selection.json`` (the ranked grasps and pre-grasps in the base frame),
 ``decisions.jsonl`` (the :class:`~tograsp.core.decision_record.DecisionRecord`,
 appended), ``outcome.json`` (attempts, physics outcome, task verdict) and
 ``config.resolved.json``.
@@ -27,11 +28,9 @@ from typing import Any
 
 from tograsp.bench.tasks import judge, task_definition
 from tograsp.core.config import write_resolved_config
-from tograsp.core.decision_record import append_jsonl
 from tograsp.core.serialization import to_jsonable
 from tograsp.execution.routine import execute_ranked
-from tograsp.grasping.descriptors import descriptor_table
-from tograsp.perception.marks import draw_marks
+from tograsp.outputs import write_selection
 from tograsp.pipeline import PipelineConfig, select_grasp
 from tograsp.reasoning.vlm_client import ChatClient
 
@@ -104,13 +103,6 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None, client: Chat
         pipeline_cfg = replace(cfg.pipeline, reachability=replace(cfg.pipeline.reachability,
                                                                   base_frame=observation.base_frame))
         selection = select_grasp(observation, task.instruction, pipeline_cfg, client=client)
-        Image.fromarray(selection.overlay).save(out / "overlay.png")
-        written = ["scene.npz", "rgb.png", "overlay.png", "candidates.json", "decisions.jsonl", "outcome.json",
-                   "config.resolved.json"]
-        if selection.parts is not None and len(selection.parts):
-            Image.fromarray(draw_marks(observation.rgb, selection.parts)).save(out / "parts.png")
-            written.append("parts.png")
-        (out / "candidates.json").write_text(json.dumps(descriptor_table(selection.descriptors), indent=2) + "\n")
 
         robot = SimRobot(world)
         if selection.ranked:
@@ -122,7 +114,8 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None, client: Chat
             report, verdict, execution = None, None, {"success": False, "attempts": [],
                                                       "reason": "no reachable candidate"}
     record = replace(selection.record, outcome=execution)
-    append_jsonl(out / "decisions.jsonl", record)
+    written = ["scene.npz", "rgb.png", "outcome.json", "config.resolved.json"]
+    written += write_selection(out, selection, observation, record)
     write_resolved_config(cfg, out)
     summary = {
         "task": cfg.task,

@@ -212,5 +212,6 @@ def rule_critic(task: TaskSpec, descriptors: Sequence[Descriptor], config: RuleC
     ranked = tuple(a.id for a in accepted)
     best = accepted[0]
     reasoning = (f"{len(accepted)} of {len(audits)} candidates pass safety and task validity; "
-                 f"ID {best.id} is first: {best.reason} (utility {best.utility:.3f}). {task.rationale}".strip())
+                 f"ID {best.id} is first: {best.reason} (utility {best.utility:.3f}). {task.rationale[:1].upper()}"
+                 f"{task.rationale[1:]}".strip())
     return RuleCriticResult(Decision(ranked, ranked[0], constraint, analysis, reasoning, "rule"), audits)

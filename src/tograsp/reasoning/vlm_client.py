@@ -54,6 +54,7 @@ from tograsp.core.errors import (
 
 __all__ = [
     "VLM_ENV",
+    "OPENAI_BASE_URL",
     "RESPONSE_FORMATS",
     "VLMConfig",
     "ChatReply",
@@ -72,6 +73,9 @@ VLM_ENV: dict[str, tuple[str, ...]] = {
     "model": ("TOGRASP_VLM_MODEL",),
     "api_key": ("TOGRASP_VLM_API_KEY", "OPENAI_API_KEY"),
 }
+
+#: The endpoint used when a key is set and no base URL.
+OPENAI_BASE_URL = "https://api.openai.com/v1"
 
 #: How the structured output is requested: a strict JSON schema, JSON mode, or not at all.
 RESPONSE_FORMATS = ("json_schema", "json_object", "none")
@@ -171,6 +175,8 @@ class VLMConfig:
         """Read the endpoint from the environment variables in :data:`VLM_ENV`.
 
         For each setting tograsp's variable wins over OpenAI's; empty values count as unset.
+        With a key but no base URL the endpoint is OpenAI's (:data:`OPENAI_BASE_URL`), as
+        the OpenAI client does; without a key a base URL is required (a local server).
 
         Parameters
         ----------
@@ -186,13 +192,15 @@ class VLMConfig:
         Raises
         ------
         ConfigError
-            When the base URL or the model is missing (the message names every missing
+            When the model, or both the base URL and the key, are missing (the message names every missing
             variable and how to set it), or a value is invalid.
         """
         env = os.environ if environ is None else environ
         values: dict[str, str | None] = {}
         for setting, names in VLM_ENV.items():
             values[setting] = next((env[name] for name in names if env.get(name)), None)
+        if values["base_url"] is None and values["api_key"] is not None:
+            values["base_url"] = OPENAI_BASE_URL
         missing = [setting for setting in ("base_url", "model") if values[setting] is None]
         if missing:
             unset = [name for setting in missing for name in VLM_ENV[setting]]
