@@ -197,6 +197,24 @@ def _cmd_bench_proposers(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench_task_regions(args: argparse.Namespace) -> int:
+    from tograsp.bench.task_regions import TaskRegionBenchConfig, run_task_region_benchmark
+
+    result = run_task_region_benchmark(TaskRegionBenchConfig(scenes_per_task=args.scenes_per_task, seed=args.seed,
+                                                             camera=args.camera))
+    if not args.trials:
+        result.pop("trials")
+    if args.json:
+        _write_json(result)
+    else:
+        for task, row in [*result["by_task"].items(), ("overall", result["overall"])]:
+            if row["samples"]:
+                sys.stdout.write(f"{task:<24} mIoU {row['mIoU']:.3f} ({row['success']} > 0.5)   whole object "
+                                 f"{row['whole_object_mIoU']:.3f} ({row['whole_object_success']})\n")
+        sys.stdout.write(f"hidden grasp part: {result['hidden_grasp_part']} samples\n")
+    return 0
+
+
 def _cmd_bench_segmentation(args: argparse.Namespace) -> int:
     from tograsp.bench.segmentation import SegmentationBenchConfig, run_segmentation_benchmark
 
@@ -293,6 +311,14 @@ def build_parser() -> argparse.ArgumentParser:
                            help="open the jaws fully before the approach instead of to the proposed width")
     proposers.add_argument("--json", action="store_true")
     proposers.set_defaults(handler=_cmd_bench_proposers)
+    regions = bench.add_parser("task-regions", help="task-region IoU against the grasp part (semantic isolation)")
+    regions.add_argument("--scenes-per-task", type=int, default=5)
+    regions.add_argument("--seed", type=int, default=0)
+    regions.add_argument("--camera", default="angled", choices=("angled", "overhead"))
+    regions.add_argument("--trials", action="store_true", help="include every sample in the output")
+    regions.add_argument("--json", action="store_true")
+    regions.set_defaults(handler=_cmd_bench_task_regions)
+
     segmentation = bench.add_parser("segmentation", help="object-mask IoU of the tabletop segmenter (simulated)")
     segmentation.add_argument("--scenes", type=int, default=22)
     segmentation.add_argument("--seed", type=int, default=0)

@@ -44,7 +44,7 @@ from tograsp.grasping.kinematics import ArmFeasibilityConfig, arm_preset, check_
 from tograsp.grasping.overlay import draw_candidate_overlay, overlay_crop_box
 from tograsp.grasping.reachability import ReachabilityConfig, apply_gate, check_reachable
 from tograsp.grasping.region import RegionFilterConfig, filter_by_region
-from tograsp.perception.parts import PartsConfig, geometric_parts
+from tograsp.perception.parts import PartsConfig, clear_of, geometric_parts
 from tograsp.perception.tabletop import TabletopSegmenterConfig, segment_tabletop
 from tograsp.reasoning.critic import vlm_critic
 from tograsp.reasoning.parse import parse_instruction
@@ -74,6 +74,10 @@ class PipelineConfig:
         Thresholds of the rule critic.
     parts : PartsConfig
         Geometric part cues (used when either switch is on).
+    region_clearance_m : float
+        With semantic isolation, the task region keeps only points at least this far
+        from the parts to keep free (the Franka hand's palm reaches 3 cm around the grasp
+        centre, plus 2 cm); 0 keeps the whole grasp part.
     gripper : str
         Gripper preset (:data:`tograsp.core.gripper.GRIPPER_PRESETS`).
     segmenter : TabletopSegmenterConfig
@@ -106,6 +110,7 @@ class PipelineConfig:
     critic_backend: str = "rule"
     rule_critic: RuleCriticConfig = field(default_factory=RuleCriticConfig)
     parts: PartsConfig = field(default_factory=PartsConfig)
+    region_clearance_m: float = 0.05
     gripper: str = "franka"
     segmenter: TabletopSegmenterConfig = field(default_factory=TabletopSegmenterConfig)
     proposer: str = "antipodal"
@@ -151,6 +156,9 @@ class Selection:
         The part candidates (labels are geometric cues), when either switch is on.
     region_mask : numpy.ndarray of bool, shape (H, W)
         The task region grasps were proposed in and filtered by.
+    part_region_mask : numpy.ndarray of bool, shape (H, W)
+        The grasp part as grounded (the chosen part candidates), before the region was
+        kept clear of the parts to avoid; the whole object with isolation off.
     """
 
     record: DecisionRecord
@@ -162,6 +170,7 @@ class Selection:
     object_mask: NDArray[np.bool_]
     parts: Candidates | None = None
     region_mask: NDArray[np.bool_] | None = None
+    part_region_mask: NDArray[np.bool_] | None = None
 
     @property
     def final_grasp(self) -> FinalGrasp | None:
@@ -257,10 +266,10 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
     table_z, top_z = _table_and_top_z(observation, segmentation, object_mask)
 
     parts: Candidates | None = None
-    region_mask = object_mask
+    region_mask = part_region = object_mask
     if cfg.semantic_isolation or cfg.critic:
         with stages.stage("parts", "geometric-cues+rule") as slot:
-            parts, region_mask, slot["output"], slot["fallback_reason"] = _parts_stage(
+            parts, region_mask, part_region, slot["output"], slot["fallback_reason"] = _parts_stage(
                 observation, segmentation, object_mask, table_z, task, cfg)
     else:
         with stages.stage("parts", "none") as slot:
@@ -328,20 +337,25 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
         final_grasp=ranked[0] if ranked else None,
         notes=tuple(notes),
     )
-    return Selection(record, candidates, descriptors, decision, ranked, overlay, object_mask, parts, region_mask)
+    return Selection(record, candidates, descriptors, decision, ranked, overlay, object_mask, parts, region_mask,
+                     part_region)
 
 
 def _parts_stage(observation: Observation, segmentation, object_mask: NDArray[np.bool_], table_z: float,
                  task: TaskSpec | None, cfg: PipelineConfig
-                 ) -> tuple[Candidates | None, NDArray[np.bool_], dict[str, Any], str | None]:
-    """Part candidates of the largest object and the task region chosen among them."""
+                 ) -> tuple[Candidates | None, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any], str | None]:
+    """Part candidates of the largest object, the grasp part chosen among them, and the task region.
+
+    Returns ``(parts, region, part_region, output, fallback_reason)``: ``part_region`` is the
+    union of the chosen part candidates, ``region`` the same kept clear of the parts to avoid.
+    """
     if len(segmentation.objects) == 0:
-        return None, object_mask, {"task_region": "whole scene (no object)"}, "no object to cut into parts"
+        return None, object_mask, object_mask, {"task_region": "whole scene (no object)"}, "no object to cut into parts"
     target = segmentation.objects.masks[0]  # largest first; no recognition yet
     try:
         found = geometric_parts(observation, target, table_z, cfg.parts)
     except InputError as exc:
-        return None, object_mask, {"task_region": "whole object"}, f"no part candidates ({exc})"
+        return None, object_mask, object_mask, {"task_region": "whole object"}, f"no part candidates ({exc})"
     parts = found.candidates
     output: dict[str, Any] = {
         "object_shape": found.shape, "object_height_m": found.height_m,
@@ -351,18 +365,31 @@ def _parts_stage(observation: Observation, segmentation, object_mask: NDArray[np
     }
     if not cfg.semantic_isolation:
         output["task_region"] = "whole object (semantic isolation off; parts only label the descriptors)"
-        return parts, object_mask, output, None
+        return parts, object_mask, object_mask, output, None
     if task is None or len(parts) == 0:
         output["task_region"] = "whole object"
-        return parts, object_mask, output, "no task or no part candidates; region = whole object"
+        return parts, object_mask, object_mask, output, "no task or no part candidates; region = whole object"
     choice = select_task_region(task, parts)
     region = parts.masks[[i - parts.first_id for i in choice.region_ids]].any(axis=0) if choice.region_ids \
         else object_mask
     output.update({"selection": choice, "task_region": f"part candidates {list(choice.region_ids)}",
                    "region_pixels": int(region.sum())})
     if not region.any():
-        return parts, object_mask, output, "the selected region is empty; region = whole object"
-    return parts, region, output, choice.fallback_reason
+        return parts, object_mask, object_mask, output, "the selected region is empty; region = whole object"
+    fallback, part_region = choice.fallback_reason, region
+    if choice.avoid_ids and cfg.region_clearance_m > 0:
+        avoid = parts.masks[[i - parts.first_id for i in choice.avoid_ids]].any(axis=0)
+        cleared = clear_of(observation, region, avoid, cfg.region_clearance_m)
+        output["region_pixels_clear"] = int(cleared.sum())
+        if cleared.sum() >= cfg.parts.min_part_points:
+            region = cleared
+            output["task_region"] += (f", farther than {cfg.region_clearance_m * 100:.0f} cm from "
+                                      f"{list(choice.avoid_ids)}")
+        else:
+            note = (f"no region point is {cfg.region_clearance_m * 100:.0f} cm from the parts to keep free; "
+                    "the whole grasp part is kept")
+            fallback = f"{fallback}; {note}" if fallback else note
+    return parts, region, part_region, output, fallback
 
 
 def _arm_stage(reachable: GraspSet, gripper, cfg: PipelineConfig) -> tuple[GraspSet, dict[str, Any]]:

@@ -14,7 +14,7 @@ from tests.grasping.scenes import Box, Cylinder, look_at, render
 from tograsp.core.errors import InputError
 from tograsp.core.geometry import transform_points
 from tograsp.core.observation import Observation
-from tograsp.perception.parts import GeometricParts, PartsConfig, geometric_parts
+from tograsp.perception.parts import GeometricParts, PartsConfig, _split_index, clear_of, geometric_parts
 from tograsp.perception.tabletop import segment_tabletop
 
 K = np.array([[600.0, 0.0, 319.5], [0.0, 600.0, 239.5], [0.0, 0.0, 1.0]])
@@ -79,7 +79,7 @@ def test_flat_tool_ends_match_the_geometry(raycast_tool):
     _, narrow = world_points(obs, by_label["narrow thin end"])
     _, wide = world_points(obs, by_label["wide thick end"])
     assert inside(narrow, handle).mean() > 0.95
-    assert inside(wide, head).mean() > 0.75  # the head's half also holds the inner end of the handle
+    assert inside(wide, head).mean() > 0.95  # the cut falls where the cross-section changes
     assert narrow[:, 0].mean() < wide[:, 0].mean()  # the narrow end is on the handle's side
     assert cues["wide thick end"].extent_across_m > cues["narrow thin end"].extent_across_m
     assert cues["wide thick end"].extent_across_m == pytest.approx(0.07, abs=0.01)
@@ -235,3 +235,41 @@ def test_sim_heights_are_plausible(sim_scene):
     assert sim_scene("knife", 0)[3].height_m < 0.04
     assert sim_scene("kettle", 0)[3].height_m > 0.1
     assert sim_scene("travel_mug", 0)[3].height_m > 0.1
+
+
+# ---------------------------------------------------------------------------------------- change point, clearance
+
+
+@pytest.mark.parametrize("change", [1, 3, 6, 9, 11])
+def test_split_index_finds_a_step_in_the_profile(change):
+    profile = np.zeros((12, 2))
+    profile[change:] = [1.5, -0.7]
+    profile += np.random.default_rng(change).normal(0, 0.02, profile.shape)
+    assert _split_index(profile, np.ones(12, bool), 1) == change
+
+
+def test_split_index_ignores_missing_slices_and_respects_the_minimum():
+    profile = np.zeros((12, 2))
+    profile[10:] = 2.0
+    valid = np.ones(12, bool)
+    valid[4:7] = False
+    profile[4:7] = 50.0  # garbage in slices without points must not matter
+    assert _split_index(profile, valid, 1) == 10
+    assert _split_index(profile, valid, 3) == 9  # at least 3 slices per end
+
+
+def test_clear_of_drops_region_points_near_the_avoided_part(raycast_tool):
+    obs, mask, _, _, found = raycast_tool
+    by_label = dict(zip(found.candidates.labels, found.candidates.masks, strict=True))
+    handle, head = by_label["narrow thin end"], by_label["wide thick end"]
+    cleared = clear_of(obs, handle, head, 0.03)
+    assert cleared.any() and not (cleared & ~handle).any()
+    _, kept = world_points(obs, cleared)
+    _, head_points = world_points(obs, head)
+    nearest = np.min(np.linalg.norm(kept[:, None, :] - head_points[None, ::3, :], axis=2), axis=1)
+    assert nearest.min() > 0.03 - 2e-3
+    _, dropped = world_points(obs, handle & ~cleared)
+    assert dropped[:, 0].mean() > kept[:, 0].mean()  # what went is the end next to the head
+    np.testing.assert_array_equal(clear_of(obs, handle, head, 0.0), handle & obs.valid_depth)
+    with pytest.raises(InputError, match="distance >= 0"):
+        clear_of(obs, handle, head, -0.01)

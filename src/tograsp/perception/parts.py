@@ -3,8 +3,10 @@
 The object's valid points are lifted to the base frame (z up) and read by shape:
 
 * **elongated** objects lying on the table (tools: hammer, knife, spoon ...): the
-  footprint's principal axis is cut into slices (GHS, Hi-RAGrasp 2.3); the two ends
-  (``end_fraction`` of the length each) become candidates, each tagged by comparing
+  footprint's principal axis is cut into slices (GHS, Hi-RAGrasp 2.3), and the slices
+  are split in two where their cross-section (width across the axis, height) changes
+  most: a hammer's head from its handle, a knife's blade from its handle. The two
+  ends become candidates, each tagged by comparing
   them: ``"wide"``/``"narrow"`` (extent across the axis) and ``"thick"``/``"thin"``
   (height above the table), labelled e.g. ``"narrow thick end"``;
 * **upright** objects (containers): ``"top"`` (the highest band: lid, rim, opening),
@@ -32,7 +34,7 @@ from tograsp.core.geometry import transform_points
 from tograsp.core.observation import Observation
 from tograsp.core.records import Candidates
 
-__all__ = ["PartsConfig", "PartCue", "GeometricParts", "geometric_parts"]
+__all__ = ["PartsConfig", "PartCue", "GeometricParts", "geometric_parts", "clear_of"]
 
 
 @dataclass(frozen=True)
@@ -45,8 +47,11 @@ class PartsConfig:
         Footprint length / width above which an object counts as elongated ...
     max_elongated_height_m : float
         ... provided it is also lower than this (a tool lying flat).
-    end_fraction : float
-        Share of the length each end candidate covers (elongated objects).
+    slices : int
+        GHS slices along an elongated object's axis; the two end candidates meet where
+        the slices' width and height profile changes most (one change point).
+    min_end_slices : int
+        Fewest slices an end candidate covers.
     top_band_m : float
         Least depth of the ``"top"`` band below the highest point (upright objects) ...
     top_band_fraction : float
@@ -64,7 +69,8 @@ class PartsConfig:
 
     elongation_ratio: float = 2.2
     max_elongated_height_m: float = 0.07
-    end_fraction: float = 0.5
+    slices: int = 12
+    min_end_slices: int = 1
     top_band_m: float = 0.02
     top_band_fraction: float = 0.15
     body_split_fraction: float = 0.5
@@ -118,6 +124,39 @@ class GeometricParts:
     cues: tuple[PartCue, ...]
     shape: Literal["elongated", "upright"]
     height_m: float
+
+
+def clear_of(observation: Observation, region_mask: NDArray[np.bool_], avoid_mask: NDArray[np.bool_],
+             clearance_m: float) -> NDArray[np.bool_]:
+    """The pixels of ``region_mask`` whose 3D point is farther than ``clearance_m`` from every ``avoid_mask`` point.
+
+    A grasp centred there keeps the hand (fingers and palm reach a few centimetres
+    around the centre) off the parts the task needs free. Pixels without valid depth
+    are dropped from the region.
+
+    Parameters
+    ----------
+    observation : Observation
+        The frame both masks belong to.
+    region_mask, avoid_mask : numpy.ndarray of bool, shape (H, W)
+    clearance_m : float
+        Least distance in metres (>= 0).
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (H, W)
+    """
+    from scipy.spatial import cKDTree
+
+    if not np.isfinite(clearance_m) or clearance_m < 0:
+        raise InputError(describe("clearance_m", "a distance >= 0 in metres", clearance_m))
+    region_px, region_points = observation.points_cam(region_mask)
+    _, avoid_points = observation.points_cam(avoid_mask)
+    keep = np.ones(len(region_points), bool)
+    if len(avoid_points) and len(region_points) and clearance_m > 0:
+        distance, _ = cKDTree(avoid_points).query(region_points, distance_upper_bound=clearance_m)
+        keep = ~np.isfinite(distance)
+    return _mask_from(region_px, keep, observation.depth_m.shape)
 
 
 def _mask_from(pixels_vu: NDArray[np.int64], keep: NDArray[np.bool_], shape: tuple[int, int]) -> NDArray[np.bool_]:
@@ -183,12 +222,44 @@ def geometric_parts(observation: Observation, object_mask: NDArray[np.bool_], ta
     return GeometricParts(candidates, tuple(cues), shape, height)
 
 
+def _split_index(features: NDArray[np.float64], valid: NDArray[np.bool_], min_slices: int) -> int:
+    """Slice index ``s`` that best splits the profile into two constant segments ``[0, s)`` and ``[s, M)``.
+
+    The cost is the summed squared deviation of each segment's valid slices from its
+    mean (a one-change-point least-squares fit); ties go to the split nearest the middle.
+    """
+    m = len(features)
+    best, best_cost = m // 2, np.inf
+    for split in range(min_slices, m - min_slices + 1):
+        cost = 0.0
+        for segment in (slice(0, split), slice(split, m)):
+            values = features[segment][valid[segment]]
+            if len(values):
+                cost += float(((values - values.mean(axis=0)) ** 2).sum())
+        key = cost + 1e-9 * abs(split - m / 2)
+        if key < best_cost:
+            best, best_cost = split, key
+    return best
+
+
 def _elongated(pixels: NDArray[np.int64], along: NDArray[np.float64], across: NDArray[np.float64],
                z: NDArray[np.float64], cfg: PartsConfig, shape: tuple[int, int]
                ) -> tuple[list[NDArray[np.bool_]], list[PartCue]]:
+    """Cut a lying tool where its cross-section changes (GHS slices + one change point)."""
     low, high = np.percentile(along, [1, 99])
-    span = high - low
-    ends = [along <= low + cfg.end_fraction * span, along >= high - cfg.end_fraction * span]
+    edges = np.linspace(low, high, cfg.slices + 1)
+    index = np.clip(np.searchsorted(edges, along, side="right") - 1, 0, cfg.slices - 1)
+    features = np.zeros((cfg.slices, 2))
+    valid = np.zeros(cfg.slices, bool)
+    for k in range(cfg.slices):
+        members = index == k
+        if members.sum() >= max(5, cfg.min_part_points // 3):
+            width = max(_robust_range(across[members]), 1e-3)
+            height = max(float(np.percentile(z[members], 95)), 1e-3)
+            features[k] = np.log([width, height])
+            valid[k] = True
+    split = _split_index(features, valid, cfg.min_end_slices) if valid.sum() >= 2 else cfg.slices // 2
+    ends = [index < split, index >= split]
     widths = [_robust_range(across[e]) for e in ends]
     heights = [float(np.percentile(z[e], 95)) if e.any() else 0.0 for e in ends]
     masks, cues = [], []
