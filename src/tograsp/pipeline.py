@@ -78,6 +78,11 @@ class PipelineConfig:
         With semantic isolation, the task region keeps only points at least this far
         from the parts to keep free (the Franka hand's palm reaches 3 cm around the grasp
         centre, plus 2 cm); 0 keeps the whole grasp part.
+    tool_grip_band_m : float or None
+        For elongated objects (tools) with a part to keep free, the task region also
+        keeps only points within ``region_clearance_m + tool_grip_band_m`` of that part:
+        the handle next to the working end, where a heavy head twists the grip least.
+        None keeps the whole cleared handle.
     gripper : str
         Gripper preset (:data:`tograsp.core.gripper.GRIPPER_PRESETS`).
     segmenter : TabletopSegmenterConfig
@@ -111,6 +116,7 @@ class PipelineConfig:
     rule_critic: RuleCriticConfig = field(default_factory=RuleCriticConfig)
     parts: PartsConfig = field(default_factory=PartsConfig)
     region_clearance_m: float = 0.05
+    tool_grip_band_m: float | None = 0.08
     gripper: str = "franka"
     segmenter: TabletopSegmenterConfig = field(default_factory=TabletopSegmenterConfig)
     proposer: str = "antipodal"
@@ -381,6 +387,12 @@ def _parts_stage(observation: Observation, segmentation, object_mask: NDArray[np
         avoid = parts.masks[[i - parts.first_id for i in choice.avoid_ids]].any(axis=0)
         cleared = clear_of(observation, region, avoid, cfg.region_clearance_m)
         output["region_pixels_clear"] = int(cleared.sum())
+        if found.shape == "elongated" and cfg.tool_grip_band_m is not None:
+            band = clear_of(observation, region, avoid, cfg.region_clearance_m,
+                            cfg.region_clearance_m + cfg.tool_grip_band_m)
+            output["region_pixels_band"] = int(band.sum())
+            if band.sum() >= cfg.parts.min_part_points:
+                cleared = band
         if cleared.sum() >= cfg.parts.min_part_points:
             region = cleared
             output["task_region"] += (f", farther than {cfg.region_clearance_m * 100:.0f} cm from "

@@ -127,12 +127,14 @@ class GeometricParts:
 
 
 def clear_of(observation: Observation, region_mask: NDArray[np.bool_], avoid_mask: NDArray[np.bool_],
-             clearance_m: float) -> NDArray[np.bool_]:
+             clearance_m: float, max_distance_m: float | None = None) -> NDArray[np.bool_]:
     """The pixels of ``region_mask`` whose 3D point is farther than ``clearance_m`` from every ``avoid_mask`` point.
 
     A grasp centred there keeps the hand (fingers and palm reach a few centimetres
-    around the centre) off the parts the task needs free. Pixels without valid depth
-    are dropped from the region.
+    around the centre) off the parts the task needs free. With ``max_distance_m`` the
+    region also keeps only points within that distance of the avoided part (a band
+    next to it: a tool's handle near its heavy working end, where the torque on the
+    grip is smallest). Pixels without valid depth are dropped from the region.
 
     Parameters
     ----------
@@ -141,6 +143,8 @@ def clear_of(observation: Observation, region_mask: NDArray[np.bool_], avoid_mas
     region_mask, avoid_mask : numpy.ndarray of bool, shape (H, W)
     clearance_m : float
         Least distance in metres (>= 0).
+    max_distance_m : float, optional
+        Largest distance in metres (> ``clearance_m``); None: no upper bound.
 
     Returns
     -------
@@ -150,12 +154,17 @@ def clear_of(observation: Observation, region_mask: NDArray[np.bool_], avoid_mas
 
     if not np.isfinite(clearance_m) or clearance_m < 0:
         raise InputError(describe("clearance_m", "a distance >= 0 in metres", clearance_m))
+    if max_distance_m is not None and not (np.isfinite(max_distance_m) and max_distance_m > clearance_m):
+        raise InputError(describe("max_distance_m", f"None or a distance > clearance_m = {clearance_m}",
+                                  max_distance_m))
     region_px, region_points = observation.points_cam(region_mask)
     _, avoid_points = observation.points_cam(avoid_mask)
     keep = np.ones(len(region_points), bool)
-    if len(avoid_points) and len(region_points) and clearance_m > 0:
-        distance, _ = cKDTree(avoid_points).query(region_points, distance_upper_bound=clearance_m)
-        keep = ~np.isfinite(distance)
+    if len(avoid_points) and len(region_points) and (clearance_m > 0 or max_distance_m is not None):
+        distance, _ = cKDTree(avoid_points).query(region_points)
+        keep = distance > clearance_m
+        if max_distance_m is not None:
+            keep &= distance <= max_distance_m
     return _mask_from(region_px, keep, observation.depth_m.shape)
 
 

@@ -112,35 +112,48 @@ def _mat_to_quat(R: NDArray[np.float64], mj: Any) -> NDArray[np.float64]:
     return q
 
 
-def _vertical_line_hits_boxes(point: NDArray[np.float64], radius: float, box_pos: NDArray[np.float64],
-                              box_R: NDArray[np.float64], half: NDArray[np.float64]) -> bool:
-    """Whether the upward vertical ray from ``point`` passes within ~``radius`` of any box (slab test).
-
-    The boxes are inflated by ``radius`` (a slightly conservative Minkowski sum).
-    """
+def _vertical_rays_hit_boxes(points: NDArray[np.float64], box_pos: NDArray[np.float64],
+                             box_R: NDArray[np.float64], half: NDArray[np.float64]) -> bool:
+    """Whether the upward vertical ray from any of ``points`` (P, 3) passes through any box (slab test)."""
     up = np.array([0.0, 0.0, 1.0])
     for pos, R, h in zip(box_pos, box_R, half, strict=True):
-        p0 = R.T @ (point - pos)
+        p0 = (points - pos) @ R  # (P, 3) in the box frame
         u = R.T @ up
-        hh = h + radius
-        t_lo, t_hi = 0.0, np.inf
-        hit = True
+        t_lo = np.zeros(len(points))
+        t_hi = np.full(len(points), np.inf)
+        inside = np.ones(len(points), bool)
         for i in range(3):
             if abs(u[i]) < 1e-12:
-                if abs(p0[i]) > hh[i]:
-                    hit = False
-                    break
+                inside &= np.abs(p0[:, i]) <= h[i]
                 continue
-            a, b = (-hh[i] - p0[i]) / u[i], (hh[i] - p0[i]) / u[i]
-            if a > b:
-                a, b = b, a
-            t_lo, t_hi = max(t_lo, a), min(t_hi, b)
-            if t_lo > t_hi:
-                hit = False
-                break
-        if hit:
+            a, b = (-h[i] - p0[:, i]) / u[i], (h[i] - p0[:, i]) / u[i]
+            t_lo = np.maximum(t_lo, np.minimum(a, b))
+            t_hi = np.minimum(t_hi, np.maximum(a, b))
+        if np.any(inside & (t_lo <= t_hi)):
             return True
     return False
+
+
+def _footprint_samples(geom_type: int, size: NDArray[np.float64], rbound: float, n: int = 5) -> NDArray[np.float64]:
+    """Points (geom frame) filling a geom's volume on an n x n x 2 grid, for the "over a part" test.
+
+    Boxes, cylinders, capsules, spheres and ellipsoids use their own shape; other geoms
+    (meshes) their bounding sphere's cube, clipped to the sphere.
+    """
+    grid = np.linspace(-1.0, 1.0, n)
+    gx, gy, gz = np.meshgrid(grid, grid, np.array([-1.0, 1.0]), indexing="ij")
+    unit = np.stack([gx.ravel(), gy.ravel(), gz.ravel()], axis=1)
+    if geom_type == 6:  # box
+        return unit * size[:3]
+    if geom_type == 5:  # cylinder: radius, half-height
+        points = unit * np.array([size[0], size[0], size[1]])
+        return points[np.hypot(points[:, 0], points[:, 1]) <= size[0] + 1e-12]
+    if geom_type == 3:  # capsule: radius, half-length of the segment along z
+        points = unit * np.array([size[0], size[0], size[1] + size[0]])
+        return points[np.hypot(points[:, 0], points[:, 1]) <= size[0] + 1e-12]
+    extent = np.array([size[0]] * 3) if geom_type == 2 else (size[:3] if geom_type == 4 else np.array([rbound] * 3))
+    points = unit * extent
+    return points[np.linalg.norm(points / np.maximum(extent, 1e-12), axis=1) <= 1.0 + 1e-9]
 
 
 def _smooth(s: float) -> float:
@@ -244,6 +257,8 @@ def execute_grasp(world: SimWorld, pose_base: ArrayLike, width_m: float | None =
     min_dist = np.full(n_parts + 1, cfg.distance_range_m)
     over = np.zeros(n_parts + 1, bool)
     functional_parts = [pid for pid, role in world.part_roles.items() if role == "functional"]
+    samples = {g: _footprint_samples(int(m.geom_type[g]), m.geom_size[g], float(m.geom_rbound[g]))
+               for pid in functional_parts for g in world.part_geoms[pid]}
     rbound = m.geom_rbound
     gsize = m.geom_size
 
@@ -262,12 +277,11 @@ def execute_grasp(world: SimWorld, pose_base: ArrayLike, width_m: float | None =
         box_R = d.geom_xmat[gripper_geoms].reshape(-1, 3, 3)
         half = gsize[gripper_geoms]
         for pid in functional_parts:
-            gids = world.part_geoms[pid]
-            centres = d.geom_xpos[gids]
-            c = centres[:, :2].mean(axis=0)
-            radius = float(np.max(np.linalg.norm(centres[:, :2] - c, axis=1) + rbound[gids]))
-            base_z = float(np.min(centres[:, 2]))
-            if _vertical_line_hits_boxes(np.array([c[0], c[1], base_z]), radius, box_pos, box_R, half):
+            if over[pid]:
+                continue
+            points = np.concatenate([d.geom_xpos[g] + samples[g] @ d.geom_xmat[g].reshape(3, 3).T
+                                     for g in world.part_geoms[pid]])
+            if _vertical_rays_hit_boxes(points, box_pos, box_R, half):
                 over[pid] = True
 
     lift_start_R: dict[int, NDArray[np.float64]] = {}

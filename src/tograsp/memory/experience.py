@@ -1,0 +1,118 @@
+"""The experience record: one human correction of a part choice (Hi-RAGrasp 2.4-2.5).
+
+A person looked at the numbered part candidates of an object for a task, saw the
+reasoner pick the wrong one (or none), and pointed at the right one. The experience
+keeps what is needed to reuse that judgement on a new scene: the task text, what the
+object looked like (an image embedding and the crop on disk), its geometry (shape
+class and elongation, for the activation gate), which **cue** the right part carried
+(so the choice transfers to other views and instances, where IDs differ), how the
+parts were made (GHS slice count when relevant) and the person's reason.
+"""
+
+from __future__ import annotations
+
+import uuid
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tograsp.core._arrays import frozen, set_field
+from tograsp.core.errors import InputError, describe
+from tograsp.core.geometry import check_finite
+
+__all__ = ["Experience", "new_experience_id"]
+
+
+def new_experience_id() -> str:
+    """A fresh random experience ID (32 hex digits)."""
+    return uuid.uuid4().hex
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat(timespec="seconds")
+
+
+@dataclass(frozen=True, eq=False)
+class Experience:
+    """One stored correction.
+
+    Attributes
+    ----------
+    instruction : str
+        The task sentence the correction was made for.
+    action : str
+        The parsed task verb (``""`` when unknown).
+    target_object : str
+        The object's name as the person or reasoner gave it.
+    part_cue : str
+        Label of the part candidate the person chose (``"wide thick end"``).
+    part_role : {"grasp", "avoid"}
+        Whether the chosen part is where to grasp, or a part to keep free.
+    object_shape : {"elongated", "upright"}
+        Shape class of the object (the activation gate compares it).
+    elongation : float
+        Footprint length / width of the object (> 0).
+    text_embedding : numpy.ndarray of float32, shape (D,)
+        Unit vector of ``instruction`` by ``text_embedder``.
+    text_embedder : str
+        Name of the text embedder.
+    image_embedding : numpy.ndarray of float32, shape (E,)
+        Unit vector of the object by ``image_embedder``.
+    image_embedder : str
+        Name of the image embedder.
+    reasoning : str
+        The person's reason, in words.
+    ghs_slices : int or None
+        GHS slice count used when the parts were made, if any.
+    experience_id : str
+        Stable ID (random hex by default).
+    created_utc : str
+        ISO-8601 creation time.
+    source : str
+        Who made it (``"human"``, ``"oracle:simulator"`` for benchmark corrections).
+    """
+
+    instruction: str
+    action: str
+    target_object: str
+    part_cue: str
+    part_role: Literal["grasp", "avoid"]
+    object_shape: Literal["elongated", "upright"]
+    elongation: float
+    text_embedding: NDArray[np.float32]
+    text_embedder: str
+    image_embedding: NDArray[np.float32]
+    image_embedder: str
+    reasoning: str = ""
+    ghs_slices: int | None = None
+    experience_id: str = field(default_factory=new_experience_id)
+    created_utc: str = field(default_factory=_now)
+    source: str = "human"
+
+    def __post_init__(self) -> None:
+        for name in ("instruction", "target_object", "part_cue", "text_embedder", "image_embedder", "experience_id",
+                     "source"):
+            value = getattr(self, name)
+            if not isinstance(value, str) or not value.strip():
+                raise InputError(describe(f"Experience.{name}", "a non-empty string", repr(value)))
+        for name in ("action", "reasoning", "created_utc"):
+            if not isinstance(getattr(self, name), str):
+                raise InputError(describe(f"Experience.{name}", "a string", repr(getattr(self, name))))
+        if self.part_role not in ("grasp", "avoid"):
+            raise InputError(describe("Experience.part_role", "'grasp' or 'avoid'", repr(self.part_role)))
+        if self.object_shape not in ("elongated", "upright"):
+            raise InputError(describe("Experience.object_shape", "'elongated' or 'upright'", repr(self.object_shape)))
+        elongation = float(check_finite(self.elongation, "Experience.elongation", ()))
+        if elongation <= 0:
+            raise InputError(describe("Experience.elongation", "a ratio > 0", elongation))
+        set_field(self, "elongation", elongation)
+        for name in ("text_embedding", "image_embedding"):
+            vector = check_finite(getattr(self, name), f"Experience.{name}", (None,)).astype(np.float32)
+            if len(vector) == 0:
+                raise InputError(describe(f"Experience.{name}", "a non-empty vector", "an empty one"))
+            set_field(self, name, frozen(vector))
+        if self.ghs_slices is not None and (not isinstance(self.ghs_slices, (int, np.integer)) or self.ghs_slices < 1):
+            raise InputError(describe("Experience.ghs_slices", "None or an integer >= 1", self.ghs_slices))
