@@ -279,3 +279,19 @@ def test_render_scene_to_dir_writes_scene_and_pictures(tmp_path):
     scene = load_scene(tmp_path / "scene.npz")
     assert scene.ground_truth is not None
     assert "travel_mug/opening" in scene.ground_truth.part_names.values()
+
+
+def test_over_test_uses_the_parts_own_footprint():
+    from tograsp.sim.execution import _footprint_samples, _vertical_rays_hit_boxes
+
+    head = _footprint_samples(6, np.array([0.015, 0.05, 0.015]), 0.054)  # a hammer head lying across
+    assert np.all(np.abs(head) <= [0.015 + 1e-12, 0.05 + 1e-12, 0.015 + 1e-12])
+    assert np.ptp(head[:, 1]) == pytest.approx(0.1)
+    eye = np.eye(3)[None]
+    palm = np.array([[0.05, 0.02, 0.03]])  # half sizes of a palm box
+    beside = np.array([[0.08, 0.0, 0.05]])  # 8 cm along the handle from the head's centre, above the table
+    above = np.array([[0.0, 0.03, 0.08]])
+    assert not _vertical_rays_hit_boxes(head, beside, eye, palm)  # inside the old bounding disc, yet beside
+    assert _vertical_rays_hit_boxes(head, above, eye, palm)
+    lid = _footprint_samples(5, np.array([0.036, 0.011, 0.0]), 0.038)
+    assert np.all(np.hypot(lid[:, 0], lid[:, 1]) <= 0.036 + 1e-12)
