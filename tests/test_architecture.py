@@ -17,6 +17,7 @@ ALLOWED = {
     "grasping": {"io"},  # graspnetAPI / Contact-GraspNet conversions live at the I/O boundary
     "execution": set(),
     "reasoning": set(),
+    "memory": set(),
     "sim": {"io"},  # scene files
 }
 

@@ -85,3 +85,27 @@ def test_select_reports_a_bad_scene_file(tmp_path, caplog):
     bad.write_bytes(b"not a zip")
     assert main(["select", str(bad), "pick up the box", "--out", str(tmp_path / "o")]) == 2
     assert "FileFormatError" in caplog.text and "save_scene" in caplog.text  # says what was expected
+
+
+def test_memory_commands_store_and_find_a_correction(tmp_path, capsys):
+    pytest.importorskip("mujoco")
+    run, db = tmp_path / "run", str(tmp_path / "memory.db")
+    assert main(["demo", "--task", "sweep_with_hammer_head", "--seed", "100", "--out", str(run), "--json"]) == 0
+    capsys.readouterr()
+    base = ["memory", "--db", db, "--json"]
+    assert main([*base, "add", "--from", str(run), "--part", "1", "--reason", "the head sweeps",
+                 "--text-embedder", "hashing"]) == 0
+    added = json.loads(capsys.readouterr().out)
+    assert added["reasoning"] == "the head sweeps" and added["text_embedder"].startswith("hashing")
+    assert main([*base, "list"]) == 0
+    (row,) = json.loads(capsys.readouterr().out)
+    assert row["experience_id"] == added["experience_id"]
+    assert main([*base, "show", added["experience_id"]]) == 0
+    assert json.loads(capsys.readouterr().out)["image"].endswith(".png")
+    assert main([*base, "search", "sweep the hammer", "--text-embedder", "hashing"]) == 0
+    (hit,) = json.loads(capsys.readouterr().out)
+    assert hit["experience_id"] == added["experience_id"] and 0 < hit["similarity"] <= 1
+    assert main([*base, "add", "--from", str(run), "--part", "99", "--reason", "x",
+                 "--text-embedder", "hashing"]) == 2  # not a candidate ID: a typed error
+    assert main([*base, "delete", added["experience_id"]]) == 0
+    assert main([*base, "list"]) == 0 and json.loads(capsys.readouterr().out.splitlines()[-1]) == []

@@ -74,7 +74,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     overrides: dict[str, Any] = {k: v for k, v in (("task", args.task), ("seed", args.seed), ("camera", args.camera),
                                                    ("max_attempts", args.attempts)) if v is not None}
     pipeline, client = _pipeline_from_args(args, config.pipeline)
-    summary = run_demo(args.out, replace(config, pipeline=pipeline, **overrides), client=client)
+    recaller = None
+    if args.memory:
+        recaller = _recaller(args.memory, args.text_embedder)
+        pipeline = replace(pipeline, memory=True)
+    summary = run_demo(args.out, replace(config, pipeline=pipeline, **overrides), client=client, recaller=recaller)
     if args.json:
         _write_json(summary)
     else:
@@ -92,6 +96,14 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         ]
         sys.stdout.write("\n".join(lines) + "\n")
     return 0
+
+
+def _recaller(db: str, text: str):
+    from tograsp.memory.embedders import ColourShapeImageEmbedder, text_embedder
+    from tograsp.memory.retrieval import Recaller
+    from tograsp.memory.store import ExperienceStore
+
+    return Recaller(ExperienceStore(db), text_embedder(text), ColourShapeImageEmbedder())
 
 
 def _pipeline_from_args(args: argparse.Namespace, pipeline):
@@ -127,7 +139,11 @@ def _cmd_select(args: argparse.Namespace) -> int:
     if args.config is None or config.reachability.base_frame != observation.base_frame:
         config = replace(config, reachability=replace(config.reachability, base_frame=observation.base_frame))
     config, client = _pipeline_from_args(args, config)
-    selection = select_grasp(observation, args.instruction, config, client=client)
+    recaller = None
+    if args.memory:
+        recaller = _recaller(args.memory, args.text_embedder)
+        config = replace(config, memory=True)
+    selection = select_grasp(observation, args.instruction, config, client=client, recaller=recaller)
     written = write_selection(args.out, selection, observation)
     write_resolved_config(config, args.out)
     written.append("config.resolved.json")
@@ -143,6 +159,57 @@ def _cmd_select(args: argparse.Namespace) -> int:
             sys.stdout.write(f"fallback in {stage}: {reason}\n")
         sys.stdout.write(f"wrote: {', '.join(sorted(written))} in {args.out}\n")
     return 0 if selection.ranked else 1
+
+
+def _experience_row(experience) -> dict[str, Any]:
+    return {"experience_id": experience.experience_id, "created_utc": experience.created_utc,
+            "source": experience.source, "instruction": experience.instruction, "target_object":
+            experience.target_object, "part_cue": experience.part_cue, "part_role": experience.part_role,
+            "object_shape": experience.object_shape, "elongation": round(experience.elongation, 3),
+            "reasoning": experience.reasoning, "text_embedder": experience.text_embedder,
+            "image_embedder": experience.image_embedder}
+
+
+def _cmd_memory(args: argparse.Namespace) -> int:
+    from tograsp.memory.embedders import ColourShapeImageEmbedder, cosine, text_embedder
+    from tograsp.memory.store import ExperienceStore
+
+    with ExperienceStore(args.db) as store:
+        if args.memory_command == "add":
+            from tograsp.corrections import correction_from_run
+
+            ids = [int(i) for i in args.part.split(",")]
+            experience, crop = correction_from_run(args.run, ids, args.reason, text_embedder(args.text_embedder),
+                                                   ColourShapeImageEmbedder(), args.role, args.scene, args.source)
+            store.add(experience, crop)
+            result: Any = _experience_row(experience)
+        elif args.memory_command == "list":
+            result = [_experience_row(e) for e in store.all()]
+        elif args.memory_command == "show":
+            result = {**_experience_row(store.get(args.experience_id)),
+                      "image": str(store.image_path(args.experience_id) or "")}
+        elif args.memory_command == "delete":
+            if not store.delete(args.experience_id):
+                store.get(args.experience_id)  # raises the typed error that lists how to find IDs
+            result = {"deleted": args.experience_id}
+        else:  # search
+            embedder = text_embedder(args.text_embedder)
+            query = embedder.embed([args.instruction])[0]
+            rows = [(cosine(query, e.text_embedding), e) for e in store.all() if e.text_embedder == embedder.name]
+            result = [{"similarity": round(sim, 3), **_experience_row(e)}
+                      for sim, e in sorted(rows, key=lambda r: -r[0])[: args.top]]
+    if args.json or args.memory_command in ("show",):
+        _write_json(result)
+    elif isinstance(result, list):
+        for row in result:
+            prefix = f"{row['similarity']:.3f}  " if "similarity" in row else ""
+            sys.stdout.write(f"{prefix}{row['experience_id'][:8]}  {row['instruction']!r}: {row['part_role']} the "
+                             f"{row['part_cue']!r} ({row['target_object']}, {row['source']})\n")
+        if not result:
+            sys.stdout.write("no experience\n")
+    else:
+        sys.stdout.write(f"{json.dumps(result)}\n")
+    return 0
 
 
 def _cmd_sim_render(args: argparse.Namespace) -> int:
@@ -215,6 +282,26 @@ def _cmd_bench_task_regions(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench_memory(args: argparse.Namespace) -> int:
+    from tograsp.bench.memory import MemoryBenchConfig, run_memory_benchmark
+
+    result = run_memory_benchmark(MemoryBenchConfig(
+        test_seeds=args.test_seeds, train_seeds=tuple(int(s) for s in args.train_seeds.split(",")),
+        text_embedder=args.text_embedder, execute=args.execute))
+    if not args.trials:
+        result.pop("trials")
+    if args.json:
+        _write_json(result)
+    else:
+        for task, row in [*result["by_task"].items(), ("overall", {"without_memory": result["without_memory"],
+                                                                   "with_memory": result["with_memory"]})]:
+            off, on = row["without_memory"], row["with_memory"]
+            sys.stdout.write(f"{task:<24} without memory {off['success']} (mIoU {off['mIoU']:.3f})   with memory "
+                             f"{on['success']} (mIoU {on['mIoU']:.3f})\n")
+        sys.stdout.write(f"experience activated: {result['activated']}\n")
+    return 0
+
+
 def _cmd_bench_segmentation(args: argparse.Namespace) -> int:
     from tograsp.bench.segmentation import SegmentationBenchConfig, run_segmentation_benchmark
 
@@ -248,6 +335,10 @@ def _add_group_arguments(parser: argparse.ArgumentParser) -> None:
                         help="ablation group of the critic paper (default D: isolation and critic on)")
     parser.add_argument("--vlm", action="store_true",
                         help="use the VLM critic configured by TOGRASP_VLM_BASE_URL / TOGRASP_VLM_MODEL")
+    parser.add_argument("--memory", default=None, metavar="DB",
+                        help="recall corrected experience from this SQLite file (see `tograsp memory`)")
+    parser.add_argument("--text-embedder", default="auto", choices=("auto", "minilm", "hashing"),
+                        help="text embedder for --memory (auto: MiniLM when installed)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -282,6 +373,28 @@ def build_parser() -> argparse.ArgumentParser:
     _add_group_arguments(select)
     select.add_argument("--json", action="store_true", help="print the decision and grasps as JSON")
     select.set_defaults(handler=_cmd_select)
+
+    memory = commands.add_parser("memory", help="human-corrected experience: add, list, show, delete, search")
+    memory.add_argument("--db", default="tograsp-memory.db", help="the SQLite experience store")
+    memory.add_argument("--json", action="store_true")
+    memory.set_defaults(handler=_cmd_memory)
+    memory_commands = memory.add_subparsers(dest="memory_command", required=True, metavar="MEMORY_COMMAND")
+    add = memory_commands.add_parser("add", help="store a correction of a run: part N is the right one")
+    add.add_argument("--from", dest="run", required=True, help="folder of a demo or select run")
+    add.add_argument("--part", required=True, help="the part candidate ID(s) on parts.png, e.g. 2 or 1,2")
+    add.add_argument("--reason", required=True, help="why, in words")
+    add.add_argument("--role", default="grasp", choices=("grasp", "avoid"))
+    add.add_argument("--scene", default=None, help="scene file of the run (default: FROM/scene.npz)")
+    add.add_argument("--source", default="human")
+    add.add_argument("--text-embedder", default="auto", choices=("auto", "minilm", "hashing"))
+    memory_commands.add_parser("list", help="every stored experience")
+    for name in ("show", "delete"):
+        sub = memory_commands.add_parser(name, help=f"{name} one experience")
+        sub.add_argument("experience_id")
+    search = memory_commands.add_parser("search", help="stored tasks most similar to an instruction")
+    search.add_argument("instruction")
+    search.add_argument("--top", type=int, default=5)
+    search.add_argument("--text-embedder", default="auto", choices=("auto", "minilm", "hashing"))
 
     sim = commands.add_parser("sim", help="the simulated world").add_subparsers(dest="sim_command", required=True,
                                                                                  metavar="SIM_COMMAND")
@@ -318,6 +431,15 @@ def build_parser() -> argparse.ArgumentParser:
     regions.add_argument("--trials", action="store_true", help="include every sample in the output")
     regions.add_argument("--json", action="store_true")
     regions.set_defaults(handler=_cmd_bench_task_regions)
+
+    memory_bench = bench.add_parser("memory", help="part grounding with and without corrected experience")
+    memory_bench.add_argument("--test-seeds", type=int, default=5)
+    memory_bench.add_argument("--train-seeds", default="100", help="comma-separated seeds for the corrections")
+    memory_bench.add_argument("--text-embedder", default="auto", choices=("auto", "minilm", "hashing"))
+    memory_bench.add_argument("--execute", action="store_true", help="also execute and judge the grasps")
+    memory_bench.add_argument("--trials", action="store_true", help="include every sample in the output")
+    memory_bench.add_argument("--json", action="store_true")
+    memory_bench.set_defaults(handler=_cmd_bench_memory)
 
     segmentation = bench.add_parser("segmentation", help="object-mask IoU of the tabletop segmenter (simulated)")
     segmentation.add_argument("--scenes", type=int, default=22)

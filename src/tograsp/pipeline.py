@@ -26,7 +26,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -49,8 +49,11 @@ from tograsp.perception.tabletop import TabletopSegmenterConfig, segment_tableto
 from tograsp.reasoning.critic import vlm_critic
 from tograsp.reasoning.parse import parse_instruction
 from tograsp.reasoning.rule_critic import RuleCriticConfig, rule_critic
-from tograsp.reasoning.select import select_task_region
+from tograsp.reasoning.select import select_task_region, select_with_exemplar
 from tograsp.reasoning.vlm_client import ChatClient
+
+if TYPE_CHECKING:
+    from tograsp.memory.retrieval import Recaller
 
 __all__ = ["PipelineConfig", "Selection", "select_grasp"]
 
@@ -67,6 +70,10 @@ class PipelineConfig:
         Ablation switch: propose and filter in the task region (off: the whole object).
     critic : bool
         Ablation switch: rank candidates with the critic (off: best reachable score).
+    memory : bool
+        Ablation switch: recall human-corrected experience before choosing the task
+        region (needs a ``recaller`` in :func:`select_grasp`); an activated exemplar's
+        part cue replaces the rule reasoner's.
     critic_backend : {"rule", "vlm"}
         The critic: the offline rule critic, or a VLM through the ``client`` given to
         :func:`select_grasp`.
@@ -112,6 +119,7 @@ class PipelineConfig:
 
     semantic_isolation: bool = False
     critic: bool = False
+    memory: bool = False
     critic_backend: str = "rule"
     rule_critic: RuleCriticConfig = field(default_factory=RuleCriticConfig)
     parts: PartsConfig = field(default_factory=PartsConfig)
@@ -210,7 +218,7 @@ def _proposer(config: PipelineConfig) -> Callable[[Observation, NDArray[np.bool_
 
 
 def select_grasp(observation: Observation, instruction: str, config: PipelineConfig | None = None, *,
-                 client: ChatClient | None = None) -> Selection:
+                 client: ChatClient | None = None, recaller: Recaller | None = None) -> Selection:
     """Choose ranked grasps for one observation and instruction (see the module docstring).
 
     Parameters
@@ -223,6 +231,8 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
     client : ChatClient, optional
         The VLM for ``critic_backend="vlm"`` (for example
         ``OpenAICompatibleClient(VLMConfig.from_env())``); required then, unused otherwise.
+    recaller : Recaller, optional
+        Experience retrieval (:class:`tograsp.memory.retrieval.Recaller`) for ``memory=True``.
 
     Returns
     -------
@@ -241,6 +251,9 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
         raise ConfigError(describe("reachability.base_frame", f"the observation's base frame "
                                    f"{observation.base_frame!r}", repr(cfg.reachability.base_frame)))
     use_vlm = cfg.critic and cfg.critic_backend == "vlm"
+    if cfg.memory and recaller is None:
+        raise ConfigError(describe("recaller", "a tograsp.memory.retrieval.Recaller for memory=True", None,
+                                   "Open an ExperienceStore and pass recaller=Recaller(store, text, image)."))
     if use_vlm and client is None:
         raise ConfigError(describe("client", "a ChatClient for critic_backend='vlm'", None,
                                    "Pass client=OpenAICompatibleClient(VLMConfig.from_env()), or use the rule critic."))
@@ -273,10 +286,12 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
 
     parts: Candidates | None = None
     region_mask = part_region = object_mask
-    if cfg.semantic_isolation or cfg.critic:
+    if cfg.semantic_isolation or cfg.critic or cfg.memory:
         with stages.stage("parts", "geometric-cues+rule") as slot:
             parts, region_mask, part_region, slot["output"], slot["fallback_reason"] = _parts_stage(
-                observation, segmentation, object_mask, table_z, task, cfg)
+                observation, segmentation, object_mask, table_z, task, cfg, recaller, stages, instruction)
+            if slot["output"].get("selection") is not None and slot["output"]["selection"].source != "rule":
+                slot["backend"] = f"geometric-cues+{slot['output']['selection'].source}"
     else:
         with stages.stage("parts", "none") as slot:
             slot["output"] = {"task_region": "whole object (semantic isolation off)"}
@@ -348,7 +363,8 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
 
 
 def _parts_stage(observation: Observation, segmentation, object_mask: NDArray[np.bool_], table_z: float,
-                 task: TaskSpec | None, cfg: PipelineConfig
+                 task: TaskSpec | None, cfg: PipelineConfig, recaller: Recaller | None = None,
+                 stages: _Stages | None = None, instruction: str = ""
                  ) -> tuple[Candidates | None, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any], str | None]:
     """Part candidates of the largest object, the grasp part chosen among them, and the task region.
 
@@ -364,18 +380,42 @@ def _parts_stage(observation: Observation, segmentation, object_mask: NDArray[np
         return None, object_mask, object_mask, {"task_region": "whole object"}, f"no part candidates ({exc})"
     parts = found.candidates
     output: dict[str, Any] = {
-        "object_shape": found.shape, "object_height_m": found.height_m,
+        "object_shape": found.shape, "object_height_m": found.height_m, "elongation": round(found.elongation, 3),
         "candidates": [{"id": int(i), "label": cue.label, "points": cue.points,
                         "extent_across_m": round(cue.extent_across_m, 4), "height_m": round(cue.height_m, 4)}
                        for i, cue in zip(parts.ids, found.cues, strict=True)],
     }
+    recall = None
+    if cfg.memory and recaller is not None and stages is not None:
+        with stages.stage("recall", f"experience:{recaller.text_embedder.name}") as recall_slot:
+            target_name = task.target_object if task is not None else ""
+            recall = recaller.recall(instruction, target_name, observation.rgb, target, found.shape, found.elongation)
+            exemplar = recall.experience
+            recall_slot["output"] = {
+                "level": recall.level, "activated": recall.activated, "reason": recall.reason,
+                "text_similarity": recall.text_similarity, "image_similarity": recall.image_similarity,
+                "instance_distance": _finite(recall.instance_distance),
+                "scores": [{k: _finite(v) for k, v in row.items()} for row in recall.candidates],
+                "experience": None if exemplar is None else {
+                    "experience_id": exemplar.experience_id, "instruction": exemplar.instruction,
+                    "target_object": exemplar.target_object, "part_cue": exemplar.part_cue,
+                    "part_role": exemplar.part_role, "reasoning": exemplar.reasoning, "source": exemplar.source},
+            }
+            if not recall.activated:
+                recall_slot["fallback_reason"] = f"{recall.reason}; the reasoner's own knowledge is used"
     if not cfg.semantic_isolation:
         output["task_region"] = "whole object (semantic isolation off; parts only label the descriptors)"
         return parts, object_mask, object_mask, output, None
-    if task is None or len(parts) == 0:
+    if (task is None and not (recall and recall.activated)) or len(parts) == 0:
         output["task_region"] = "whole object"
         return parts, object_mask, object_mask, output, "no task or no part candidates; region = whole object"
-    choice = select_task_region(task, parts)
+    if recall is not None and recall.activated and recall.experience is not None:
+        exemplar = recall.experience
+        choice = select_with_exemplar(task, parts, exemplar.part_cue, exemplar.part_role,
+                                      f"experience:{exemplar.experience_id[:8]}", exemplar.reasoning)
+    else:
+        assert task is not None
+        choice = select_task_region(task, parts)
     region = parts.masks[[i - parts.first_id for i in choice.region_ids]].any(axis=0) if choice.region_ids \
         else object_mask
     output.update({"selection": choice, "task_region": f"part candidates {list(choice.region_ids)}",
@@ -402,6 +442,11 @@ def _parts_stage(observation: Observation, segmentation, object_mask: NDArray[np
                     "the whole grasp part is kept")
             fallback = f"{fallback}; {note}" if fallback else note
     return parts, region, part_region, output, fallback
+
+
+def _finite(value: Any) -> Any:
+    """None for an infinite float (JSON has no infinity), the value otherwise."""
+    return None if isinstance(value, float) and not np.isfinite(value) else value
 
 
 def _arm_stage(reachable: GraspSet, gripper, cfg: PipelineConfig) -> tuple[GraspSet, dict[str, Any]]:

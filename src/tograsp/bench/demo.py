@@ -24,7 +24,7 @@ import logging
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tograsp.bench.tasks import judge, task_definition
 from tograsp.core.config import write_resolved_config
@@ -33,6 +33,9 @@ from tograsp.execution.routine import execute_ranked
 from tograsp.outputs import write_selection
 from tograsp.pipeline import PipelineConfig, select_grasp
 from tograsp.reasoning.vlm_client import ChatClient
+
+if TYPE_CHECKING:
+    from tograsp.memory.retrieval import Recaller
 
 __all__ = ["DemoConfig", "run_demo"]
 
@@ -65,8 +68,8 @@ class DemoConfig:
     pipeline: PipelineConfig = field(default_factory=lambda: PipelineConfig(semantic_isolation=True, critic=True))
 
 
-def run_demo(out_dir: str | Path, config: DemoConfig | None = None, client: ChatClient | None = None
-             ) -> dict[str, Any]:
+def run_demo(out_dir: str | Path, config: DemoConfig | None = None, client: ChatClient | None = None,
+             recaller: Recaller | None = None) -> dict[str, Any]:
     """Run the demo and write its files; returns the summary that ``outcome.json`` holds.
 
     Parameters
@@ -75,6 +78,8 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None, client: Chat
     config : DemoConfig, optional
     client : ChatClient, optional
         The VLM for ``pipeline.critic_backend="vlm"``.
+    recaller : Recaller, optional
+        Experience retrieval for ``pipeline.memory=True``.
 
     Raises
     ------
@@ -102,7 +107,7 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None, client: Chat
 
         pipeline_cfg = replace(cfg.pipeline, reachability=replace(cfg.pipeline.reachability,
                                                                   base_frame=observation.base_frame))
-        selection = select_grasp(observation, task.instruction, pipeline_cfg, client=client)
+        selection = select_grasp(observation, task.instruction, pipeline_cfg, client=client, recaller=recaller)
 
         robot = SimRobot(world)
         if selection.ranked:

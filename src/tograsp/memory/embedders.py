@@ -5,8 +5,8 @@ Offline defaults that need nothing beyond numpy, and say what they are:
 * :class:`HashingTextEmbedder` (``"hashing"``): word unigrams and character trigrams
   hashed into a fixed-size, L2-normalised count vector. It measures word overlap,
   not meaning ("sweep" and "clear" are unrelated to it).
-* :class:`ColourShapeImageEmbedder` (``"colour-shape"``): the object's hue/saturation
-  histogram plus the scale-free shape of its mask (elongation, fill, Hu moments).
+* :class:`ColourShapeImageEmbedder` (``"colour-shape"``): the object's silhouette on a
+  rotation- and scale-free grid, plus its hue/saturation histogram.
 
 The learned text embedder :class:`MiniLMTextEmbedder` (``"minilm"``, extra ``embed``)
 runs sentence-transformers' all-MiniLM-L6-v2 from the weights that the PyPI package
@@ -159,62 +159,69 @@ def text_embedder(name: str = "auto") -> TextEmbedder:
 
 
 class ColourShapeImageEmbedder:
-    """Hue/saturation histogram of the object's pixels plus the shape of its mask (see the module docstring).
+    """The object's silhouette on a canonical grid plus its hue/saturation histogram (see the module docstring).
+
+    The mask's pixels are rotated onto their principal axes, scaled by their half
+    length, flipped so that the heavier half lies on the positive side, and counted on
+    a ``grid_along x grid_across`` grid: a rotation- and scale-free silhouette that
+    tells a hammer's T from a knife's bar or a mug's disc. The colour part is a
+    hue/saturation histogram of the object's pixels, weighted by ``colour_weight``.
 
     Parameters
     ----------
+    grid_along, grid_across : int
+        Silhouette grid size.
     hue_bins, saturation_bins : int
-        Histogram size.
-    shape_weight : float
-        Weight of the shape part against the colour part (both are unit vectors before weighting).
+        Colour histogram size.
+    colour_weight : float
+        Weight of the colour part against the silhouette (both unit vectors before weighting).
     """
 
-    def __init__(self, hue_bins: int = 12, saturation_bins: int = 4, shape_weight: float = 1.0) -> None:
-        if hue_bins < 1 or saturation_bins < 1 or not shape_weight >= 0:
-            raise InputError(describe("ColourShapeImageEmbedder", "bins >= 1 and shape_weight >= 0",
-                                      (hue_bins, saturation_bins, shape_weight)))
-        self.hue_bins, self.saturation_bins, self.shape_weight = int(hue_bins), int(saturation_bins), float(
-            shape_weight)
-        self.name = f"colour-shape-{self.hue_bins}x{self.saturation_bins}"
+    def __init__(self, grid_along: int = 24, grid_across: int = 12, hue_bins: int = 12, saturation_bins: int = 4,
+                 colour_weight: float = 0.5) -> None:
+        if min(grid_along, grid_across, hue_bins, saturation_bins) < 1 or not colour_weight >= 0:
+            raise InputError(describe("ColourShapeImageEmbedder", "grid and bin sizes >= 1 and colour_weight >= 0",
+                                      (grid_along, grid_across, hue_bins, saturation_bins, colour_weight)))
+        self.grid = (int(grid_along), int(grid_across))
+        self.bins = (int(hue_bins), int(saturation_bins))
+        self.colour_weight = float(colour_weight)
+        self.name = f"colour-shape-{self.grid[0]}x{self.grid[1]}-{self.bins[0]}x{self.bins[1]}-w{self.colour_weight:g}"
 
     def embed(self, rgb: NDArray[np.uint8], mask: NDArray[np.bool_]) -> NDArray[np.float32]:
         image = check_rgb(rgb)
         m = check_mask(mask, "mask", image.shape[:2])
         if m.sum() < 3:
             raise InputError(describe("mask", "an object mask with at least 3 pixels", int(m.sum())))
-        pixels = image[m].astype(np.float64) / 255.0
-        high, low = pixels.max(axis=1), pixels.min(axis=1)
-        chroma = high - low
-        saturation = np.where(high > 0, chroma / np.maximum(high, 1e-9), 0.0)
-        r, g, b = pixels.T
-        hue = np.zeros(len(pixels))
-        nz = chroma > 1e-9
-        hue = np.where(nz & (high == r), ((g - b) / np.maximum(chroma, 1e-9)) % 6, hue)
-        hue = np.where(nz & (high == g) & (high != r), (b - r) / np.maximum(chroma, 1e-9) + 2, hue)
-        hue = np.where(nz & (high == b) & (high != r) & (high != g), (r - g) / np.maximum(chroma, 1e-9) + 4, hue)
-        histogram, _, _ = np.histogram2d(hue / 6.0, saturation, bins=(self.hue_bins, self.saturation_bins),
-                                         range=((0, 1), (0, 1)))
-        colour = _unit(histogram.ravel())
-        shape = _unit(_shape_features(m))
-        return _unit(np.concatenate([colour, self.shape_weight * shape]))
+        shape = _unit(_silhouette(m, self.grid).ravel())
+        colour = _unit(_hue_saturation_histogram(image[m], self.bins).ravel())
+        return _unit(np.concatenate([shape, self.colour_weight * colour]))
 
 
-def _shape_features(mask: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """Scale- and rotation-free shape numbers: elongation, fill of the oriented box, log Hu moments."""
+def _silhouette(mask: NDArray[np.bool_], grid: tuple[int, int]) -> NDArray[np.float64]:
+    """Counts of the mask's pixels on a principal-axis grid (rotation-, scale- and flip-normalised)."""
     v, u = np.nonzero(mask)
     points = np.stack([u, v], axis=1).astype(np.float64)
     centred = points - points.mean(axis=0)
-    eigenvalues, vectors = np.linalg.eigh(np.cov(centred.T) + 1e-9 * np.eye(2))
-    elongation = float(np.sqrt(eigenvalues[1] / max(eigenvalues[0], 1e-9)))
+    _, vectors = np.linalg.eigh(np.cov(centred.T) + 1e-9 * np.eye(2))
     along, across = centred @ vectors[:, 1], centred @ vectors[:, 0]
-    box = max(np.ptp(along) * np.ptp(across), 1.0)
-    fill = len(points) / box
-    mu = {(p, q): float(np.mean(centred[:, 0] ** p * centred[:, 1] ** q)) for p in range(4) for q in range(4)
-          if p + q in (2, 3)}
-    scale = max(mu[(2, 0)] + mu[(0, 2)], 1e-9)
-    n = {k: v / scale ** (1 + sum(k) / 2) for k, v in mu.items()}
-    hu1 = n[(2, 0)] + n[(0, 2)]
-    hu2 = (n[(2, 0)] - n[(0, 2)]) ** 2 + 4 * n[(1, 1)] ** 2
-    hu3 = (n[(3, 0)] - 3 * n[(1, 2)]) ** 2 + (3 * n[(2, 1)] - n[(0, 3)]) ** 2
-    logs = [np.sign(h) * np.log10(abs(h) + 1e-12) / 12.0 for h in (hu1, hu2, hu3)]
-    return np.array([np.log(elongation), fill, *logs], dtype=np.float64)
+    half = max(float(np.abs(along).max()), 1e-9)
+    along, across = along / half, across / half
+    if (along**3).sum() < 0:  # the heavier tail on the positive side
+        along = -along
+    if (across**3).sum() < 0:
+        across = -across
+    counts, _, _ = np.histogram2d(along, across, bins=grid, range=((-1.0, 1.0), (-0.5, 0.5)))
+    return counts
+
+
+def _hue_saturation_histogram(pixels_rgb: NDArray[np.uint8], bins: tuple[int, int]) -> NDArray[np.float64]:
+    pixels = pixels_rgb.astype(np.float64) / 255.0
+    high, low = pixels.max(axis=1), pixels.min(axis=1)
+    chroma = high - low
+    saturation = np.where(high > 0, chroma / np.maximum(high, 1e-9), 0.0)
+    r, g, b = pixels.T
+    safe = np.maximum(chroma, 1e-9)
+    hue = np.where(high == r, ((g - b) / safe) % 6, np.where(high == g, (b - r) / safe + 2, (r - g) / safe + 4))
+    hue = np.where(chroma > 1e-9, hue, 0.0)
+    histogram, _, _ = np.histogram2d(hue / 6.0, saturation, bins=bins, range=((0, 1), (0, 1)))
+    return histogram

@@ -5,8 +5,8 @@ reasoner pick the wrong one (or none), and pointed at the right one. The experie
 keeps what is needed to reuse that judgement on a new scene: the task text, what the
 object looked like (an image embedding and the crop on disk), its geometry (shape
 class and elongation, for the activation gate), which **cue** the right part carried
-(so the choice transfers to other views and instances, where IDs differ), how the
-parts were made (GHS slice count when relevant) and the person's reason.
+(so the choice transfers to other views and instances, where IDs differ) and the
+person's reason.
 """
 
 from __future__ import annotations
@@ -65,8 +65,6 @@ class Experience:
         Name of the image embedder.
     reasoning : str
         The person's reason, in words.
-    ghs_slices : int or None
-        GHS slice count used when the parts were made, if any.
     experience_id : str
         Stable ID (random hex by default).
     created_utc : str
@@ -87,7 +85,6 @@ class Experience:
     image_embedding: NDArray[np.float32]
     image_embedder: str
     reasoning: str = ""
-    ghs_slices: int | None = None
     experience_id: str = field(default_factory=new_experience_id)
     created_utc: str = field(default_factory=_now)
     source: str = "human"
@@ -114,5 +111,3 @@ class Experience:
             if len(vector) == 0:
                 raise InputError(describe(f"Experience.{name}", "a non-empty vector", "an empty one"))
             set_field(self, name, frozen(vector))
-        if self.ghs_slices is not None and (not isinstance(self.ghs_slices, (int, np.integer)) or self.ghs_slices < 1):
-            raise InputError(describe("Experience.ghs_slices", "None or an integer >= 1", self.ghs_slices))

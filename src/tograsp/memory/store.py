@@ -27,7 +27,7 @@ logger = logging.getLogger(__name__)
 SCHEMA_VERSION = 1
 
 _COLUMNS = ("experience_id", "created_utc", "source", "instruction", "action", "target_object", "part_cue",
-            "part_role", "object_shape", "elongation", "ghs_slices", "reasoning", "text_embedder", "text_embedding",
+            "part_role", "object_shape", "elongation", "reasoning", "text_embedder", "text_embedding",
             "image_embedder", "image_embedding")
 
 _SCHEMA = """
@@ -43,7 +43,6 @@ CREATE TABLE IF NOT EXISTS experiences (
     part_role TEXT NOT NULL CHECK (part_role IN ('grasp', 'avoid')),
     object_shape TEXT NOT NULL CHECK (object_shape IN ('elongated', 'upright')),
     elongation REAL NOT NULL,
-    ghs_slices INTEGER,
     reasoning TEXT NOT NULL,
     text_embedder TEXT NOT NULL,
     text_embedding BLOB NOT NULL,

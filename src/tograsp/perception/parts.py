@@ -118,12 +118,16 @@ class GeometricParts:
         How the object was read.
     height_m : float
         Object height above the table.
+    elongation : float
+        Footprint length / width (5th-95th percentile extents along and across the
+        footprint's principal axis), > 0.
     """
 
     candidates: Candidates
     cues: tuple[PartCue, ...]
     shape: Literal["elongated", "upright"]
     height_m: float
+    elongation: float = 1.0
 
 
 def clear_of(observation: Observation, region_mask: NDArray[np.bool_], avoid_mask: NDArray[np.bool_],
@@ -228,7 +232,7 @@ def geometric_parts(observation: Observation, object_mask: NDArray[np.bool_], ta
     stack = np.stack(masks) if masks else np.zeros((0,) + mask.shape, bool)
     candidates = Candidates(stack, tuple(c.label for c in cues), np.ones(len(cues)), ("geometric-cues",) * len(cues),
                             first_id=cfg.first_id, kind="part")
-    return GeometricParts(candidates, tuple(cues), shape, height)
+    return GeometricParts(candidates, tuple(cues), shape, height, length / width)
 
 
 def _split_index(features: NDArray[np.float64], valid: NDArray[np.bool_], min_slices: int) -> int:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from tograsp.core.records import Candidates, TaskSpec
 from tograsp.reasoning.knowledge import ACTIONS, part_cue
 
-__all__ = ["PartSelection", "label_matches", "select_task_region", "part_roles_by_label"]
+__all__ = ["PartSelection", "label_matches", "select_task_region", "select_with_exemplar", "part_roles_by_label"]
 
 
 @dataclass(frozen=True)
@@ -95,3 +95,47 @@ def select_task_region(task: TaskSpec, parts: Candidates) -> PartSelection:
     reason = (f"no part candidate carries the cue of the {wanted} (labels: {list(parts.labels)}); "
               f"region = the object minus the parts to avoid {list(avoid_ids)}")
     return PartSelection((), avoid_ids, region, reason, "rule", fallback_reason=reason)
+
+
+def select_with_exemplar(task: TaskSpec | None, parts: Candidates, cue: str, role: str, source: str,
+                         reason: str = "") -> PartSelection:
+    """Exemplar-aligned selection (Hi-RAGrasp 2.7): the candidates carrying a retrieved experience's cue.
+
+    Parameters
+    ----------
+    task : TaskSpec or None
+        The parsed task; its avoid parts still stay free (and with ``role="avoid"`` its
+        grasp parts are the fallback region).
+    parts : Candidates
+        The part candidates of this object.
+    cue : str
+        The label of the part the person chose in the experience.
+    role : {"grasp", "avoid"}
+        Whether that part is where to grasp or a part to keep free.
+    source : str
+        ``"experience:<id>"``.
+    reason : str
+        Why the experience was retrieved (kept in the reasoning).
+
+    Returns
+    -------
+    PartSelection
+        With ``fallback_reason`` set (and the rule's choice) when no candidate carries the cue.
+    """
+    ids = [int(i) for i in parts.ids]
+    matching = tuple(i for i, label in zip(ids, parts.labels, strict=True) if label_matches(label, cue))
+    rule = select_task_region(task, parts) if task is not None else None
+    if not matching:
+        why = f"no part candidate carries the experience's cue {cue!r} (labels: {list(parts.labels)})"
+        if rule is None:
+            return PartSelection((), (), tuple(ids), why, source, fallback_reason=why)
+        return PartSelection(rule.grasp_ids, rule.avoid_ids, rule.region_ids, f"{why}; {rule.reasoning}", rule.source,
+                             fallback_reason=why)
+    if role == "avoid":
+        region = tuple(i for i in ids if i not in matching)
+        return PartSelection((), matching, region or tuple(ids),
+                             f"aligned with a corrected exemplar: keep the {cue} ({list(matching)}) free. {reason}",
+                             source)
+    avoid = tuple(i for i in (rule.avoid_ids if rule else ()) if i not in matching)
+    return PartSelection(matching, avoid, matching,
+                         f"aligned with a corrected exemplar: grasp the {cue} ({list(matching)}). {reason}", source)

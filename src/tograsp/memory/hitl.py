@@ -1,0 +1,102 @@
+"""Human-in-the-loop correction (Hi-RAGrasp 2.4): turn "part N is the right one" into a stored experience.
+
+The person sees the numbered part candidates (``parts.png``), and names the candidate(s)
+that the task should grasp (or keep free) with a reason. :func:`make_experience` builds
+the :class:`~tograsp.memory.experience.Experience` from that choice and the object it
+was made on: the chosen candidates' cue (not their numbers, which change from view to
+view): the label of one candidate, or the words that the labels of several share
+("lower body" + "upper body" -> "body"), the object's shape class and elongation, and
+the text and image embeddings.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tograsp.core.errors import InputError, describe
+from tograsp.core.geometry import check_mask, check_rgb
+from tograsp.core.records import Candidates
+from tograsp.memory.embedders import ImageEmbedder, TextEmbedder
+from tograsp.memory.experience import Experience
+
+__all__ = ["make_experience", "object_crop", "shared_cue"]
+
+
+def object_crop(rgb: NDArray[np.uint8], mask: NDArray[np.bool_], margin_px: int = 8) -> NDArray[np.uint8]:
+    """The object's bounding box (plus a margin) cut out of ``rgb``, background whitened."""
+    image = check_rgb(rgb)
+    m = check_mask(mask, "mask", image.shape[:2])
+    if not m.any():
+        raise InputError(describe("mask", "a non-empty object mask", "an empty mask"))
+    v, u = np.nonzero(m)
+    top, bottom = max(v.min() - margin_px, 0), min(v.max() + margin_px + 1, image.shape[0])
+    left, right = max(u.min() - margin_px, 0), min(u.max() + margin_px + 1, image.shape[1])
+    crop = image[top:bottom, left:right].copy()
+    crop[~m[top:bottom, left:right]] = 255
+    return crop
+
+
+def shared_cue(labels: list[str] | tuple[str, ...]) -> str:
+    """The cue of several chosen candidates: the words all their labels share, in the first label's order.
+
+    Raises
+    ------
+    InputError
+        For no labels, or labels that share no word (choose them one at a time).
+    """
+    if not labels:
+        raise InputError(describe("labels", "at least one chosen part label", "none"))
+    common = set(labels[0].split()).intersection(*(set(label.split()) for label in labels[1:]))
+    words = [w for w in labels[0].split() if w in common]
+    if not words:
+        raise InputError(describe("chosen parts", "candidates whose labels share a word (one cue)", list(labels),
+                                  "Choose one candidate, or candidates of one kind (e.g. both body bands)."))
+    return " ".join(words)
+
+
+def make_experience(instruction: str, action: str, target_object: str, parts: Candidates,
+                    chosen_id: int | tuple[int, ...] | list[int],
+                    rgb: NDArray[np.uint8], object_mask: NDArray[np.bool_], object_shape: str, elongation: float,
+                    text_embedder: TextEmbedder, image_embedder: ImageEmbedder, reasoning: str = "",
+                    part_role: Literal["grasp", "avoid"] = "grasp", source: str = "human") -> Experience:
+    """Build the experience of one correction.
+
+    Parameters
+    ----------
+    instruction, action, target_object : str
+        The task as given and parsed.
+    parts : Candidates
+        The part candidates the person saw (their labels are geometric cues).
+    chosen_id : int or sequence of int
+        The ID(s) the person named; each must be one of ``parts.ids``.
+    rgb : numpy.ndarray of uint8, shape (H, W, 3)
+        The image the parts were shown on.
+    object_mask : numpy.ndarray of bool, shape (H, W)
+        The object's mask (for the image embedding).
+    object_shape : {"elongated", "upright"}
+    elongation : float
+        As measured by the part cues.
+    text_embedder, image_embedder
+        The embedders the store will be searched with.
+    reasoning : str
+        The person's reason.
+    part_role : {"grasp", "avoid"}
+    source : str
+
+    Raises
+    ------
+    InputError
+        If an ID is not a candidate ID (the message lists them), or several chosen
+        candidates share no cue word.
+    """
+    ids = [chosen_id] if isinstance(chosen_id, (int, np.integer)) else list(chosen_id)
+    labels = [parts.labels[parts.index_of(i)] for i in ids]
+    return Experience(
+        instruction=instruction, action=action, target_object=target_object, part_cue=shared_cue(labels),
+        part_role=part_role, object_shape=object_shape, elongation=elongation,  # type: ignore[arg-type]
+        text_embedding=text_embedder.embed([instruction])[0], text_embedder=text_embedder.name,
+        image_embedding=image_embedder.embed(rgb, object_mask), image_embedder=image_embedder.name,
+        reasoning=reasoning, source=source)
