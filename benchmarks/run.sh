@@ -13,4 +13,7 @@ mkdir -p benchmarks/results
   > benchmarks/results/protocol_angled.json
 .venv/bin/tograsp bench protocol --groups A,B,C,D --trials 10 --camera overhead --json --trials-out \
   > benchmarks/results/protocol_overhead.json
-echo "wrote benchmarks/results/{sim_bench,proposers,proposers_open_fully,segmentation,protocol_angled,protocol_overhead}.json"
+.venv/bin/tograsp bench task-regions --scenes-per-task 10 --json --trials > benchmarks/results/task_regions.json
+.venv/bin/tograsp bench memory --test-seeds 5 --train-seeds 100,101 --execute --json --trials \
+  > benchmarks/results/memory.json
+echo "wrote benchmarks/results/*.json"

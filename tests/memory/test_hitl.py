@@ -37,8 +37,7 @@ def test_object_crop_is_the_bounding_box_plus_margin_on_white():
     no_margin = object_crop(rgb, mask, margin_px=0)
     assert no_margin.shape == (15, 15, 3)
     np.testing.assert_array_equal(no_margin, crop[3:-3, 3:-3])
-    assert rgb.max() < 255 or True  # the input is untouched:
-    np.testing.assert_array_equal(rgb, scene()[0])
+    np.testing.assert_array_equal(rgb, scene()[0])  # the input is untouched
 
 
 def test_object_crop_is_clipped_at_the_image_border():
@@ -69,8 +68,8 @@ def test_object_crop_keeps_exactly_the_object(top, left, height, width, margin):
     h, w = mask[top:top + height, left:left + width].shape
     assert crop.shape[0] == min(top + h + margin, 40) - max(top - margin, 0)
     assert crop.shape[1] == min(left + w + margin, 60) - max(left - margin, 0)
-    kept = (crop != 255).any(axis=-1).sum()
-    assert kept == (rgb[mask] != 255).any(axis=-1).sum()
+    assert (rgb != 255).any(axis=-1).all()  # no white in the scene: every non-white crop pixel is the object's
+    assert (crop != 255).any(axis=-1).sum() == mask.sum()
 
 
 def parts(labels=("wide thick end", "narrow thin end"), first_id=1) -> Candidates:

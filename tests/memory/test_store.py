@@ -154,8 +154,6 @@ def test_another_schema_version_is_refused(tmp_path):
         ExperienceStore(path)
 
 
-@pytest.mark.xfail(strict=True, reason="ExperienceStore runs CREATE TABLE/INDEX before checking the schema version, "
-                   "so a file it refuses (version 99) comes back with an 'experiences' table added")
 def test_a_refused_database_is_left_unchanged(tmp_path):
     path = tmp_path / "future.sqlite"
     _database_of_version(path, "99")
@@ -165,8 +163,6 @@ def test_a_refused_database_is_left_unchanged(tmp_path):
     assert tables(path) == before
 
 
-@pytest.mark.xfail(strict=True, reason="a SQLite file of another application (tables, no tograsp meta) is accepted "
-                   "and written to (meta + experiences tables, schema_version 1) instead of raising FileFormatError")
 def test_a_foreign_sqlite_database_is_refused(tmp_path):
     path = tmp_path / "music.sqlite"
     db = sqlite3.connect(path)

@@ -10,7 +10,13 @@ from hypothesis import strategies as st
 from tograsp.core.records import Candidates, TaskSpec
 from tograsp.reasoning.knowledge import ACTIONS, OBJECTS, part_cue
 from tograsp.reasoning.parse import parse_instruction
-from tograsp.reasoning.select import PartSelection, label_matches, part_roles_by_label, select_task_region
+from tograsp.reasoning.select import (
+    PartSelection,
+    label_matches,
+    part_roles_by_label,
+    select_task_region,
+    select_with_exemplar,
+)
 
 CONTAINER = ("lower body", "upper body", "top", "handle-like protrusion", "spout-like protrusion")
 TOOL = ("narrow thick end", "wide thin end")
@@ -230,3 +236,101 @@ def test_selection_invariants(obj, sentence, labels, first_id):
     else:
         assert sel.fallback_reason
         assert set(sel.region_ids) == all_ids - set(sel.avoid_ids)
+
+
+# ---------------------------------------------------------------------------------------- exemplar-aligned
+
+
+def test_exemplar_cue_overrides_the_rule_and_keeps_its_avoided_parts():
+    task = parse_instruction("Hammer a nail with the hammer.")  # the rule: grasp the narrow end, avoid the wide
+    cands = parts(("wide thin end", "narrow thick end"))
+    assert select_task_region(task, cands).grasp_ids == (2,)
+    sel = select_with_exemplar(task, cands, "wide thin end", "grasp", "experience:abcd1234", "the person said so")
+    assert sel.grasp_ids == sel.region_ids == (1,)
+    assert sel.avoid_ids == ()  # the rule avoided the wide end, but the person chose it
+    assert sel.source == "experience:abcd1234" and sel.fallback_reason is None
+    assert "corrected exemplar" in sel.reasoning and "wide thin end" in sel.reasoning
+    assert sel.reasoning.endswith("the person said so")
+    kettle = parse_instruction("Pour water from the kettle.")
+    sel = select_with_exemplar(kettle, parts(CONTAINER), "lower body", "grasp", "experience:x")
+    assert sel.grasp_ids == (1,) and set(sel.avoid_ids) == {3, 5}  # the task's spout and lid stay free
+
+
+def test_exemplar_cue_transfers_across_ids_and_matches_every_carrier():
+    task = parse_instruction("Pour water from the mug.")
+    cands = parts(("top", "upper body", "lower body"), first_id=7)
+    sel = select_with_exemplar(task, cands, "body", "grasp", "experience:x")
+    assert sel.grasp_ids == (8, 9) and sel.region_ids == (8, 9) and sel.avoid_ids == (7,)
+
+
+def test_exemplar_without_a_task():
+    cands = parts(TOOL)
+    sel = select_with_exemplar(None, cands, "narrow thick end", "grasp", "experience:x")
+    assert sel.grasp_ids == sel.region_ids == (1,) and sel.avoid_ids == () and sel.fallback_reason is None
+    sel = select_with_exemplar(None, cands, "wide thin end", "avoid", "experience:x")
+    assert sel.avoid_ids == (2,) and sel.region_ids == (1,) and sel.grasp_ids == ()
+    sel = select_with_exemplar(None, cands, "handle-like protrusion", "grasp", "experience:x")
+    assert sel.region_ids == (1, 2) and sel.grasp_ids == () and sel.source == "experience:x"
+    assert "handle-like protrusion" in sel.fallback_reason
+
+
+def test_exemplar_cue_not_visible_falls_back_to_the_rule_and_says_so():
+    task = parse_instruction("Cut with the knife")
+    cands = parts(TOOL)
+    rule = select_task_region(task, cands)
+    sel = select_with_exemplar(task, cands, "handle-like protrusion", "grasp", "experience:x")
+    assert (sel.grasp_ids, sel.avoid_ids, sel.region_ids) == (rule.grasp_ids, rule.avoid_ids, rule.region_ids)
+    assert sel.source == "rule"  # who chose in the end
+    assert sel.fallback_reason.startswith("no part candidate carries the experience's cue 'handle-like protrusion'")
+    assert rule.reasoning in sel.reasoning
+
+
+def test_exemplar_part_to_keep_free():
+    task = parse_instruction("pick up the box")
+    cands = parts(("lower body", "upper body", "top"))
+    sel = select_with_exemplar(task, cands, "top", "avoid", "experience:x", "the lid comes off")
+    assert sel.avoid_ids == (3,) and sel.region_ids == (1, 2) and sel.grasp_ids == ()
+    assert sel.fallback_reason is None and "keep the top ([3]) free" in sel.reasoning
+
+
+def test_exemplar_part_to_keep_free_still_keeps_the_tasks_avoided_parts_free():
+    task = parse_instruction("Pour water from the kettle.")
+    cands = parts(CONTAINER)
+    rule = select_task_region(task, cands)  # avoids the top (3) and the spout (5)
+    sel = select_with_exemplar(task, cands, "lower body", "avoid", "experience:x")
+    assert 1 in sel.avoid_ids and 1 not in sel.region_ids
+    assert set(rule.avoid_ids) <= set(sel.avoid_ids)
+    assert not set(sel.region_ids) & set(rule.avoid_ids)
+
+
+def test_exemplar_avoiding_every_candidate_records_a_fallback():
+    cands = parts(("lower body", "upper body"))
+    sel = select_with_exemplar(None, cands, "body", "avoid", "experience:x")
+    assert sel.region_ids == (1, 2)  # nothing else left: the whole object
+    assert sel.fallback_reason
+
+
+@given(obj=st.sampled_from(sorted(OBJECTS)),
+       sentence=st.sampled_from(["Pour water from the {}.", "Hammer a nail with the {}.", "Cut with the {}",
+                                 "Sweep the {} across the table", None]),
+       labels=st.lists(st.sampled_from(_LABELS), max_size=7), cue=st.sampled_from(_LABELS + ("body", "thick end")),
+       first_id=st.integers(0, 5))
+def test_exemplar_selection_invariants(obj, sentence, labels, cue, first_id):
+    task = None if sentence is None else parse_instruction(sentence.format(obj))
+    cands = parts(labels, first_id=first_id)
+    sel = select_with_exemplar(task, cands, cue, "grasp", "experience:e")
+    all_ids = {int(i) for i in cands.ids}
+    carriers = {i for i, lab in zip(cands.ids, labels, strict=True) if label_matches(lab, cue)}
+    assert set(sel.grasp_ids) <= all_ids and set(sel.avoid_ids) <= all_ids and set(sel.region_ids) <= all_ids
+    assert not set(sel.region_ids) & set(sel.avoid_ids)
+    if carriers:
+        assert set(sel.grasp_ids) == set(sel.region_ids) == carriers
+        assert sel.source == "experience:e" and sel.fallback_reason is None
+        if task is not None:
+            assert set(sel.avoid_ids) == set(select_task_region(task, cands).avoid_ids) - carriers
+    else:
+        assert sel.fallback_reason and cue in sel.fallback_reason
+        if task is not None:
+            assert sel.region_ids == select_task_region(task, cands).region_ids
+        else:
+            assert set(sel.region_ids) == all_ids

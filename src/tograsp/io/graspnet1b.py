@@ -21,10 +21,8 @@ import logging
 from pathlib import Path
 
 import numpy as np
-import scipy.io
 from numpy.typing import NDArray
 from PIL import Image
-from scipy.io.matlab import MatReadError
 
 from tograsp.core.errors import FileFormatError, InputError, describe
 from tograsp.core.geometry import check_transform
@@ -107,6 +105,9 @@ def _read_label(path: Path) -> NDArray[np.int32]:
 
 
 def _read_meta(path: Path) -> dict[str, NDArray[np.float64]]:
+    import scipy.io  # lazily: scipy.io pulls threadpoolctl, which edits the environment on import
+    from scipy.io.matlab import MatReadError
+
     try:
         meta = scipy.io.loadmat(str(path))
     except (MatReadError, OSError, ValueError, TypeError, NotImplementedError) as exc:

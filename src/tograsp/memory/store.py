@@ -31,8 +31,8 @@ _COLUMNS = ("experience_id", "created_utc", "source", "instruction", "action", "
             "image_embedder", "image_embedding")
 
 _SCHEMA = """
-CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
-CREATE TABLE IF NOT EXISTS experiences (
+CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE experiences (
     experience_id TEXT PRIMARY KEY,
     created_utc TEXT NOT NULL,
     source TEXT NOT NULL,
@@ -49,7 +49,7 @@ CREATE TABLE IF NOT EXISTS experiences (
     image_embedder TEXT NOT NULL,
     image_embedding BLOB NOT NULL
 );
-CREATE INDEX IF NOT EXISTS experiences_by_action ON experiences (action);
+CREATE INDEX experiences_by_action ON experiences (action);
 """
 
 
@@ -75,26 +75,42 @@ class ExperienceStore:
     Raises
     ------
     FileFormatError
-        When the file is not a tograsp experience database of this schema version.
+        When the file is not a tograsp experience database of this schema version (a file
+        that is refused is left as it was).
     """
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path) if str(path) != ":memory:" else None
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._db = sqlite3.connect(str(path) if self.path is None else str(self.path))
         try:
-            self._db = sqlite3.connect(str(path) if self.path is None else str(self.path))
-            self._db.executescript(_SCHEMA)
-            row = self._db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
-            if row is None:
-                self._db.execute("INSERT INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
-                self._db.commit()
-            elif row[0] != str(SCHEMA_VERSION):
-                raise FileFormatError(describe(f"experience store {path}", f"schema version {SCHEMA_VERSION}",
-                                               f"version {row[0]}", "Use a tograsp version that wrote it."))
-        except sqlite3.DatabaseError as exc:
+            self._open(str(path))
+        except (sqlite3.DatabaseError, FileFormatError) as exc:
+            self._db.close()
+            if isinstance(exc, FileFormatError):
+                raise
             raise FileFormatError(describe(f"experience store {path}", "a SQLite database written by tograsp",
                                            f"an unreadable file ({exc})")) from exc
+
+    def _open(self, where: str) -> None:
+        """Create the schema in an empty database; check, without writing, one that has tables."""
+        tables = {row[0] for row in self._db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        if not tables:
+            self._db.executescript(_SCHEMA)
+            self._db.execute("INSERT INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
+            self._db.commit()
+            return
+        row = self._db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() \
+            if "meta" in tables else None
+        if row is not None and row[0] != str(SCHEMA_VERSION):
+            raise FileFormatError(describe(f"experience store {where}", f"schema version {SCHEMA_VERSION}",
+                                           f"version {row[0]}", "Use a tograsp version that wrote it."))
+        if row is None or "experiences" not in tables:
+            raise FileFormatError(describe(
+                f"experience store {where}", "a tograsp experience database (tables meta and experiences)",
+                f"a SQLite file with tables {sorted(tables)}",
+                "Give a new file name; tograsp does not write into other databases."))
 
     # -- resource handling
     def close(self) -> None:

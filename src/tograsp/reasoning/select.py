@@ -132,10 +132,13 @@ def select_with_exemplar(task: TaskSpec | None, parts: Candidates, cue: str, rol
         return PartSelection(rule.grasp_ids, rule.avoid_ids, rule.region_ids, f"{why}; {rule.reasoning}", rule.source,
                              fallback_reason=why)
     if role == "avoid":
-        region = tuple(i for i in ids if i not in matching)
-        return PartSelection((), matching, region or tuple(ids),
-                             f"aligned with a corrected exemplar: keep the {cue} ({list(matching)}) free. {reason}",
-                             source)
+        avoid = tuple(sorted(set(matching) | set(rule.avoid_ids if rule else ())))
+        region = tuple(i for i in ids if i not in avoid)
+        why = f"aligned with a corrected exemplar: keep the {cue} ({list(matching)}) free. {reason}"
+        if not region:
+            note = f"every part candidate is to be kept free ({list(avoid)}); region = the whole object"
+            return PartSelection((), avoid, tuple(ids), f"{why} {note}", source, fallback_reason=note)
+        return PartSelection((), avoid, region, why, source)
     avoid = tuple(i for i in (rule.avoid_ids if rule else ()) if i not in matching)
     return PartSelection(matching, avoid, matching,
                          f"aligned with a corrected exemplar: grasp the {cue} ({list(matching)}). {reason}", source)
