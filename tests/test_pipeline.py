@@ -367,3 +367,35 @@ def test_memory_without_semantic_isolation_recalls_but_keeps_the_whole_object(ha
     assert selection.record.stage("recall").output["activated"]
     assert selection.record.stage("parts").output["task_region"].startswith("whole object")
     np.testing.assert_array_equal(selection.region_mask, selection.object_mask)
+
+
+def test_the_whole_vlm_path_through_a_local_server(hammer_scene, monkeypatch):
+    """Parse, Set-of-Marks part choice and critic by the VLM: three requests, every reply recorded."""
+    from tests.reasoning.openai_server import FakeOpenAIServer
+
+    for name in ("http_proxy", "HTTP_PROXY", "all_proxy", "ALL_PROXY"):
+        monkeypatch.delenv(name, raising=False)
+    observation, truth = hammer_scene
+    parse = json.dumps({"action": "sweep", "target_object": "hammer", "grasp_parts": ["head"], "avoid_parts": [],
+                        "rationale": "the head has the largest face"})
+    config = _config(observation, semantic_isolation=True, critic=True, critic_backend="vlm", reasoner_backend="vlm")
+    rule = select_grasp(observation, "Sweep the hammer across the table.", _config(observation,
+                                                                                    semantic_isolation=True))
+    wide = [int(i) for i, label in zip(rule.parts.ids, rule.parts.labels, strict=True) if "wide" in label]
+    parts = json.dumps({"grasp_ids": wide, "avoid_ids": [], "reasoning": "the wide end is the head"})
+    critic = json.dumps({"functional_constraint": "none", "kinematic_analysis": "-", "ranked_ids": [1],
+                         "reasoning": "first"})
+    with FakeOpenAIServer([parse, parts, critic]) as server:
+        selection = select_grasp(observation, "Clear the crumbs off the table with the hammer.", config,
+                                 client=_vlm_client(server))
+        paths = [r.path for r in server.requests]
+        part_request = server.requests[1].body
+    assert paths == ["/v1/chat/completions"] * 3
+    assert selection.record.stage("parse").raw_replies == (parse,)
+    assert selection.record.stage("parse").output["task"]["grasp_parts"] == ["head"]
+    assert selection.record.stage("parts").raw_replies == (parts,)
+    assert selection.record.stage("parts").output["selection"]["source"] == "vlm:test-vlm"
+    assert part_request["messages"][1]["content"][1]["image_url"]["url"].startswith("data:image/png;base64,")
+    head_ids = [pid for pid, name in truth.part_names.items() if name.endswith("/head")]
+    assert np.isin(truth.part_mask[selection.part_region_mask], head_ids).mean() > 0.6
+    assert selection.decision.source == "vlm:test-vlm" and selection.decision.ranked_ids[0] == 1

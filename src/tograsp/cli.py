@@ -120,7 +120,7 @@ def _pipeline_from_args(args: argparse.Namespace, pipeline):
         from tograsp.reasoning.vlm_client import OpenAICompatibleClient, VLMConfig
 
         client = OpenAICompatibleClient(VLMConfig.from_env())
-        pipeline = replace(pipeline, critic=True, critic_backend="vlm")
+        pipeline = replace(pipeline, critic=True, critic_backend="vlm", reasoner_backend="vlm")
     return pipeline, client
 
 
@@ -334,7 +334,8 @@ def _add_group_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--group", default=None, choices=("A", "B", "C", "D"),
                         help="ablation group of the critic paper (default D: isolation and critic on)")
     parser.add_argument("--vlm", action="store_true",
-                        help="use the VLM critic configured by TOGRASP_VLM_BASE_URL / TOGRASP_VLM_MODEL")
+                        help="reason with the VLM configured by TOGRASP_VLM_BASE_URL / TOGRASP_VLM_MODEL "
+                             "(parse, part choice and critic; the rules answer when a reply is unusable)")
     parser.add_argument("--memory", default=None, metavar="DB",
                         help="recall corrected experience from this SQLite file (see `tograsp memory`)")
     parser.add_argument("--text-embedder", default="auto", choices=("auto", "minilm", "hashing"),

@@ -44,13 +44,15 @@ from tograsp.grasping.kinematics import ArmFeasibilityConfig, arm_preset, check_
 from tograsp.grasping.overlay import draw_candidate_overlay, overlay_crop_box
 from tograsp.grasping.reachability import ReachabilityConfig, apply_gate, check_reachable
 from tograsp.grasping.region import RegionFilterConfig, filter_by_region
+from tograsp.perception.marks import draw_marks, whiten_background
 from tograsp.perception.parts import PartsConfig, clear_of, geometric_parts
 from tograsp.perception.tabletop import TabletopSegmenterConfig, segment_tabletop
 from tograsp.reasoning.critic import vlm_critic
 from tograsp.reasoning.parse import parse_instruction
 from tograsp.reasoning.rule_critic import RuleCriticConfig, rule_critic
-from tograsp.reasoning.select import select_task_region, select_with_exemplar
+from tograsp.reasoning.select import PartSelection, select_task_region, select_with_exemplar
 from tograsp.reasoning.vlm_client import ChatClient
+from tograsp.reasoning.vlm_reasoner import vlm_parse, vlm_select_parts
 
 if TYPE_CHECKING:
     from tograsp.memory.retrieval import Recaller
@@ -77,6 +79,10 @@ class PipelineConfig:
     critic_backend : {"rule", "vlm"}
         The critic: the offline rule critic, or a VLM through the ``client`` given to
         :func:`select_grasp`.
+    reasoner_backend : {"rule", "vlm"}
+        Instruction parsing and part selection: the offline rule reasoner, or the VLM
+        (Set-of-Marks part choice) through ``client``, falling back to the rules on an
+        unusable reply.
     rule_critic : RuleCriticConfig
         Thresholds of the rule critic.
     parts : PartsConfig
@@ -121,6 +127,7 @@ class PipelineConfig:
     critic: bool = False
     memory: bool = False
     critic_backend: str = "rule"
+    reasoner_backend: str = "rule"
     rule_critic: RuleCriticConfig = field(default_factory=RuleCriticConfig)
     parts: PartsConfig = field(default_factory=PartsConfig)
     region_clearance_m: float = 0.05
@@ -139,8 +146,9 @@ class PipelineConfig:
     overlay_zoom: bool = True
 
     def __post_init__(self) -> None:
-        if self.critic_backend not in ("rule", "vlm"):
-            raise ConfigError(describe("PipelineConfig.critic_backend", "'rule' or 'vlm'", repr(self.critic_backend)))
+        for name in ("critic_backend", "reasoner_backend"):
+            if getattr(self, name) not in ("rule", "vlm"):
+                raise ConfigError(describe(f"PipelineConfig.{name}", "'rule' or 'vlm'", repr(getattr(self, name))))
         if self.max_candidates < 1:
             raise ConfigError(describe("PipelineConfig.max_candidates", "an integer >= 1", self.max_candidates))
         gripper_preset(self.gripper)
@@ -250,23 +258,31 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
     if cfg.reachability.base_frame != observation.base_frame:
         raise ConfigError(describe("reachability.base_frame", f"the observation's base frame "
                                    f"{observation.base_frame!r}", repr(cfg.reachability.base_frame)))
-    use_vlm = cfg.critic and cfg.critic_backend == "vlm"
+    use_vlm = (cfg.critic and cfg.critic_backend == "vlm") or cfg.reasoner_backend == "vlm"
     if cfg.memory and recaller is None:
         raise ConfigError(describe("recaller", "a tograsp.memory.retrieval.Recaller for memory=True", None,
                                    "Open an ExperienceStore and pass recaller=Recaller(store, text, image)."))
     if use_vlm and client is None:
-        raise ConfigError(describe("client", "a ChatClient for critic_backend='vlm'", None,
+        raise ConfigError(describe("client", "a ChatClient for critic_backend='vlm' or reasoner_backend='vlm'", None,
                                    "Pass client=OpenAICompatibleClient(VLMConfig.from_env()), or use the rule critic."))
     gripper = gripper_preset(cfg.gripper)
     stages = _Stages()
     notes: list[str] = []
-    needs_task = cfg.semantic_isolation or (cfg.critic and not use_vlm)
+    needs_task = cfg.semantic_isolation or (cfg.critic and cfg.critic_backend == "rule")
 
     with stages.stage("parse", "rule") as slot:
         task: TaskSpec | None
         try:
-            task = parse_instruction(instruction)
-            slot["output"] = {"task": task}
+            if cfg.reasoner_backend == "vlm":
+                assert client is not None
+                step = vlm_parse(client, instruction)
+                task = step.result
+                slot.update(backend=client.name, prompts=step.prompts, raw_replies=step.raw_replies,
+                            fallback_reason=step.fallback_reason)
+                slot["output"] = {"task": task, "problems": list(step.problems)}
+            else:
+                task = parse_instruction(instruction)
+                slot["output"] = {"task": task}
         except InputError as exc:
             if needs_task:
                 raise
@@ -289,7 +305,8 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
     if cfg.semantic_isolation or cfg.critic or cfg.memory:
         with stages.stage("parts", "geometric-cues+rule") as slot:
             parts, region_mask, part_region, slot["output"], slot["fallback_reason"] = _parts_stage(
-                observation, segmentation, object_mask, table_z, task, cfg, recaller, stages, instruction)
+                observation, segmentation, object_mask, table_z, task, cfg, recaller, stages, instruction, client,
+                slot)
             if slot["output"].get("selection") is not None and slot["output"]["selection"].source != "rule":
                 slot["backend"] = f"geometric-cues+{slot['output']['selection'].source}"
     else:
@@ -364,7 +381,8 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
 
 def _parts_stage(observation: Observation, segmentation, object_mask: NDArray[np.bool_], table_z: float,
                  task: TaskSpec | None, cfg: PipelineConfig, recaller: Recaller | None = None,
-                 stages: _Stages | None = None, instruction: str = ""
+                 stages: _Stages | None = None, instruction: str = "", client: ChatClient | None = None,
+                 slot: dict[str, Any] | None = None
                  ) -> tuple[Candidates | None, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any], str | None]:
     """Part candidates of the largest object, the grasp part chosen among them, and the task region.
 
@@ -409,8 +427,21 @@ def _parts_stage(observation: Observation, segmentation, object_mask: NDArray[np
     if (task is None and not (recall and recall.activated)) or len(parts) == 0:
         output["task_region"] = "whole object"
         return parts, object_mask, object_mask, output, "no task or no part candidates; region = whole object"
-    if recall is not None and recall.activated and recall.experience is not None:
-        exemplar = recall.experience
+    exemplar = recall.experience if recall is not None and recall.activated else None
+    if cfg.reasoner_backend == "vlm" and client is not None:
+        example = None if exemplar is None else (f"for {exemplar.instruction!r} the right part to "
+                                                 f"{exemplar.part_role} was the {exemplar.part_cue!r}"
+                                                 f" ({exemplar.reasoning})")
+        marks = draw_marks(whiten_background(observation.rgb, object_mask), parts)
+        step = vlm_select_parts(client, task, instruction, parts, marks, example)
+        choice = step.result
+        if slot is not None:
+            slot.update(prompts=step.prompts, raw_replies=step.raw_replies, backend=f"geometric-cues+{client.name}")
+        output["problems"] = list(step.problems)
+        if step.fallback_reason:
+            choice = PartSelection(choice.grasp_ids, choice.avoid_ids, choice.region_ids, choice.reasoning,
+                                   choice.source, step.fallback_reason)
+    elif exemplar is not None:
         choice = select_with_exemplar(task, parts, exemplar.part_cue, exemplar.part_role,
                                       f"experience:{exemplar.experience_id[:8]}", exemplar.reasoning)
     else:

@@ -1,0 +1,242 @@
+"""The VLM as reasoner for the two grounding steps of Hi-RAGrasp: instruction parsing and part selection.
+
+Both ask an OpenAI-compatible model for one JSON object under a JSON schema, validate it
+strictly (``json.loads`` only, every field typed, IDs restricted to the candidates the
+geometry produced) and fall back to the offline rule reasoner when the reply is unusable
+or the server cannot be reached, recording why. The prompts and raw replies are
+returned for the decision record.
+
+* :func:`vlm_parse`: instruction -> :class:`~tograsp.core.records.TaskSpec`
+  (``{"action", "target_object", "grasp_parts", "avoid_parts", "rationale"}``, S2 2.1).
+* :func:`vlm_select_parts`: the numbered part candidates drawn on the image (Set-of-Marks)
+  plus their cue labels -> the task region (``{"grasp_ids", "avoid_ids", "reasoning"}``,
+  S2 2.2), optionally aligned with a retrieved exemplar (S2 2.7's rag_context).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tograsp.core.errors import BackendUnavailableError, InputError, ModelReplyError
+from tograsp.core.records import Candidates, TaskSpec
+from tograsp.reasoning.parse import parse_instruction
+from tograsp.reasoning.select import PartSelection, select_task_region
+from tograsp.reasoning.vlm_client import ChatClient, image_part, text_part
+
+__all__ = ["VLMStep", "PARSE_SYSTEM_PROMPT", "PARTS_SYSTEM_PROMPT", "parse_json_schema", "parts_json_schema",
+           "vlm_parse", "vlm_select_parts"]
+
+logger = logging.getLogger(__name__)
+
+_FENCE = re.compile(r"^```(?:json)?\s*\n(?P<body>.*)\n```$", re.DOTALL)
+
+PARSE_SYSTEM_PROMPT = """\
+You turn a robot task instruction into a structured task for a two-finger gripper.
+Answer with exactly one JSON object and nothing else:
+{"action": "<task verb, lower case>", "target_object": "<the object to grasp>",
+ "grasp_parts": ["<parts the hand should take, most preferred first>"],
+ "avoid_parts": ["<functional parts that must stay free for the task>"],
+ "rationale": "<one sentence>"}
+A part may not be both grasped and avoided."""
+
+PARTS_SYSTEM_PROMPT = """\
+You choose where a robot's two-finger gripper may hold an object for a task. The image
+shows the object's part candidates as coloured regions with white numbers; each number
+also has a geometric description. Pick the candidates the hand should grasp so that the
+task stays possible, and the candidates that must stay free.
+Answer with exactly one JSON object and nothing else:
+{"grasp_ids": [<candidate numbers to grasp, at least one>],
+ "avoid_ids": [<candidate numbers to keep free>], "reasoning": "<why>"}
+Use only the numbers listed."""
+
+
+@dataclass(frozen=True)
+class VLMStep:
+    """What one VLM reasoning step returned, for the record.
+
+    Attributes
+    ----------
+    result : TaskSpec or PartSelection
+        The validated answer, or the rule reasoner's when the reply was unusable.
+    problems : tuple of str
+        What was wrong with the reply or the call (empty when clean).
+    prompts : tuple of str
+        System prompt and user text as sent.
+    raw_replies : tuple of str
+        The reply as received (empty when the call failed).
+    fallback_reason : str or None
+        Set when the rule reasoner's answer replaced the model's.
+    """
+
+    result: Any
+    problems: tuple[str, ...]
+    prompts: tuple[str, ...]
+    raw_replies: tuple[str, ...]
+    fallback_reason: str | None
+
+
+def _string_list(item_enum: list[int] | None = None) -> dict[str, Any]:
+    items: dict[str, Any] = {"type": "integer", "enum": item_enum} if item_enum is not None else {"type": "string"}
+    return {"type": "array", "items": items, "uniqueItems": True}
+
+
+def parse_json_schema() -> dict[str, Any]:
+    """JSON schema of the parse reply."""
+    return {"type": "object", "additionalProperties": False,
+            "required": ["action", "target_object", "grasp_parts", "avoid_parts", "rationale"],
+            "properties": {"action": {"type": "string"}, "target_object": {"type": "string"},
+                           "grasp_parts": _string_list(), "avoid_parts": _string_list(),
+                           "rationale": {"type": "string"}}}
+
+
+def parts_json_schema(candidate_ids: list[int]) -> dict[str, Any]:
+    """JSON schema of the part-selection reply, IDs restricted to ``candidate_ids``."""
+    grasp = _string_list(candidate_ids)
+    grasp["minItems"] = 1
+    return {"type": "object", "additionalProperties": False, "required": ["grasp_ids", "avoid_ids", "reasoning"],
+            "properties": {"grasp_ids": grasp, "avoid_ids": _string_list(candidate_ids),
+                           "reasoning": {"type": "string"}}}
+
+
+def _load_object(raw: str) -> tuple[dict[str, Any] | None, list[str]]:
+    problems: list[str] = []
+    text = raw.strip()
+    fenced = _FENCE.match(text)
+    if fenced:
+        text = fenced.group("body").strip()
+        problems.append("reply was wrapped in a code fence; its content was parsed")
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        problems.append(f"reply is not JSON ({exc.msg} at line {exc.lineno} column {exc.colno})")
+        return None, problems
+    if not isinstance(data, dict):
+        problems.append(f"reply is a JSON {type(data).__name__}, expected an object")
+        return None, problems
+    return data, problems
+
+
+def _call(client: ChatClient, system: str, content: list[dict[str, Any]], schema: dict[str, Any], name: str
+          ) -> tuple[str | None, str | None]:
+    messages = [{"role": "system", "content": system}, {"role": "user", "content": content}]
+    try:
+        return client.chat(messages, schema=schema, schema_name=name).text, None
+    except (BackendUnavailableError, ModelReplyError) as exc:
+        return None, f"{name} call failed: {exc}"
+
+
+def vlm_parse(client: ChatClient, instruction: str) -> VLMStep:
+    """Parse ``instruction`` with the VLM; the rule parser answers when the reply is unusable.
+
+    Raises
+    ------
+    InputError
+        Only when the fallback rule parser cannot parse the instruction either.
+    """
+    user = f"Instruction: {instruction}"
+    prompts = (PARSE_SYSTEM_PROMPT, user)
+    raw, failure = _call(client, PARSE_SYSTEM_PROMPT, [text_part(user)], parse_json_schema(), "task_parse")
+    problems: list[str] = [failure] if failure else []
+    task: TaskSpec | None = None
+    if raw is not None:
+        data, found = _load_object(raw)
+        problems += found
+        if data is not None:
+            grasp = _strings(data.get("grasp_parts"), "grasp_parts", problems)
+            avoid = _strings(data.get("avoid_parts"), "avoid_parts", problems)
+            if set(grasp) & set(avoid):
+                problems.append(f"parts both grasped and avoided {sorted(set(grasp) & set(avoid))}; kept as grasp")
+            try:
+                task = TaskSpec(instruction, str(data.get("action", "")).strip().lower(),
+                                str(data.get("target_object", "")).strip().lower(), tuple(grasp),
+                                tuple(p for p in avoid if p not in grasp), str(data.get("rationale", "")),
+                                client.name, 1.0)
+            except InputError as exc:
+                problems.append(f"reply does not make a task: {exc}")
+    if task is not None:
+        return VLMStep(task, tuple(problems), prompts, (raw,) if raw is not None else (), None)
+    reason = "; ".join(problems) or "no usable reply"
+    logger.warning("task parse reply unusable (%s); using the rule parser", reason)
+    return VLMStep(parse_instruction(instruction), tuple(problems), prompts, (raw,) if raw is not None else (),
+                   f"{reason}; the rule parser answered")
+
+
+def _strings(value: object, name: str, problems: list[str]) -> list[str]:
+    if not isinstance(value, list):
+        problems.append(f"'{name}' missing or not a list")
+        return []
+    kept = [v.strip().lower() for v in value if isinstance(v, str) and v.strip()]
+    if len(kept) != len(value):
+        problems.append(f"'{name}' had entries that are not non-empty strings; dropped")
+    return list(dict.fromkeys(kept))
+
+
+def vlm_select_parts(client: ChatClient, task: TaskSpec | None, instruction: str, parts: Candidates,
+                     marks_image: NDArray[np.uint8], exemplar: str | None = None) -> VLMStep:
+    """Choose the task region among ``parts`` with the VLM (Set-of-Marks); rule selection on an unusable reply.
+
+    Parameters
+    ----------
+    client : ChatClient
+    task : TaskSpec or None
+        The parsed task (its parts are given as hints; the rule fallback needs it).
+    instruction : str
+    parts : Candidates
+        The part candidates; their labels are their geometric descriptions.
+    marks_image : numpy.ndarray of uint8, shape (H, W, 3)
+        The candidates drawn with their numbers (:func:`tograsp.perception.marks.draw_marks`).
+    exemplar : str, optional
+        A retrieved corrected experience, in words, to align with.
+    """
+    ids = [int(i) for i in parts.ids]
+    lines = [f"Task instruction: {instruction}"]
+    if task is not None:
+        lines.append(f"Object: {task.target_object}; action: {task.action}; parts usually grasped: "
+                     f"{list(task.grasp_parts)}; parts usually kept free: {list(task.avoid_parts)}.")
+    lines.append("Part candidates: " + "; ".join(f"{i}: {label}" for i, label in zip(ids, parts.labels, strict=True)))
+    if exemplar:
+        lines.append(f"A person corrected a similar case before: {exemplar}. Follow that example.")
+    user = "\n".join(lines)
+    prompts = (PARTS_SYSTEM_PROMPT, user)
+    raw, failure = _call(client, PARTS_SYSTEM_PROMPT, [text_part(user), image_part(marks_image)],
+                         parts_json_schema(ids), "part_selection")
+    problems: list[str] = [failure] if failure else []
+    if raw is not None:
+        data, found = _load_object(raw)
+        problems += found
+        if data is not None:
+            grasp = _ids(data.get("grasp_ids"), "grasp_ids", ids, problems)
+            avoid = [i for i in _ids(data.get("avoid_ids"), "avoid_ids", ids, problems) if i not in grasp]
+            reasoning = data.get("reasoning") if isinstance(data.get("reasoning"), str) else ""
+            if grasp:
+                selection = PartSelection(tuple(grasp), tuple(avoid), tuple(grasp), reasoning, client.name)
+                return VLMStep(selection, tuple(problems), prompts, (raw,), None)
+            problems.append("no valid candidate number to grasp")
+    reason = "; ".join(problems) or "no usable reply"
+    logger.warning("part selection reply unusable (%s); using the rule selection", reason)
+    fallback = select_task_region(task, parts) if task is not None else PartSelection(
+        (), (), tuple(ids), "no task to select by; region = the whole object", "rule", "no task")
+    return VLMStep(fallback, tuple(problems), prompts, (raw,) if raw is not None else (),
+                   f"{reason}; the rule selection answered")
+
+
+def _ids(value: object, name: str, allowed: list[int], problems: list[str]) -> list[int]:
+    if not isinstance(value, list):
+        problems.append(f"'{name}' missing or not a list")
+        return []
+    kept: list[int] = []
+    for item in value:
+        if isinstance(item, bool) or not isinstance(item, int):
+            problems.append(f"{name}: {item!r} is not an integer; dropped")
+        elif item not in allowed:
+            problems.append(f"{name}: {item} is not a part candidate (valid: {allowed}); dropped")
+        elif item not in kept:
+            kept.append(item)
+    return kept
