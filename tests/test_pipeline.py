@@ -399,3 +399,33 @@ def test_the_whole_vlm_path_through_a_local_server(hammer_scene, monkeypatch):
     head_ids = [pid for pid, name in truth.part_names.items() if name.endswith("/head")]
     assert np.isin(truth.part_mask[selection.part_region_mask], head_ids).mean() > 0.6
     assert selection.decision.source == "vlm:test-vlm" and selection.decision.ranked_ids[0] == 1
+
+
+def test_in_clutter_the_vlm_picks_the_target_and_the_rules_say_they_cannot(monkeypatch):
+    from tests.reasoning.openai_server import FakeOpenAIServer
+    from tograsp.perception.tabletop import segment_tabletop
+    from tograsp.sim.world import SceneConfig, SimWorld
+
+    for name in ("http_proxy", "HTTP_PROXY", "all_proxy", "ALL_PROXY"):
+        monkeypatch.delenv(name, raising=False)
+    with SimWorld.from_seed(1, "mug", scene=SceneConfig(family="mug", clutter=True)) as world:
+        rendered = world.render("angled")
+    observation, truth = rendered.observation, rendered.ground_truth
+    objects = segment_tabletop(observation).objects
+    assert len(objects) > 1
+    overlap = [float((m & (truth.instance_mask == 1)).sum() / m.sum()) for m in objects.masks]
+    target = int(np.argmax(overlap)) + 1
+    instruction = "Pour water from the mug."
+    rule = select_grasp(observation, instruction, _config(observation, semantic_isolation=True))
+    assert "no object recognition" in rule.record.fallbacks["objects"]
+    parse = json.dumps({"action": "pour", "target_object": "mug", "grasp_parts": ["handle"],
+                        "avoid_parts": ["opening"], "rationale": "pour"})
+    chosen = json.dumps({"object_id": target, "reasoning": "the mug"})
+    parts = json.dumps({"grasp_ids": [1], "avoid_ids": [], "reasoning": "first part"})
+    config = _config(observation, semantic_isolation=True, reasoner_backend="vlm")
+    with FakeOpenAIServer([parse, chosen, parts]) as server:
+        selection = select_grasp(observation, instruction, config, client=_vlm_client(server))
+    stage = selection.record.stage("objects")
+    assert stage.output["target_id"] == target and stage.raw_replies == (chosen,)
+    np.testing.assert_array_equal(selection.object_mask, objects.mask_of(target))
+    assert not (selection.part_region_mask & ~selection.object_mask).any()  # parts of the chosen object only

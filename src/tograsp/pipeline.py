@@ -14,8 +14,10 @@ The two ablation switches of the structured-critic paper are options, not forks:
 Offline defaults: the rule parser and rule critic of :mod:`tograsp.reasoning` and the
 geometric part cues of :mod:`tograsp.perception.parts`; ``critic_backend="vlm"`` asks
 an OpenAI-compatible VLM instead (the client is passed in, never configured here).
-Object isolation takes every object standing on the table; the parts stage reads the
-largest one (there is no object recognition yet, so clutter is not handled).
+Object isolation takes every object standing on the table and the parts stage reads the
+largest one, unless the VLM reasoner picks the target among the numbered object
+candidates; the offline default has no object recognition, so it does not handle
+clutter, and says so in the record.
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ from tograsp.reasoning.parse import parse_instruction
 from tograsp.reasoning.rule_critic import RuleCriticConfig, rule_critic
 from tograsp.reasoning.select import PartSelection, select_task_region, select_with_exemplar
 from tograsp.reasoning.vlm_client import ChatClient
-from tograsp.reasoning.vlm_reasoner import vlm_parse, vlm_select_parts
+from tograsp.reasoning.vlm_reasoner import vlm_parse, vlm_select_object, vlm_select_parts
 
 if TYPE_CHECKING:
     from tograsp.memory.retrieval import Recaller
@@ -293,11 +295,25 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
     with stages.stage("objects", "tabletop") as slot:
         segmentation = segment_tabletop(observation, cfg.segmenter)
         object_mask = segmentation.objects_mask
-        slot["output"] = {"objects": len(segmentation.objects), "object_pixels": int(object_mask.sum()),
-                          "region": "every object standing on the table (no object recognition in this version)"}
+        objects = segmentation.objects
+        target_mask = objects.masks[0] if len(objects) else object_mask
+        slot["output"] = {"objects": len(objects), "object_pixels": int(object_mask.sum()),
+                          "region": "every object candidate standing on the table"}
         if not object_mask.any():
             slot["fallback_reason"] = "nothing stands on the table; proposing on the whole scene"
             notes.append("no object was isolated")
+        elif len(objects) > 1 and cfg.reasoner_backend == "vlm" and client is not None:
+            marks = draw_marks(observation.rgb, objects)
+            step = vlm_select_object(client, task, instruction, objects, marks)
+            target_mask = object_mask = objects.mask_of(step.result)
+            slot.update(backend=f"tabletop+{client.name}", prompts=step.prompts, raw_replies=step.raw_replies,
+                        fallback_reason=step.fallback_reason)
+            slot["output"].update(target_id=int(step.result), region=f"object candidate {step.result}",
+                                  problems=list(step.problems), object_pixels=int(object_mask.sum()))
+        elif len(objects) > 1:
+            slot["fallback_reason"] = (f"{len(objects)} object candidates and no object recognition: the region is "
+                                       "all of them and the parts are read on the largest (a VLM reasoner picks "
+                                       "the target in clutter)")
     table_z, top_z = _table_and_top_z(observation, segmentation, object_mask)
 
     parts: Candidates | None = None
@@ -305,8 +321,8 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
     if cfg.semantic_isolation or cfg.critic or cfg.memory:
         with stages.stage("parts", "geometric-cues+rule") as slot:
             parts, region_mask, part_region, slot["output"], slot["fallback_reason"] = _parts_stage(
-                observation, segmentation, object_mask, table_z, task, cfg, recaller, stages, instruction, client,
-                slot)
+                observation, target_mask if object_mask.any() else None, object_mask, table_z, task, cfg, recaller,
+                stages, instruction, client, slot)
             if slot["output"].get("selection") is not None and slot["output"]["selection"].source != "rule":
                 slot["backend"] = f"geometric-cues+{slot['output']['selection'].source}"
     else:
@@ -379,7 +395,8 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
                      part_region)
 
 
-def _parts_stage(observation: Observation, segmentation, object_mask: NDArray[np.bool_], table_z: float,
+def _parts_stage(observation: Observation, target: NDArray[np.bool_] | None, object_mask: NDArray[np.bool_],
+                 table_z: float,
                  task: TaskSpec | None, cfg: PipelineConfig, recaller: Recaller | None = None,
                  stages: _Stages | None = None, instruction: str = "", client: ChatClient | None = None,
                  slot: dict[str, Any] | None = None
@@ -389,9 +406,8 @@ def _parts_stage(observation: Observation, segmentation, object_mask: NDArray[np
     Returns ``(parts, region, part_region, output, fallback_reason)``: ``part_region`` is the
     union of the chosen part candidates, ``region`` the same kept clear of the parts to avoid.
     """
-    if len(segmentation.objects) == 0:
+    if target is None:
         return None, object_mask, object_mask, {"task_region": "whole scene (no object)"}, "no object to cut into parts"
-    target = segmentation.objects.masks[0]  # largest first; no recognition yet
     try:
         found = geometric_parts(observation, target, table_z, cfg.parts)
     except InputError as exc:

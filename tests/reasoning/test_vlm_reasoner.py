@@ -81,3 +81,16 @@ def test_exemplar_goes_into_the_prompt():
     client = ReplayClient([json.dumps({"grasp_ids": [1], "avoid_ids": [], "reasoning": "as before"})])
     step = vlm_select_parts(client, None, "x", _parts(), IMAGE, exemplar="the right part was the 'lower body'")
     assert "A person corrected a similar case before" in step.prompts[1] and step.result.grasp_ids == (1,)
+
+
+def test_object_selection_takes_a_listed_id_or_falls_back_to_the_largest():
+    from tograsp.reasoning.vlm_reasoner import object_json_schema, vlm_select_object
+
+    objects = _parts(("object", "object", "object"))
+    client = ReplayClient([json.dumps({"object_id": 3, "reasoning": "the hammer"})], name="vlm:test")
+    step = vlm_select_object(client, None, "Hammer the nail.", objects, IMAGE)
+    assert step.result == 3 and step.fallback_reason is None
+    assert client.requests[0]["schema"] == object_json_schema([1, 2, 3])
+    bad = vlm_select_object(ReplayClient([json.dumps({"object_id": 7, "reasoning": ""})]), None, "x", objects, IMAGE)
+    assert bad.result == 1 and "largest object" in bad.fallback_reason
+    assert any("7 is not a part candidate" in p or "7 is not" in p for p in bad.problems)

@@ -8,6 +8,8 @@ returned for the decision record.
 
 * :func:`vlm_parse`: instruction -> :class:`~tograsp.core.records.TaskSpec`
   (``{"action", "target_object", "grasp_parts", "avoid_parts", "rationale"}``, S2 2.1).
+* :func:`vlm_select_object`: the numbered object candidates drawn on the image -> the
+  target object's ID (``{"object_id", "reasoning"}``, S2 2.1's coarse stage).
 * :func:`vlm_select_parts`: the numbered part candidates drawn on the image (Set-of-Marks)
   plus their cue labels -> the task region (``{"grasp_ids", "avoid_ids", "reasoning"}``,
   S2 2.2), optionally aligned with a retrieved exemplar (S2 2.7's rag_context).
@@ -31,7 +33,7 @@ from tograsp.reasoning.select import PartSelection, select_task_region
 from tograsp.reasoning.vlm_client import ChatClient, image_part, text_part
 
 __all__ = ["VLMStep", "PARSE_SYSTEM_PROMPT", "PARTS_SYSTEM_PROMPT", "parse_json_schema", "parts_json_schema",
-           "vlm_parse", "vlm_select_parts"]
+           "OBJECT_SYSTEM_PROMPT", "object_json_schema", "vlm_parse", "vlm_select_object", "vlm_select_parts"]
 
 logger = logging.getLogger(__name__)
 
@@ -45,6 +47,13 @@ Answer with exactly one JSON object and nothing else:
  "avoid_parts": ["<functional parts that must stay free for the task>"],
  "rationale": "<one sentence>"}
 A part may not be both grasped and avoided."""
+
+OBJECT_SYSTEM_PROMPT = """\
+You find the object a robot must grasp for a task. The image shows the objects on the
+table as coloured regions with white numbers. Pick the number of the target object.
+Answer with exactly one JSON object and nothing else:
+{"object_id": <the target's number>, "reasoning": "<why>"}
+Use only the numbers listed."""
 
 PARTS_SYSTEM_PROMPT = """\
 You choose where a robot's two-finger gripper may hold an object for a task. The image
@@ -94,6 +103,12 @@ def parse_json_schema() -> dict[str, Any]:
             "properties": {"action": {"type": "string"}, "target_object": {"type": "string"},
                            "grasp_parts": _string_list(), "avoid_parts": _string_list(),
                            "rationale": {"type": "string"}}}
+
+
+def object_json_schema(candidate_ids: list[int]) -> dict[str, Any]:
+    """JSON schema of the object-selection reply, the ID restricted to ``candidate_ids``."""
+    return {"type": "object", "additionalProperties": False, "required": ["object_id", "reasoning"],
+            "properties": {"object_id": {"type": "integer", "enum": candidate_ids}, "reasoning": {"type": "string"}}}
 
 
 def parts_json_schema(candidate_ids: list[int]) -> dict[str, Any]:
@@ -176,6 +191,37 @@ def _strings(value: object, name: str, problems: list[str]) -> list[str]:
     if len(kept) != len(value):
         problems.append(f"'{name}' had entries that are not non-empty strings; dropped")
     return list(dict.fromkeys(kept))
+
+
+def vlm_select_object(client: ChatClient, task: TaskSpec | None, instruction: str, objects: Candidates,
+                      marks_image: NDArray[np.uint8]) -> VLMStep:
+    """Choose the target among the object candidates with the VLM; the largest (the first ID) on an unusable reply.
+
+    Returns
+    -------
+    VLMStep
+        ``result`` is the chosen object ID (int).
+    """
+    ids = [int(i) for i in objects.ids]
+    lines = [f"Task instruction: {instruction}", f"Object numbers: {ids}"]
+    if task is not None:
+        lines.insert(1, f"Target object (parsed): {task.target_object}")
+    user = "\n".join(lines)
+    prompts = (OBJECT_SYSTEM_PROMPT, user)
+    raw, failure = _call(client, OBJECT_SYSTEM_PROMPT, [text_part(user), image_part(marks_image)],
+                         object_json_schema(ids), "object_selection")
+    problems: list[str] = [failure] if failure else []
+    if raw is not None:
+        data, found = _load_object(raw)
+        problems += found
+        if data is not None:
+            chosen = _ids([data.get("object_id")], "object_id", ids, problems)
+            if chosen:
+                return VLMStep(chosen[0], tuple(problems), prompts, (raw,), None)
+    reason = "; ".join(problems) or "no usable reply"
+    logger.warning("object selection reply unusable (%s); taking the largest object", reason)
+    return VLMStep(ids[0], tuple(problems), prompts, (raw,) if raw is not None else (),
+                   f"{reason}; the largest object candidate was taken")
 
 
 def vlm_select_parts(client: ChatClient, task: TaskSpec | None, instruction: str, parts: Candidates,
