@@ -24,7 +24,7 @@ from typing import Any
 
 from tograsp.core.records import Decision, Descriptor
 
-__all__ = ["CriticReply", "critic_json_schema", "validate_critic_reply", "best_score_decision"]
+__all__ = ["CriticReply", "critic_json_schema", "validate_critic_reply", "best_score_decision", "load_json_reply"]
 
 _TEXT_FIELDS = ("functional_constraint", "kinematic_analysis", "reasoning")
 _FENCE = re.compile(r"^```(?:json)?\s*\n(?P<body>.*)\n```$", re.DOTALL)
@@ -82,7 +82,14 @@ def best_score_decision(descriptors: Sequence[Descriptor], reason: str | None, s
                     source=source, fallback_reason=reason)
 
 
-def _load(raw: str) -> tuple[bool, Any, list[str]]:
+def load_json_reply(raw: str) -> tuple[bool, Any, list[str]]:
+    """Parse a model's reply with :func:`json.loads` only (a surrounding code fence is tolerated and noted).
+
+    Returns
+    -------
+    (parsed, value, problems)
+        Whether it parsed, the JSON value (None if not), and what was noted.
+    """
     problems: list[str] = []
     text = raw.strip()
     fenced = _FENCE.match(text)
@@ -113,7 +120,7 @@ def validate_critic_reply(raw: str, descriptors: Sequence[Descriptor], source: s
     CriticReply
     """
     allowed = {d.id for d in descriptors}
-    parsed, data, problems = _load(raw if isinstance(raw, str) else "")
+    parsed, data, problems = load_json_reply(raw if isinstance(raw, str) else "")
     if not isinstance(raw, str):
         problems.append(f"reply is a {type(raw).__name__}, not text")
 

@@ -17,9 +17,7 @@ returned for the decision record.
 
 from __future__ import annotations
 
-import json
 import logging
-import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -28,6 +26,7 @@ from numpy.typing import NDArray
 
 from tograsp.core.errors import BackendUnavailableError, InputError, ModelReplyError
 from tograsp.core.records import Candidates, TaskSpec
+from tograsp.reasoning.critic_reply import load_json_reply
 from tograsp.reasoning.parse import parse_instruction
 from tograsp.reasoning.select import PartSelection, select_task_region
 from tograsp.reasoning.vlm_client import ChatClient, image_part, text_part
@@ -37,7 +36,6 @@ __all__ = ["VLMStep", "PARSE_SYSTEM_PROMPT", "PARTS_SYSTEM_PROMPT", "parse_json_
 
 logger = logging.getLogger(__name__)
 
-_FENCE = re.compile(r"^```(?:json)?\s*\n(?P<body>.*)\n```$", re.DOTALL)
 
 PARSE_SYSTEM_PROMPT = """\
 You turn a robot task instruction into a structured task for a two-finger gripper.
@@ -121,16 +119,8 @@ def parts_json_schema(candidate_ids: list[int]) -> dict[str, Any]:
 
 
 def _load_object(raw: str) -> tuple[dict[str, Any] | None, list[str]]:
-    problems: list[str] = []
-    text = raw.strip()
-    fenced = _FENCE.match(text)
-    if fenced:
-        text = fenced.group("body").strip()
-        problems.append("reply was wrapped in a code fence; its content was parsed")
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        problems.append(f"reply is not JSON ({exc.msg} at line {exc.lineno} column {exc.colno})")
+    parsed, data, problems = load_json_reply(raw)
+    if not parsed:
         return None, problems
     if not isinstance(data, dict):
         problems.append(f"reply is a JSON {type(data).__name__}, expected an object")
