@@ -3,7 +3,7 @@
 :func:`write_selection` writes, for a :class:`~tograsp.pipeline.Selection`:
 
 * ``overlay.png``: the numbered grasp candidates, the selected one ringed;
-* ``parts.png``: the numbered part candidates (when the parts stage ran);
+* ``parts.png``: the numbered part candidates, zoomed on the object (when the parts stage ran);
 * ``candidates.json``: the descriptor table the critic read;
 * ``selection.json``: the ranked grasps with pre-grasps and widths in the base frame,
   the decision and who made it (what a robot program executes);
@@ -15,11 +15,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
+
 from tograsp.core.decision_record import DecisionRecord, append_jsonl
 from tograsp.core.observation import Observation
 from tograsp.core.serialization import to_jsonable
 from tograsp.grasping.descriptors import descriptor_table
-from tograsp.perception.marks import draw_marks
+from tograsp.grasping.overlay import overlay_crop_box
+from tograsp.perception.marks import draw_marks, draw_marks_zoomed
 from tograsp.pipeline import Selection
 
 __all__ = ["write_selection"]
@@ -47,7 +50,13 @@ def write_selection(out_dir: str | Path, selection: Selection, observation: Obse
     Image.fromarray(selection.overlay).save(out / "overlay.png")
     written = ["overlay.png", "candidates.json", "selection.json", "decisions.jsonl"]
     if selection.parts is not None and len(selection.parts):
-        Image.fromarray(draw_marks(observation.rgb, selection.parts)).save(out / "parts.png")
+        v, u = np.nonzero(selection.parts.masks.any(axis=0))
+        if len(u):
+            crop = overlay_crop_box(np.stack([u, v], axis=1), (observation.width, observation.height))
+            image = draw_marks_zoomed(observation.rgb, selection.parts, crop)
+        else:
+            image = draw_marks(observation.rgb, selection.parts)
+        Image.fromarray(image).save(out / "parts.png")
         written.append("parts.png")
     (out / "candidates.json").write_text(json.dumps(descriptor_table(selection.descriptors), indent=2) + "\n")
     summary = {

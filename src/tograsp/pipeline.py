@@ -46,7 +46,7 @@ from tograsp.grasping.kinematics import ArmFeasibilityConfig, arm_preset, check_
 from tograsp.grasping.overlay import draw_candidate_overlay, overlay_crop_box
 from tograsp.grasping.reachability import ReachabilityConfig, apply_gate, check_reachable
 from tograsp.grasping.region import RegionFilterConfig, filter_by_region
-from tograsp.perception.marks import draw_marks, whiten_background
+from tograsp.perception.marks import draw_marks, draw_marks_zoomed, whiten_background
 from tograsp.perception.parts import PartsConfig, clear_of, geometric_parts
 from tograsp.perception.tabletop import TabletopSegmenterConfig, segment_tabletop
 from tograsp.reasoning.critic import vlm_critic
@@ -448,7 +448,9 @@ def _parts_stage(observation: Observation, target: NDArray[np.bool_] | None, obj
         example = None if exemplar is None else (f"for {exemplar.instruction!r} the right part to "
                                                  f"{exemplar.part_role} was the {exemplar.part_cue!r}"
                                                  f" ({exemplar.reasoning})")
-        marks = draw_marks(whiten_background(observation.rgb, object_mask), parts)
+        v, u = np.nonzero(parts.masks.any(axis=0))
+        marks = draw_marks_zoomed(whiten_background(observation.rgb, object_mask), parts,
+                                  overlay_crop_box(np.stack([u, v], axis=1), (observation.width, observation.height)))
         step = vlm_select_parts(client, task, instruction, parts, marks, example)
         choice = step.result
         if slot is not None:

@@ -71,3 +71,24 @@ def test_anchor_is_inside_a_concave_mask_and_marks_are_drawn():
     assert (white[~u_shape] == 255).all() and (white[u_shape] == 100).all()
     with pytest.raises(InputError, match="image's size"):
         draw_marks(np.zeros((50, 50, 3), np.uint8), cands)
+
+
+def test_zoomed_marks_enlarge_the_crop_and_reject_a_bad_one():
+    import numpy as np
+    import pytest
+
+    from tograsp.core.errors import InputError
+    from tograsp.core.records import Candidates
+    from tograsp.perception.marks import draw_marks_zoomed
+
+    rgb = np.full((120, 160, 3), 200, np.uint8)
+    masks = np.zeros((2, 120, 160), bool)
+    masks[0, 50:60, 70:80] = True
+    masks[1, 60:70, 70:80] = True
+    parts = Candidates(masks, ("a", "b"), np.ones(2), ("test", "test"))
+    out = draw_marks_zoomed(rgb, parts, (60, 45, 100, 75))
+    assert out.shape == rgb.shape and out.dtype == np.uint8
+    tinted = np.any(out != 200, axis=2)
+    assert tinted.sum() > 4 * np.any(masks, axis=0).sum()  # the 40x30 crop is shown 4x larger
+    with pytest.raises(InputError, match="inside the 160x120 image"):
+        draw_marks_zoomed(rgb, parts, (100, 45, 60, 75))

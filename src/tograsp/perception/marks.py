@@ -17,7 +17,7 @@ from tograsp.core.errors import InputError, describe
 from tograsp.core.geometry import check_mask, check_rgb
 from tograsp.core.records import Candidates
 
-__all__ = ["MARK_COLOURS", "mark_anchor", "draw_marks", "whiten_background"]
+__all__ = ["MARK_COLOURS", "mark_anchor", "draw_marks", "draw_marks_zoomed", "whiten_background"]
 
 #: Colours of candidates 1, 2, ... (cycled).
 MARK_COLOURS = [(230, 25, 75), (60, 180, 75), (0, 130, 200), (245, 130, 48), (145, 30, 180), (70, 240, 240),
@@ -87,3 +87,26 @@ def draw_marks(rgb: NDArray[np.uint8], candidates: Candidates, alpha: float = 0.
                        outline=MARK_COLOURS[i % len(MARK_COLOURS)], width=2)
         draw.text((u - w / 2 - box[0], v - h / 2 - box[1]), text, fill=(255, 255, 255), font=font)
     return np.asarray(canvas, dtype=np.uint8)
+
+
+def draw_marks_zoomed(rgb: NDArray[np.uint8], candidates: Candidates, crop: tuple[int, int, int, int],
+                      alpha: float = 0.45, font_size: int = 16) -> NDArray[np.uint8]:
+    """:func:`draw_marks` on the ``crop = (u0, v0, u1, v1)`` of the image, enlarged back to the image's size.
+
+    The masks are enlarged with nearest-neighbour sampling and the numbers drawn at the
+    enlarged size, so that they stay sharp and readable on a small object.
+    """
+    from PIL import Image
+
+    image = np.asarray(rgb, np.uint8)
+    h, w = image.shape[:2]
+    u0, v0, u1, v1 = (int(c) for c in crop)
+    if not (0 <= u0 < u1 <= w and 0 <= v0 < v1 <= h):
+        raise InputError(describe("crop", f"(u0, v0, u1, v1) inside the {w}x{h} image with u0 < u1, v0 < v1", crop))
+    zoomed = np.asarray(Image.fromarray(image[v0:v1, u0:u1]).resize((w, h), Image.BILINEAR))
+    masks = np.stack([np.asarray(Image.fromarray(m[v0:v1, u0:u1].astype(np.uint8) * 255).resize((w, h),
+                                                                                               Image.NEAREST)) > 0
+                      for m in candidates.masks]) if len(candidates) else np.zeros((0, h, w), bool)
+    enlarged = Candidates(masks, candidates.labels, candidates.scores, candidates.methods, candidates.first_id,
+                          candidates.kind)
+    return draw_marks(zoomed, enlarged, alpha, font_size)
