@@ -33,3 +33,13 @@ def test_example_03_explains_the_task_reasoning():
     assert done.returncode == 0, done.stderr
     assert "task: pour the kettle; grasp ('handle',)" in done.stdout
     assert "handle-like protrusion" in done.stdout and "ranked:" in done.stdout
+
+
+def test_example_04_recalls_a_correction():
+    pytest.importorskip("sentence_transformers")
+    done = subprocess.run([sys.executable, str(EXAMPLES / "04_correct_and_recall.py")], capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "stored: grasp the 'wide thick end'" in done.stdout and "geometry gate passed" in done.stdout
+    share = int(done.stdout.split("task region on the head: ")[1].split("%")[0])
+    assert share > 60
