@@ -174,6 +174,20 @@ def _cmd_memory(args: argparse.Namespace) -> int:
     from tograsp.memory.embedders import ColourShapeImageEmbedder, cosine, text_embedder
     from tograsp.memory.store import ExperienceStore
 
+    if args.memory_command == "serve":
+        from tograsp.hitl_web import CorrectionServer
+
+        server = CorrectionServer(args.run, args.db, text_embedder(args.text_embedder), ColourShapeImageEmbedder(),
+                                  args.scene, args.host, args.port)
+        sys.stdout.write(f"correction page for {args.run}: {server.url} (Ctrl-C to stop)\n")
+        sys.stdout.flush()
+        try:
+            server.serve_forever()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            server.close()
+        return 0
     with ExperienceStore(args.db) as store:
         if args.memory_command == "add":
             from tograsp.corrections import correction_from_run
@@ -388,6 +402,12 @@ def build_parser() -> argparse.ArgumentParser:
     add.add_argument("--scene", default=None, help="scene file of the run (default: FROM/scene.npz)")
     add.add_argument("--source", default="human")
     add.add_argument("--text-embedder", default="auto", choices=("auto", "minilm", "hashing"))
+    serve = memory_commands.add_parser("serve", help="a web page to correct a run's part choice")
+    serve.add_argument("--from", dest="run", required=True, help="folder of a demo or select run")
+    serve.add_argument("--scene", default=None, help="scene file of the run (default: FROM/scene.npz)")
+    serve.add_argument("--host", default="127.0.0.1")
+    serve.add_argument("--port", type=int, default=8765)
+    serve.add_argument("--text-embedder", default="auto", choices=("auto", "minilm", "hashing"))
     memory_commands.add_parser("list", help="every stored experience")
     for name in ("show", "delete"):
         sub = memory_commands.add_parser(name, help=f"{name} one experience")
