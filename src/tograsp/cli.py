@@ -91,6 +91,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             f"executed: {len(attempts)} attempt(s), lifted and held: {summary['lifted_and_held']}",
             f"task valid: {summary['task_valid']}" + (f" ({'; '.join(summary['verdict_reasons'])})"
                                                       if summary["verdict_reasons"] else ""),
+            *(f"fallback in {stage}: {reason}" for stage, reason in summary.get("fallbacks", {}).items()),
             f"time: {summary['timings_s']['total']:.2f} s",
             f"wrote: {', '.join(sorted(summary['files']))} in {args.out}",
         ]

@@ -134,6 +134,7 @@ def run_demo(out_dir: str | Path, config: DemoConfig | None = None, client: Chat
         "lifted_and_held": bool(report and report.success),
         "task_valid": None if verdict is None else verdict.valid,
         "verdict_reasons": [] if verdict is None else list(verdict.reasons),
+        "fallbacks": selection.record.fallbacks,
         "timings_s": {**selection.record.timings_s, "total": time.perf_counter() - started},
         "record_id": record.record_id,
         "files": {name: str(out / name) for name in sorted(written)},

@@ -182,6 +182,6 @@ def filter_by_region(
             note += f"; fewer than {cfg.min_survivors}, widened to the object: {int(keep.sum())} kept"
         else:
             note += f"; fewer than {cfg.min_survivors}, kept as they are"
-        logger.warning("task-region filter: %s", note)
+        logger.info("task-region filter: %s", note)  # recorded as the filter stage's fallback
     kept = np.flatnonzero(keep).astype(np.int64)
     return RegionFilterResult(grasps.subset(kept), kept, cfg.mode, dilation, policy_applied, note)
