@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -34,7 +36,7 @@ def scene(overhead):
     return obs, _grasps_at(cam, obs.camera_frame), region, object_mask
 
 
-@pytest.mark.parametrize("mode", ["mask", "slice_bounds"])
+@pytest.mark.parametrize("mode", ["mask", "slice_bounds", "near_points"])
 def test_keeps_only_grasps_in_the_region(scene, mode):
     obs, grasps, region, _ = scene
     result = filter_by_region(grasps, obs, region, config=RegionFilterConfig(mode=mode))
@@ -64,3 +66,16 @@ def test_bad_input(scene):
         filter_by_region(grasps, obs, region, config=RegionFilterConfig(policy="widen_to_object"))
     with pytest.raises(InputError, match="region_mask"):
         filter_by_region(grasps, obs, region[:10])
+
+
+def test_near_points_keeps_a_centre_behind_the_region_that_projects_out_of_it(scene):
+    obs, _, region, _ = scene
+    _, points = obs.points_cam(region)
+    lowest = points[np.argmax(points[:, 1])]  # the region point lowest in the image (largest y)
+    centre = lowest + np.array([0.0, 0.03, 0.0])  # 3 cm further down in the image: out of the 24-px band
+    grasps = _grasps_at(centre[None], obs.camera_frame)
+    strict = RegionFilterConfig(min_survivors=0)
+    assert filter_by_region(grasps, obs, region, config=replace(strict, mode="mask")).kept_indices.size == 0
+    assert filter_by_region(grasps, obs, region, config=strict).kept_indices.tolist() == [0]  # near_points
+    far = _grasps_at((lowest + np.array([0.0, 0.06, 0.0]))[None], obs.camera_frame)
+    assert filter_by_region(far, obs, region, config=strict).kept_indices.size == 0

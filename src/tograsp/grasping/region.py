@@ -1,13 +1,19 @@
 """Task-region filter: keep grasps whose centre lies in the task region (Hi-RAGrasp 2.8, S1 III-A).
 
-Two tests of "inside", chosen by :attr:`RegionFilterConfig.mode`:
+Three tests of "inside", chosen by :attr:`RegionFilterConfig.mode`:
 
 * ``"mask"``: the grasp's fingertip centre projects into the region mask (after a
   small dilation);
 * ``"slice_bounds"``: the centre lies inside the axis-aligned bounds, in the camera
   frame, of the region's 3D point slice (Hi-RAGrasp), grown by a margin and extended
   away from the camera by ``depth_extension_m`` (a single view sees only the front of
-  the region, while a grasp centre sits inside it).
+  the region, while a grasp centre sits inside it);
+* ``"near_points"``: the centre lies within ``near_distance_m`` of one of the region's
+  3D points. A side grasp's centre sits on the axis of a round body, a body radius
+  behind the visible surface; seen from above at an angle it projects onto the surface
+  higher up (about 4 cm on a travel mug), out of a lower-body region, although it is at
+  the region's height: this test is free of that bias and of the loose corners of
+  bounds around a slanted part.
 
 If fewer than ``min_survivors`` grasps pass, the configured policy is applied and
 recorded (``"dilate"`` the mask step by step, ``"widen_to_object"``, or ``"keep"``
@@ -40,7 +46,7 @@ class RegionFilterConfig:
 
     Attributes
     ----------
-    mode : {"mask", "slice_bounds"}
+    mode : {"mask", "slice_bounds", "near_points"}
         How "inside the region" is tested (see the module docstring).
     dilation_px : int
         Dilation of the region mask in pixels before the test (mask mode).
@@ -48,6 +54,10 @@ class RegionFilterConfig:
         Margin added to the slice bounds on every side (slice_bounds mode).
     depth_extension_m : float
         How far the slice bounds extend away from the camera (slice_bounds mode).
+    near_distance_m : float
+        Largest distance from the centre to a region point (near_points mode); about the
+        radius of the bodies to be grasped from the side. The dilate policy grows it
+        with the mask (one pixel's footprint at the region's median depth per pixel).
     min_survivors : int
         Fewest grasps that must pass before the policy applies.
     policy : {"dilate", "widen_to_object", "keep"}
@@ -57,10 +67,11 @@ class RegionFilterConfig:
         Steps and limit of the ``"dilate"`` policy.
     """
 
-    mode: Literal["mask", "slice_bounds"] = "mask"
+    mode: Literal["mask", "slice_bounds", "near_points"] = "near_points"
     dilation_px: int = 3
     slice_margin_m: float = 0.005
     depth_extension_m: float = 0.05
+    near_distance_m: float = 0.04
     min_survivors: int = 1
     policy: Literal["dilate", "widen_to_object", "keep"] = "dilate"
     dilation_step_px: int = 4
@@ -119,6 +130,17 @@ def _inside_bounds(grasps: GraspSet, observation: Observation, mask: NDArray[np.
     return np.all((c >= lo) & (c <= hi), axis=1)
 
 
+def _near_points(grasps: GraspSet, observation: Observation, mask: NDArray[np.bool_], distance_m: float
+                 ) -> NDArray[np.bool_]:
+    from scipy.spatial import cKDTree
+
+    points = depth_to_points(observation.depth_m, observation.K, mask)
+    if len(points) == 0 or len(grasps) == 0:
+        return np.zeros(len(grasps), bool)
+    nearest, _ = cKDTree(points).query(grasps.centers, distance_upper_bound=distance_m)
+    return np.isfinite(nearest)
+
+
 def filter_by_region(
     grasps: GraspSet,
     observation: Observation,
@@ -160,9 +182,15 @@ def filter_by_region(
         raise InputError(describe("object_mask", "a mask for the 'widen_to_object' policy", None,
                                   "Pass the object mask, or choose policy 'dilate' or 'keep'."))
 
+    region_depth = observation.depth_m[region & observation.valid_depth]
+    metres_per_px = float(np.median(region_depth)) / float(observation.K[0, 0]) if len(region_depth) else 0.0
+
     def test(mask: NDArray[np.bool_], dilation: int) -> NDArray[np.bool_]:
         if cfg.mode == "mask":
             return _inside_mask(grasps, mask, observation.K, dilation)
+        if cfg.mode == "near_points":
+            grow = max(dilation - cfg.dilation_px, 0) * metres_per_px
+            return _near_points(grasps, observation, mask, cfg.near_distance_m + grow)
         return _inside_bounds(grasps, observation, mask, cfg)
 
     dilation = cfg.dilation_px
