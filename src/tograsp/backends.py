@@ -39,6 +39,21 @@ BUILTIN_BACKENDS: dict[str, tuple[tuple[str, str, str, tuple[str, ...], str | No
     kind: () for kind in STAGE_KINDS
 }
 BUILTIN_BACKENDS.update({
+    "reasoner": (
+        ("rule", "tograsp.reasoning.parse:parse_instruction",
+         "offline default: the reasoner's own task knowledge, geometric part cues and the rule critic "
+         "(PipelineConfig reasoner_backend / critic_backend = 'rule')", (), None, None),
+        ("vlm", "tograsp.reasoning.vlm_client:OpenAICompatibleClient",
+         "any OpenAI-compatible VLM endpoint (TOGRASP_VLM_BASE_URL, TOGRASP_VLM_MODEL): parse, object and part "
+         "choice, critic; strict JSON, recorded fallback to the rules", (), None, None),
+    ),
+    "part_proposer": (
+        ("geometric-cues", "tograsp.perception.parts:geometric_parts",
+         "offline default: GHS slices of tools cut at a change point; height bands and protrusions of "
+         "containers", (), None, None),
+        ("ghs", "tograsp.perception.ghs:ghs_parts", "plain GHS: M equal PCA slices of the object mask", (), None,
+         None),
+    ),
     "object_segmenter": (
         ("tabletop", "tograsp.perception.tabletop:TabletopSegmenter",
          "offline default: table plane + Euclidean clusters of the points standing on it (no recognition)",
