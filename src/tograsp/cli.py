@@ -227,6 +227,23 @@ def _cmd_memory(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from tograsp.replay import replay_run
+
+    recaller = _recaller(args.memory, args.text_embedder) if args.memory else None
+    result = replay_run(args.run, args.scene, recaller)
+    if args.json:
+        _write_json({"reproduced": result.reproduced, "differences": list(result.differences),
+                     "ranked_ids": list(result.replayed.decision.ranked_ids),
+                     "record_id": result.recorded.record_id})
+    elif result.reproduced:
+        sys.stdout.write(f"reproduced: record {result.recorded.record_id} gives the same ranking "
+                         f"{list(result.replayed.decision.ranked_ids)} and the same final grasp\n")
+    else:
+        sys.stdout.write("NOT reproduced:\n" + "".join(f"  {d}\n" for d in result.differences))
+    return 0 if result.reproduced else 1
+
+
 def _cmd_sim_render(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
@@ -417,6 +434,14 @@ def build_parser() -> argparse.ArgumentParser:
     search.add_argument("instruction")
     search.add_argument("--top", type=int, default=5)
     search.add_argument("--text-embedder", default="auto", choices=("auto", "minilm", "hashing"))
+
+    replay = commands.add_parser("replay", help="re-run a recorded decision offline with its recorded model replies")
+    replay.add_argument("--from", dest="run", required=True, help="folder of a demo or select run")
+    replay.add_argument("--scene", default=None, help="scene file of the run (default: FROM/scene.npz)")
+    replay.add_argument("--memory", default=None, metavar="DB", help="the experience store, if the run used memory")
+    replay.add_argument("--text-embedder", default="auto", choices=("auto", "minilm", "hashing"))
+    replay.add_argument("--json", action="store_true")
+    replay.set_defaults(handler=_cmd_replay)
 
     sim = commands.add_parser("sim", help="the simulated world").add_subparsers(dest="sim_command", required=True,
                                                                                  metavar="SIM_COMMAND")
