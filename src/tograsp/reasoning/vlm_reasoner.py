@@ -128,6 +128,19 @@ def _load_object(raw: str) -> tuple[dict[str, Any] | None, list[str]]:
     return data, problems
 
 
+def _ask(client: ChatClient, system: str, user: str, image: NDArray[np.uint8] | None, schema: dict[str, Any],
+         name: str) -> tuple[str | None, dict[str, Any] | None, list[str]]:
+    """One request: (raw reply or None, the reply's JSON object or None, the problems met)."""
+    content = [text_part(user)] + ([image_part(image)] if image is not None else [])
+    raw, failure = _call(client, system, content, schema, name)
+    problems: list[str] = [failure] if failure else []
+    data = None
+    if raw is not None:
+        data, found = _load_object(raw)
+        problems += found
+    return raw, data, problems
+
+
 def _call(client: ChatClient, system: str, content: list[dict[str, Any]], schema: dict[str, Any], name: str
           ) -> tuple[str | None, str | None]:
     messages = [{"role": "system", "content": system}, {"role": "user", "content": content}]
@@ -147,24 +160,20 @@ def vlm_parse(client: ChatClient, instruction: str) -> VLMStep:
     """
     user = f"Instruction: {instruction}"
     prompts = (PARSE_SYSTEM_PROMPT, user)
-    raw, failure = _call(client, PARSE_SYSTEM_PROMPT, [text_part(user)], parse_json_schema(), "task_parse")
-    problems: list[str] = [failure] if failure else []
+    raw, data, problems = _ask(client, PARSE_SYSTEM_PROMPT, user, None, parse_json_schema(), "task_parse")
     task: TaskSpec | None = None
-    if raw is not None:
-        data, found = _load_object(raw)
-        problems += found
-        if data is not None:
-            grasp = _strings(data.get("grasp_parts"), "grasp_parts", problems)
-            avoid = _strings(data.get("avoid_parts"), "avoid_parts", problems)
-            if set(grasp) & set(avoid):
-                problems.append(f"parts both grasped and avoided {sorted(set(grasp) & set(avoid))}; kept as grasp")
-            try:
-                task = TaskSpec(instruction, str(data.get("action", "")).strip().lower(),
-                                str(data.get("target_object", "")).strip().lower(), tuple(grasp),
-                                tuple(p for p in avoid if p not in grasp), str(data.get("rationale", "")),
-                                client.name, 1.0)
-            except InputError as exc:
-                problems.append(f"reply does not make a task: {exc}")
+    if data is not None:
+        grasp = _strings(data.get("grasp_parts"), "grasp_parts", problems)
+        avoid = _strings(data.get("avoid_parts"), "avoid_parts", problems)
+        if set(grasp) & set(avoid):
+            problems.append(f"parts both grasped and avoided {sorted(set(grasp) & set(avoid))}; kept as grasp")
+        try:
+            task = TaskSpec(instruction, str(data.get("action", "")).strip().lower(),
+                            str(data.get("target_object", "")).strip().lower(), tuple(grasp),
+                            tuple(p for p in avoid if p not in grasp), str(data.get("rationale", "")),
+                            client.name, 1.0)
+        except InputError as exc:
+            problems.append(f"reply does not make a task: {exc}")
     if task is not None:
         return VLMStep(task, tuple(problems), prompts, (raw,) if raw is not None else (), None)
     reason = "; ".join(problems) or "no usable reply"
@@ -198,16 +207,12 @@ def vlm_select_object(client: ChatClient, task: TaskSpec | None, instruction: st
         lines.insert(1, f"Target object (parsed): {task.target_object}")
     user = "\n".join(lines)
     prompts = (OBJECT_SYSTEM_PROMPT, user)
-    raw, failure = _call(client, OBJECT_SYSTEM_PROMPT, [text_part(user), image_part(marks_image)],
-                         object_json_schema(ids), "object_selection")
-    problems: list[str] = [failure] if failure else []
-    if raw is not None:
-        data, found = _load_object(raw)
-        problems += found
-        if data is not None:
-            chosen = _ids([data.get("object_id")], "object_id", ids, problems)
-            if chosen:
-                return VLMStep(chosen[0], tuple(problems), prompts, (raw,), None)
+    raw, data, problems = _ask(client, OBJECT_SYSTEM_PROMPT, user, marks_image, object_json_schema(ids),
+                               "object_selection")
+    if data is not None:
+        chosen = _ids([data.get("object_id")], "object_id", ids, problems)
+        if chosen:
+            return VLMStep(chosen[0], tuple(problems), prompts, (raw,), None)
     reason = "; ".join(problems) or "no usable reply"
     logger.warning("object selection reply unusable (%s); taking the largest object", reason)
     return VLMStep(ids[0], tuple(problems), prompts, (raw,) if raw is not None else (),
@@ -241,20 +246,16 @@ def vlm_select_parts(client: ChatClient, task: TaskSpec | None, instruction: str
         lines.append(f"A person corrected a similar case before: {exemplar}. Follow that example.")
     user = "\n".join(lines)
     prompts = (PARTS_SYSTEM_PROMPT, user)
-    raw, failure = _call(client, PARTS_SYSTEM_PROMPT, [text_part(user), image_part(marks_image)],
-                         parts_json_schema(ids), "part_selection")
-    problems: list[str] = [failure] if failure else []
-    if raw is not None:
-        data, found = _load_object(raw)
-        problems += found
-        if data is not None:
-            grasp = _ids(data.get("grasp_ids"), "grasp_ids", ids, problems)
-            avoid = [i for i in _ids(data.get("avoid_ids"), "avoid_ids", ids, problems) if i not in grasp]
-            reasoning = data.get("reasoning") if isinstance(data.get("reasoning"), str) else ""
-            if grasp:
-                selection = PartSelection(tuple(grasp), tuple(avoid), tuple(grasp), reasoning, client.name)
-                return VLMStep(selection, tuple(problems), prompts, (raw,), None)
-            problems.append("no valid candidate number to grasp")
+    raw, data, problems = _ask(client, PARTS_SYSTEM_PROMPT, user, marks_image, parts_json_schema(ids),
+                               "part_selection")
+    if data is not None:
+        grasp = _ids(data.get("grasp_ids"), "grasp_ids", ids, problems)
+        avoid = [i for i in _ids(data.get("avoid_ids"), "avoid_ids", ids, problems) if i not in grasp]
+        reasoning = data.get("reasoning") if isinstance(data.get("reasoning"), str) else ""
+        if grasp:
+            selection = PartSelection(tuple(grasp), tuple(avoid), tuple(grasp), reasoning, client.name)
+            return VLMStep(selection, tuple(problems), prompts, (raw,), None)
+        problems.append("no valid candidate number to grasp")
     reason = "; ".join(problems) or "no usable reply"
     logger.warning("part selection reply unusable (%s); using the rule selection", reason)
     fallback = select_task_region(task, parts) if task is not None else PartSelection(
