@@ -7,12 +7,13 @@ the paper's hierarchy in order:
 1. **Safety**: reject approaches from below (tilt above ``max_tilt_deg``) and grasp
    centres within ``min_height_m`` of the table (tabletop contact risk).
 2. **Task validity**: reject grasps whose centre lies on a part to avoid; when the
-   task keeps the top clear (``approach="side"`` in the reasoner's knowledge, e.g.
-   pouring), reject steep top-down approaches (tilt below ``top_down_tilt_deg``) in
-   the upper third of the object, which would cover the opening, and grasps whose
-   centre lies within ``min(top_clearance_m, top_clearance_fraction * height)`` of the
-   object's top (the hand body would reach up to the lid). Grasps on the task's
-   grasp part rank before grasps whose part is unknown or neutral.
+   task keeps the top clear (the knowledge's approach for the object is ``"side"``,
+   e.g. pouring from a travel mug held by its body), reject steep top-down approaches
+   (tilt below ``top_down_tilt_deg``) in the upper third of the object, which would
+   cover the opening, and grasps whose centre lies within ``min(top_clearance_m,
+   top_clearance_fraction * height)`` of the object's top (the hand body would reach
+   up to the lid). Grasps on the task's most preferred grasp part rank first, then
+   those on its other grasp parts, then those whose part is unknown or neutral.
 3. **Optimisation**: within a tier, rank by proposal score plus small bonuses for the
    task's preferred height tags and for an outward-facing arm alignment.
 
