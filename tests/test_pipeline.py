@@ -401,7 +401,7 @@ def test_the_whole_vlm_path_through_a_local_server(hammer_scene, monkeypatch):
     assert selection.decision.source == "vlm:test-vlm" and selection.decision.ranked_ids[0] == 1
 
 
-def test_in_clutter_the_vlm_picks_the_target_and_the_rules_say_they_cannot(monkeypatch):
+def test_in_clutter_the_vlm_picks_the_target_and_the_rules_say_what_they_did(monkeypatch):
     from tests.reasoning.openai_server import FakeOpenAIServer
     from tograsp.perception.tabletop import segment_tabletop
     from tograsp.sim.world import SceneConfig, SimWorld
@@ -417,7 +417,9 @@ def test_in_clutter_the_vlm_picks_the_target_and_the_rules_say_they_cannot(monke
     target = int(np.argmax(overlap)) + 1
     instruction = "Pour water from the mug."
     rule = select_grasp(observation, instruction, _config(observation, semantic_isolation=True))
-    assert "no object recognition" in rule.record.fallbacks["objects"]
+    rule_stage = rule.record.stage("objects")
+    assert {int(k) for k in rule_stage.output["scores"]} == {int(i) for i in objects.ids}  # every one judged
+    assert ("target_id" in rule_stage.output) != ("objects" in rule.record.fallbacks)  # chose, or said why not
     parse = json.dumps({"action": "pour", "target_object": "mug", "grasp_parts": ["handle"],
                         "avoid_parts": ["opening"], "rationale": "pour"})
     chosen = json.dumps({"object_id": target, "reasoning": "the mug"})

@@ -334,6 +334,23 @@ def _cmd_bench_memory(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench_objects(args: argparse.Namespace) -> int:
+    from tograsp.bench.objects import ObjectBenchConfig, run_object_benchmark
+
+    result = run_object_benchmark(ObjectBenchConfig(scenes_per_task=args.scenes_per_task, seed=args.seed))
+    if not args.trials:
+        result.pop("trials")
+    if args.json:
+        _write_json(result)
+    else:
+        for task, row in result["by_task"].items():
+            sys.stdout.write(f"{task:<18} chose {row['chose']}, correct {row['correct']} (segmenter ceiling "
+                             f"{row['ceiling']})\n")
+        sys.stdout.write(f"overall: chose {result['chose']}, correct {result['correct']}, "
+                         f"ceiling {result['ceiling']}\n")
+    return 0
+
+
 def _cmd_bench_segmentation(args: argparse.Namespace) -> int:
     from tograsp.bench.segmentation import SegmentationBenchConfig, run_segmentation_benchmark
 
@@ -487,6 +504,13 @@ def build_parser() -> argparse.ArgumentParser:
     memory_bench.add_argument("--trials", action="store_true", help="include every sample in the output")
     memory_bench.add_argument("--json", action="store_true")
     memory_bench.set_defaults(handler=_cmd_bench_memory)
+
+    objects_bench = bench.add_parser("objects", help="target selection among the objects of cluttered scenes")
+    objects_bench.add_argument("--scenes-per-task", type=int, default=5)
+    objects_bench.add_argument("--seed", type=int, default=0)
+    objects_bench.add_argument("--trials", action="store_true", help="include every scene in the output")
+    objects_bench.add_argument("--json", action="store_true")
+    objects_bench.set_defaults(handler=_cmd_bench_objects)
 
     segmentation = bench.add_parser("segmentation", help="object-mask IoU of the tabletop segmenter (simulated)")
     segmentation.add_argument("--scenes", type=int, default=22)

@@ -14,10 +14,10 @@ The two ablation switches of the structured-critic paper are options, not forks:
 Offline defaults: the rule parser and rule critic of :mod:`tograsp.reasoning` and the
 geometric part cues of :mod:`tograsp.perception.parts`; ``critic_backend="vlm"`` asks
 an OpenAI-compatible VLM instead (the client is passed in, never configured here).
-Object isolation takes every object standing on the table and the parts stage reads the
-largest one, unless the VLM reasoner picks the target among the numbered object
-candidates; the offline default has no object recognition, so it does not handle
-clutter, and says so in the record.
+With several object candidates, the rule reasoner picks the target by its coarse shape
+and size against its knowledge of the named object (a cue, not recognition; it declines
+when no candidate clearly fits, and the record says so), or the VLM reasoner picks it
+among the numbered object candidates.
 """
 
 from __future__ import annotations
@@ -47,9 +47,10 @@ from tograsp.grasping.overlay import draw_candidate_overlay, overlay_crop_box
 from tograsp.grasping.reachability import ReachabilityConfig, apply_gate, check_reachable
 from tograsp.grasping.region import RegionFilterConfig, filter_by_region
 from tograsp.perception.marks import draw_marks, draw_marks_zoomed, whiten_background
-from tograsp.perception.parts import PartsConfig, clear_of, geometric_parts
+from tograsp.perception.parts import PartsConfig, clear_of, geometric_parts, measure_object
 from tograsp.perception.tabletop import TabletopSegmenterConfig, segment_tabletop
 from tograsp.reasoning.critic import vlm_critic
+from tograsp.reasoning.objects import ObjectSize, select_object
 from tograsp.reasoning.parse import parse_instruction
 from tograsp.reasoning.rule_critic import RuleCriticConfig, rule_critic
 from tograsp.reasoning.select import PartSelection, select_task_region, select_with_exemplar
@@ -93,6 +94,10 @@ class PipelineConfig:
         With semantic isolation, the task region keeps only points at least this far
         from the parts to keep free (the Franka hand's palm reaches 3 cm around the grasp
         centre, plus 2 cm); 0 keeps the whole grasp part.
+    fragment_gap_m : float
+        When the rule reasoner picks a target among several object candidates, small
+        candidates (under a third of its pixels) within this distance of it are taken as
+        pieces of it split by hidden parts (a kettle's handle behind its body).
     tool_grip_band_m : float or None
         For elongated objects (tools) with a part to keep free, the task region also
         keeps only points within ``region_clearance_m + tool_grip_band_m`` of that part:
@@ -133,6 +138,7 @@ class PipelineConfig:
     rule_critic: RuleCriticConfig = field(default_factory=RuleCriticConfig)
     parts: PartsConfig = field(default_factory=PartsConfig)
     region_clearance_m: float = 0.05
+    fragment_gap_m: float = 0.03
     tool_grip_band_m: float | None = 0.08
     gripper: str = "franka"
     segmenter: TabletopSegmenterConfig = field(default_factory=TabletopSegmenterConfig)
@@ -310,10 +316,27 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
                         fallback_reason=step.fallback_reason)
             slot["output"].update(target_id=int(step.result), region=f"object candidate {step.result}",
                                   problems=list(step.problems), object_pixels=int(object_mask.sum()))
-        elif len(objects) > 1:
-            slot["fallback_reason"] = (f"{len(objects)} object candidates and no object recognition: the region is "
-                                       "all of them and the parts are read on the largest (a VLM reasoner picks "
-                                       "the target in clutter)")
+        elif len(objects) > 1 and task is not None:
+            sizes = []
+            for cid, mask in zip(objects.ids, objects.masks, strict=True):
+                try:
+                    size = measure_object(observation, mask, _table_z(observation, segmentation), cfg.parts)
+                    sizes.append(ObjectSize(int(cid), size.shape, size.height_m, size.length_m))
+                except InputError:
+                    sizes.append(ObjectSize(int(cid), "upright", 0.0, 0.0))
+            choice = select_object(task, sizes)
+            slot["output"].update(scores=choice.scores, reasoning=choice.reasoning)
+            if choice.target_id is not None:
+                target_mask, merged = _with_fragments(observation, objects, choice.target_id, cfg.fragment_gap_m)
+                object_mask = target_mask
+                slot["output"].update(target_id=choice.target_id, merged_fragments=merged,
+                                      region=f"object candidate {choice.target_id}"
+                                      + (f" with its fragments {merged}" if merged else ""),
+                                      object_pixels=int(object_mask.sum()))
+            else:
+                slot["fallback_reason"] = (f"{len(objects)} object candidates: {choice.reasoning}; the region is all "
+                                           "of them and the parts are read on the largest (a VLM reasoner picks the "
+                                           "target among numbered objects)")
     table_z, top_z = _table_and_top_z(observation, segmentation, object_mask)
 
     parts: Candidates | None = None
@@ -547,6 +570,41 @@ def _decide(cfg: PipelineConfig, task: TaskSpec | None, instruction: str, descri
     if answer.decision.fallback_reason:
         slot["fallback_reason"] = answer.decision.fallback_reason
     return answer.decision, {"decision": answer.decision, "problems": list(answer.problems)}
+
+
+def _table_z(observation: Observation, segmentation) -> float:
+    """Height of the table plane in the base frame (0 without a plane)."""
+    from tograsp.core.geometry import transform_points
+
+    if segmentation.table is None:
+        return 0.0
+    on_plane = -segmentation.table.offset * segmentation.table.normal
+    return float(transform_points(observation.T_base_from_cam, on_plane[None])[0, 2])
+
+
+def _with_fragments(observation: Observation, objects: Candidates, target_id: int, gap_m: float
+                    ) -> tuple[NDArray[np.bool_], list[int]]:
+    """The target's mask with the small candidates within ``gap_m`` of it (pieces of it split by hidden parts).
+
+    A candidate is a fragment when it has under a third of the target's pixels and its
+    nearest point is within ``gap_m`` of the target's points.
+    """
+    from scipy.spatial import cKDTree
+
+    target = objects.mask_of(target_id).copy()
+    _, target_points = observation.points_cam(target)
+    if len(target_points) == 0 or gap_m <= 0:
+        return target, []
+    tree = cKDTree(target_points)
+    merged = []
+    for cid, mask in zip(objects.ids, objects.masks, strict=True):
+        if int(cid) == target_id or mask.sum() >= objects.mask_of(target_id).sum() / 3:
+            continue
+        _, points = observation.points_cam(mask)
+        if len(points) and float(tree.query(points)[0].min()) <= gap_m:
+            target |= mask
+            merged.append(int(cid))
+    return target, merged
 
 
 def _table_and_top_z(observation: Observation, segmentation, object_mask: NDArray[np.bool_]) -> tuple[float, float]:

@@ -34,7 +34,8 @@ from tograsp.core.geometry import transform_points
 from tograsp.core.observation import Observation
 from tograsp.core.records import Candidates
 
-__all__ = ["PartsConfig", "PartCue", "GeometricParts", "geometric_parts", "clear_of"]
+__all__ = ["PartsConfig", "PartCue", "GeometricParts", "ObjectGeometry", "measure_object", "geometric_parts",
+           "clear_of"]
 
 
 @dataclass(frozen=True)
@@ -185,6 +186,66 @@ def _robust_range(values: NDArray[np.float64]) -> float:
     return float(high - low)
 
 
+@dataclass(frozen=True)
+class ObjectGeometry:
+    """Coarse size and shape of one object from its visible depth points (base frame, metres).
+
+    Attributes
+    ----------
+    shape : {"elongated", "upright"}
+        A tool lying flat, or something standing (see :class:`PartsConfig`).
+    height_m : float
+        99th percentile of the points' height above the table.
+    length_m, width_m : float
+        5th-95th percentile extents along and across the footprint's principal axis
+        (a single view sees about half of a round body, so widths are underestimated).
+    points : int
+        Valid depth points.
+    """
+
+    shape: Literal["elongated", "upright"]
+    height_m: float
+    length_m: float
+    width_m: float
+    points: int
+
+    @property
+    def elongation(self) -> float:
+        """length / width."""
+        return self.length_m / self.width_m
+
+
+def _lift(observation: Observation, object_mask: NDArray[np.bool_], table_z_m: float, cfg: PartsConfig):
+    mask = observation.check_mask(object_mask)
+    pixels, points_cam = observation.points_cam(mask)
+    if len(points_cam) < 3 * cfg.min_part_points:
+        raise InputError(describe("object_mask", f"at least {3 * cfg.min_part_points} pixels of valid depth",
+                                  len(points_cam), "Isolate the object first; a tiny or depth-less mask has no parts."))
+    points = transform_points(observation.T_base_from_cam, points_cam)
+    z = points[:, 2] - float(table_z_m)
+    xy = points[:, :2]
+    centre = xy.mean(axis=0)
+    _, vecs = np.linalg.eigh(np.cov((xy - centre).T))
+    along, across = (xy - centre) @ vecs[:, 1], (xy - centre) @ vecs[:, 0]
+    height = float(np.percentile(z, 99))
+    length, width = _robust_range(along), max(_robust_range(across), 1e-3)
+    shape: Literal["elongated", "upright"] = "elongated" if (
+        length / width >= cfg.elongation_ratio and height <= cfg.max_elongated_height_m) else "upright"
+    return mask, pixels, xy, z, along, across, ObjectGeometry(shape, height, length, width, len(points))
+
+
+def measure_object(observation: Observation, object_mask: NDArray[np.bool_], table_z_m: float,
+                   config: PartsConfig | None = None) -> ObjectGeometry:
+    """The :class:`ObjectGeometry` of the object in ``object_mask``.
+
+    Raises
+    ------
+    InputError
+        If the mask holds fewer than ``3 * min_part_points`` valid depth points.
+    """
+    return _lift(observation, object_mask, table_z_m, config or PartsConfig())[-1]
+
+
 def geometric_parts(observation: Observation, object_mask: NDArray[np.bool_], table_z_m: float,
                     config: PartsConfig | None = None) -> GeometricParts:
     """Part candidates of the object in ``object_mask`` (see the module docstring).
@@ -209,30 +270,16 @@ def geometric_parts(observation: Observation, object_mask: NDArray[np.bool_], ta
         If the mask holds fewer than ``3 * min_part_points`` valid depth points.
     """
     cfg = config or PartsConfig()
-    mask = observation.check_mask(object_mask)
-    pixels, points_cam = observation.points_cam(mask)
-    if len(points_cam) < 3 * cfg.min_part_points:
-        raise InputError(describe("object_mask", f"at least {3 * cfg.min_part_points} pixels of valid depth",
-                                  len(points_cam), "Isolate the object first; a tiny or depth-less mask has no parts."))
-    points = transform_points(observation.T_base_from_cam, points_cam)
-    z = points[:, 2] - float(table_z_m)
-    height = float(np.percentile(z, 99))
-    xy = points[:, :2]
-    centre = xy.mean(axis=0)
-    _, vecs = np.linalg.eigh(np.cov((xy - centre).T))
-    major, minor = vecs[:, 1], vecs[:, 0]
-    along, across = (xy - centre) @ major, (xy - centre) @ minor
-    length, width = _robust_range(along), max(_robust_range(across), 1e-3)
-    if length / width >= cfg.elongation_ratio and height <= cfg.max_elongated_height_m:
+    mask, pixels, xy, z, along, across, geometry = _lift(observation, object_mask, table_z_m, cfg)
+    height, shape = geometry.height_m, geometry.shape
+    if shape == "elongated":
         masks, cues = _elongated(pixels, along, across, z, cfg, mask.shape)
-        shape: Literal["elongated", "upright"] = "elongated"
     else:
         masks, cues = _upright(pixels, xy, z, height, cfg, mask.shape)
-        shape = "upright"
     stack = np.stack(masks) if masks else np.zeros((0,) + mask.shape, bool)
     candidates = Candidates(stack, tuple(c.label for c in cues), np.ones(len(cues)), ("geometric-cues",) * len(cues),
                             first_id=cfg.first_id, kind="part")
-    return GeometricParts(candidates, tuple(cues), shape, height, length / width)
+    return GeometricParts(candidates, tuple(cues), shape, height, geometry.elongation)
 
 
 def _split_index(features: NDArray[np.float64], valid: NDArray[np.bool_], min_slices: int) -> int:

@@ -44,6 +44,10 @@ class ObjectKnowledge:
         Part name -> the geometric cue label that finds it (see the module docstring).
     default_grasp : tuple of str
         Parts to take when the task does not say (most preferred first).
+    height_m : tuple of float
+        Typical (low, high) height of what one camera sees of it standing on a table.
+    length_m : tuple of float
+        Typical (low, high) length of its footprint.
     """
 
     name: str
@@ -51,6 +55,8 @@ class ObjectKnowledge:
     shape: Literal["upright", "elongated"]
     part_cues: Mapping[str, str]
     default_grasp: tuple[str, ...]
+    height_m: tuple[float, float] = (0.0, 1.0)
+    length_m: tuple[float, float] = (0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -98,27 +104,32 @@ _TOOL_HANDLE_NARROW = {"handle": "narrow end"}
 
 
 def _objects() -> dict[str, ObjectKnowledge]:
-    rows = [
+    rows = [  # sizes: typical household objects (height standing, footprint length), metres
         ObjectKnowledge("travel mug", ("tumbler", "thermos", "flask", "bottle", "travel cup"), "upright",
-                        {"body": "body", "lid": "top", "opening": "top"}, ("body",)),
+                        {"body": "body", "lid": "top", "opening": "top"}, ("body",), (0.12, 0.24), (0.05, 0.10)),
         ObjectKnowledge("kettle", ("teapot", "pot", "jug", "pitcher"), "upright",
                         {"handle": "handle-like protrusion", "spout": "spout-like protrusion", "lid": "top",
-                         "body": "body", "opening": "top"}, ("handle", "body")),
+                         "body": "body", "opening": "top"}, ("handle", "body"), (0.12, 0.30), (0.12, 0.32)),
         ObjectKnowledge("mug", ("coffee mug",), "upright",
-                        {"handle": "handle-like protrusion", "body": "body", "opening": "top"}, ("handle", "body")),
+                        {"handle": "handle-like protrusion", "body": "body", "opening": "top"}, ("handle", "body"),
+                        (0.07, 0.13), (0.06, 0.15)),
         ObjectKnowledge("cup", ("teacup", "glass"), "upright",
-                        {"handle": "handle-like protrusion", "body": "body", "opening": "top"}, ("body", "handle")),
-        ObjectKnowledge("box", ("block", "carton", "package"), "upright", {"body": "body", "top": "top"}, ("body",)),
-        ObjectKnowledge("hammer", ("mallet",), "elongated", {"handle": "narrow end", "head": "wide end"}, ("handle",)),
+                        {"handle": "handle-like protrusion", "body": "body", "opening": "top"}, ("body", "handle"),
+                        (0.045, 0.10), (0.05, 0.13)),
+        ObjectKnowledge("box", ("block", "carton", "package"), "upright", {"body": "body", "top": "top"}, ("body",),
+                        (0.03, 0.20), (0.03, 0.20)),
+        ObjectKnowledge("hammer", ("mallet",), "elongated", {"handle": "narrow end", "head": "wide end"}, ("handle",),
+                        (0.015, 0.05), (0.20, 0.40)),
         ObjectKnowledge("knife", ("blade", "cleaver"), "elongated", {"handle": "thick end", "blade": "thin end"},
-                        ("handle",)),
-        ObjectKnowledge("fork", (), "elongated", {"handle": "thick end", "tines": "thin end"}, ("handle",)),
+                        ("handle",), (0.005, 0.03), (0.17, 0.35)),
+        ObjectKnowledge("fork", (), "elongated", {"handle": "thick end", "tines": "thin end"}, ("handle",),
+                        (0.005, 0.03), (0.13, 0.22)),
         ObjectKnowledge("spoon", ("ladle", "scoop"), "elongated", {"handle": "narrow end", "bowl": "wide end"},
-                        ("handle",)),
+                        ("handle",), (0.005, 0.03), (0.12, 0.22)),
         ObjectKnowledge("comb", (), "elongated", {"grip": "narrow end", "handle": "narrow end", "teeth": "wide end"},
-                        ("grip",)),
+                        ("grip",), (0.005, 0.025), (0.10, 0.22)),
         ObjectKnowledge("brush", ("paintbrush", "pastry brush"), "elongated",
-                        {"handle": "narrow end", "bristles": "wide end"}, ("handle",)),
+                        {"handle": "narrow end", "bristles": "wide end"}, ("handle",), (0.01, 0.035), (0.14, 0.26)),
     ]
     return {row.name: row for row in rows}
 
