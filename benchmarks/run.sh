@@ -14,6 +14,7 @@ mkdir -p benchmarks/results
 .venv/bin/tograsp bench protocol --groups A,B,C,D --trials 10 --camera overhead --json --trials-out \
   > benchmarks/results/protocol_overhead.json
 .venv/bin/tograsp bench task-regions --scenes-per-task 10 --json --trials > benchmarks/results/task_regions.json
+.venv/bin/tograsp bench objects --scenes-per-task 5 --json --trials > benchmarks/results/objects.json
 .venv/bin/tograsp bench memory --test-seeds 5 --train-seeds 100,101 --execute --json --trials \
   > benchmarks/results/memory.json
 echo "wrote benchmarks/results/*.json"
