@@ -278,22 +278,26 @@ def _cmd_sim_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_report(args: argparse.Namespace, result: dict[str, Any], keep_trials: bool, lines: list[str]) -> int:
+    """Print a benchmark's result: the JSON (without the per-trial rows unless asked), or the text lines."""
+    if not keep_trials:
+        result.pop("trials", None)
+    if args.json:
+        _write_json(result)
+    else:
+        sys.stdout.write("".join(f"{line}\n" for line in lines))
+    return 0
+
+
 def _cmd_bench_proposers(args: argparse.Namespace) -> int:
     from tograsp.bench.proposers import ProposerBenchConfig, run_proposer_benchmark
 
     config = ProposerBenchConfig(scenes=args.scenes, proposers=tuple(args.proposers.split(",")), seed=args.seed,
                                  open_fully=args.open_fully)
     result = run_proposer_benchmark(config)
-    if not args.trials:
-        result.pop("trials")
-    if args.json:
-        _write_json(result)
-    else:
-        for name, row in result["proposers"].items():
-            sys.stdout.write(f"{name:<18} median {row['median_proposal_s']:.3f} s, "
-                             f"{row['mean_candidates']:.1f} candidates, top-1 success "
-                             f"{row['top1_successes']}/{row['scenes']}\n")
-    return 0
+    lines = [f"{name:<18} median {row['median_proposal_s']:.3f} s, {row['mean_candidates']:.1f} candidates, "
+             f"top-1 success {row['top1_successes']}/{row['scenes']}" for name, row in result["proposers"].items()]
+    return _bench_report(args, result, args.trials, lines)
 
 
 def _cmd_bench_task_regions(args: argparse.Namespace) -> int:
@@ -301,17 +305,11 @@ def _cmd_bench_task_regions(args: argparse.Namespace) -> int:
 
     result = run_task_region_benchmark(TaskRegionBenchConfig(scenes_per_task=args.scenes_per_task, seed=args.seed,
                                                              camera=args.camera))
-    if not args.trials:
-        result.pop("trials")
-    if args.json:
-        _write_json(result)
-    else:
-        for task, row in [*result["by_task"].items(), ("overall", result["overall"])]:
-            if row["samples"]:
-                sys.stdout.write(f"{task:<24} mIoU {row['mIoU']:.3f} ({row['success']} > 0.5)   whole object "
-                                 f"{row['whole_object_mIoU']:.3f} ({row['whole_object_success']})\n")
-        sys.stdout.write(f"hidden grasp part: {result['hidden_grasp_part']} samples\n")
-    return 0
+    lines = [f"{task:<24} mIoU {row['mIoU']:.3f} ({row['success']} > 0.5)   whole object "
+             f"{row['whole_object_mIoU']:.3f} ({row['whole_object_success']})"
+             for task, row in [*result["by_task"].items(), ("overall", result["overall"])] if row["samples"]]
+    lines.append(f"hidden grasp part: {result['hidden_grasp_part']} samples")
+    return _bench_report(args, result, args.trials, lines)
 
 
 def _cmd_bench_memory(args: argparse.Namespace) -> int:
@@ -320,47 +318,32 @@ def _cmd_bench_memory(args: argparse.Namespace) -> int:
     result = run_memory_benchmark(MemoryBenchConfig(
         test_seeds=args.test_seeds, train_seeds=tuple(int(s) for s in args.train_seeds.split(",")),
         text_embedder=args.text_embedder, execute=args.execute))
-    if not args.trials:
-        result.pop("trials")
-    if args.json:
-        _write_json(result)
-    else:
-        for task, row in [*result["by_task"].items(), ("overall", {"without_memory": result["without_memory"],
-                                                                   "with_memory": result["with_memory"]})]:
-            off, on = row["without_memory"], row["with_memory"]
-            sys.stdout.write(f"{task:<24} without memory {off['success']} (mIoU {off['mIoU']:.3f})   with memory "
-                             f"{on['success']} (mIoU {on['mIoU']:.3f})\n")
-        sys.stdout.write(f"experience activated: {result['activated']}\n")
-    return 0
+    rows = [*result["by_task"].items(),
+            ("overall", {"without_memory": result["without_memory"], "with_memory": result["with_memory"]})]
+    lines = [f"{task:<24} without memory {row['without_memory']['success']} (mIoU {row['without_memory']['mIoU']:.3f})"
+             f"   with memory {row['with_memory']['success']} (mIoU {row['with_memory']['mIoU']:.3f})"
+             for task, row in rows]
+    lines.append(f"experience activated: {result['activated']}")
+    return _bench_report(args, result, args.trials, lines)
 
 
 def _cmd_bench_objects(args: argparse.Namespace) -> int:
     from tograsp.bench.objects import ObjectBenchConfig, run_object_benchmark
 
     result = run_object_benchmark(ObjectBenchConfig(scenes_per_task=args.scenes_per_task, seed=args.seed))
-    if not args.trials:
-        result.pop("trials")
-    if args.json:
-        _write_json(result)
-    else:
-        for task, row in result["by_task"].items():
-            sys.stdout.write(f"{task:<18} chose {row['chose']}, correct {row['correct']} (segmenter ceiling "
-                             f"{row['ceiling']})\n")
-        sys.stdout.write(f"overall: chose {result['chose']}, correct {result['correct']}, "
-                         f"ceiling {result['ceiling']}\n")
-    return 0
+    lines = [f"{task:<18} chose {row['chose']}, correct {row['correct']} (segmenter ceiling {row['ceiling']})"
+             for task, row in result["by_task"].items()]
+    lines.append(f"overall: chose {result['chose']}, correct {result['correct']}, ceiling {result['ceiling']}")
+    return _bench_report(args, result, args.trials, lines)
 
 
 def _cmd_bench_segmentation(args: argparse.Namespace) -> int:
     from tograsp.bench.segmentation import SegmentationBenchConfig, run_segmentation_benchmark
 
     result = run_segmentation_benchmark(SegmentationBenchConfig(scenes=args.scenes, seed=args.seed))
-    if args.json:
-        _write_json(result)
-    else:
-        sys.stdout.write(f"mIoU {result['mIoU']:.3f}, IoU > 0.5 in {result['success_rate'] * 100:.0f}% of "
-                         f"{len(result['trials'])} scenes\n")
-    return 0
+    lines = [f"mIoU {result['mIoU']:.3f}, IoU > 0.5 in {result['success_rate'] * 100:.0f}% of "
+             f"{len(result['trials'])} scenes"]
+    return _bench_report(args, result, True, lines)
 
 
 def _cmd_bench_protocol(args: argparse.Namespace) -> int:
@@ -368,15 +351,9 @@ def _cmd_bench_protocol(args: argparse.Namespace) -> int:
 
     result = run_protocol(ProtocolConfig(groups=tuple(args.groups.split(",")), trials=args.trials, seed=args.seed,
                                          camera=args.camera))
-    if not args.trials_out:
-        result.pop("trials")
-    if args.json:
-        _write_json(result)
-    else:
-        for task, cells in result["task_valid_counts"].items():
-            sys.stdout.write(f"{task:<18} " + "  ".join(f"{g}: {c}" for g, c in cells.items()) + "\n")
-        sys.stdout.write(f"{'overall':<18} " + "  ".join(f"{g}: {c}" for g, c in result["overall"].items()) + "\n")
-    return 0
+    lines = [f"{task:<18} " + "  ".join(f"{g}: {c}" for g, c in cells.items())
+             for task, cells in [*result["task_valid_counts"].items(), ("overall", result["overall"])]]
+    return _bench_report(args, result, args.trials_out, lines)
 
 
 def _add_group_arguments(parser: argparse.ArgumentParser) -> None:
