@@ -13,6 +13,9 @@ from tograsp.core.errors import ToGraspError
 
 __all__ = ["main", "build_parser"]
 
+#: Choices of the --text-embedder options (see tograsp.memory.embedders.text_embedder).
+_TEXT_EMBEDDERS = ("auto", "minilm", "hashing")
+
 
 def _format_doctor(report: dict[str, Any]) -> str:
     lines = [f"tograsp {report['tograsp']} on Python {report['python']} ({report['platform']})", "", "packages:"]
@@ -364,7 +367,7 @@ def _add_group_arguments(parser: argparse.ArgumentParser) -> None:
                              "(parse, part choice and critic; the rules answer when a reply is unusable)")
     parser.add_argument("--memory", default=None, metavar="DB",
                         help="recall corrected experience from this SQLite file (see `tograsp memory`)")
-    parser.add_argument("--text-embedder", default="auto", choices=("auto", "minilm", "hashing"),
+    parser.add_argument("--text-embedder", default="auto", choices=_TEXT_EMBEDDERS,
                         help="text embedder for --memory (auto: MiniLM when installed)")
 
 
@@ -413,13 +416,13 @@ def build_parser() -> argparse.ArgumentParser:
     add.add_argument("--role", default="grasp", choices=("grasp", "avoid"))
     add.add_argument("--scene", default=None, help="scene file of the run (default: FROM/scene.npz)")
     add.add_argument("--source", default="human")
-    add.add_argument("--text-embedder", default="auto", choices=("auto", "minilm", "hashing"))
+    add.add_argument("--text-embedder", default="auto", choices=_TEXT_EMBEDDERS)
     serve = memory_commands.add_parser("serve", help="a web page to correct a run's part choice")
     serve.add_argument("--from", dest="run", required=True, help="folder of a demo or select run")
     serve.add_argument("--scene", default=None, help="scene file of the run (default: FROM/scene.npz)")
     serve.add_argument("--host", default="127.0.0.1")
     serve.add_argument("--port", type=int, default=8765)
-    serve.add_argument("--text-embedder", default="auto", choices=("auto", "minilm", "hashing"))
+    serve.add_argument("--text-embedder", default="auto", choices=_TEXT_EMBEDDERS)
     memory_commands.add_parser("list", help="every stored experience")
     for name in ("show", "delete"):
         sub = memory_commands.add_parser(name, help=f"{name} one experience")
@@ -427,13 +430,13 @@ def build_parser() -> argparse.ArgumentParser:
     search = memory_commands.add_parser("search", help="stored tasks most similar to an instruction")
     search.add_argument("instruction")
     search.add_argument("--top", type=int, default=5)
-    search.add_argument("--text-embedder", default="auto", choices=("auto", "minilm", "hashing"))
+    search.add_argument("--text-embedder", default="auto", choices=_TEXT_EMBEDDERS)
 
     replay = commands.add_parser("replay", help="re-run a recorded decision offline with its recorded model replies")
     replay.add_argument("--from", dest="run", required=True, help="folder of a demo or select run")
     replay.add_argument("--scene", default=None, help="scene file of the run (default: FROM/scene.npz)")
     replay.add_argument("--memory", default=None, metavar="DB", help="the experience store, if the run used memory")
-    replay.add_argument("--text-embedder", default="auto", choices=("auto", "minilm", "hashing"))
+    replay.add_argument("--text-embedder", default="auto", choices=_TEXT_EMBEDDERS)
     replay.add_argument("--json", action="store_true")
     replay.set_defaults(handler=_cmd_replay)
 
@@ -476,7 +479,7 @@ def build_parser() -> argparse.ArgumentParser:
     memory_bench = bench.add_parser("memory", help="part grounding with and without corrected experience")
     memory_bench.add_argument("--test-seeds", type=int, default=5)
     memory_bench.add_argument("--train-seeds", default="100", help="comma-separated seeds for the corrections")
-    memory_bench.add_argument("--text-embedder", default="auto", choices=("auto", "minilm", "hashing"))
+    memory_bench.add_argument("--text-embedder", default="auto", choices=_TEXT_EMBEDDERS)
     memory_bench.add_argument("--execute", action="store_true", help="also execute and judge the grasps")
     memory_bench.add_argument("--trials", action="store_true", help="include every sample in the output")
     memory_bench.add_argument("--json", action="store_true")
