@@ -266,8 +266,9 @@ def _objects() -> dict[str, ObjectKnowledge]:
                         {"spout": "top", "gable": "top", "opening": "top", "lid": "top", "cap": "top"}),
         # drink cans: 330 ml 115 x 66 mm, 250 ml slim 134 x 53 mm, 500 ml 168 x 66 mm; food tins 400 g
         # 110 x 75 mm (beverage-can standard sizes); the lid is where one drinks
-        # Named "tin": the parser reads the word "can" as the modal verb ("can you ...") wherever it stands, so
-        # no name or synonym here may hold it ("the can" is read when the parser takes it as a noun there).
+        # Named "tin": no name or synonym here may hold the word "can", which is also the modal verb ("can you
+        # ..."); the parser reads "can" as this object only where a noun stands (after "the", "a", "my", "that",
+        # or right after a verb) and as the modal everywhere else (tograsp.reasoning.parse).
         ObjectKnowledge("tin", ("soda tin", "drinks tin", "drink tin", "food tin", "tin of soda"), "upright",
                         {"body": "body", "top": "top"}, ("body",), (0.08, 0.18), (0.05, 0.11),
                         {"lid": "top", "opening": "top", "rim": "top", "tab": "top", "mouth": "top"}),

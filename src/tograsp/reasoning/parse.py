@@ -10,21 +10,35 @@ How a sentence is read (a shallow, rule-based reading of English, not a grammar)
   "brush", "hammer", "spoon", "hand", "nail", "oil") is a verb in a verb's slot (the start
   of a clause, after "to", a modal, "please", "and", "not", "would you mind") and a noun
   elsewhere ("comb my hair" vs "with the comb"). Polite frames ("could you", "would you
-  mind", "I'd like you to", "I need to") are skipped.
+  mind", "I'd like you to", "I need to") are skipped. A function word that also names an
+  object ("can": a tin) is that object only where a noun stands (after "the", "my"; after
+  "that" or a noun's modifiers at the end of the phrase; right after a verb: "hand me the
+  can", "pick up can") and keeps its function elsewhere ("can you pass", "so I can pour").
 * **Every clause counts.** The task is the first task verb of the main clauses; a
   hand-over ("pass me the mug") stays a hand-over, and the *use* a purpose clause names
   ("so I can empty it", "to clear crumbs", "in order to pour") adds its parts to keep free.
   After a generic verb ("grab the knife to cut") the purpose's task is the task.
 * **Objects by role.** Among the known objects named, the instrument ("with / using the
   hammer", "use the jug") comes first, then the direct object, then a source ("from the
-  kettle"; first for pouring); destinations ("into the cup") are never the target.
-* **Parts.** "by its handle" states the grasp (for hanging it says what goes on the hook);
-  "don't touch the blade", "without touching the rim", "keep your fingers off the lid",
-  "not by the head" add parts to keep free, and win over everything else.
+  kettle"; first for pouring); destinations ("into the cup") are never the target. A
+  one-word name that is the head of another object's two-word name in the knowledge is
+  read as that object when the name's modifier stands in the same clause ("pour *tea* from
+  the *pot*": a tea pot, the kettle; "pour the *milk* from the *box*": a carton).
+* **Parts.** "by its handle" states the grasp, and then only that part is asked for (for
+  hanging it says what goes on the hook); "don't touch the blade", "without touching the
+  rim", "keep your fingers off the lid", "not by the head" add parts to keep free, and win
+  over everything else. A tool used for a task it is not made for ("spread butter with the
+  *spatula*") keeps free the part the action's part word names on it, else (an elongated
+  tool) its working end: the parts other than the one it is held by.
 * **Unknown words.** A verb the knowledge lacks maps to the nearest known verb only when
   their similarity reaches :attr:`ParseConfig.similarity_threshold`; otherwise what it is
   done to may tell ("run the comb through my *hair*" is combing). An unknown tool or
-  object in the object's place ("with the scissors", "pick up the phone") is declined.
+  object in the object's place ("with the scissors", "pick up the phone") is declined,
+  with one exception: the object of a generic or hand-over verb ("pick up the *lemon*",
+  "hand me the *bread*") is the one object on the table when exactly one is there and it
+  was not recognised (or its label is the named word), at lower confidence, with no parts
+  asked for; with several objects, or another one, it is declined. A task verb (pour, cut,
+  hammer ...) never takes an unknown object.
 * **Unnamed objects.** With no object named, ``objects_on_table`` decides (the one object
   there the action fits), else a verb that names its tool ("comb my hair"), else the
   tool the knowledge says the action implies ("drive a nail" -> hammer, at lower
@@ -44,7 +58,7 @@ import logging
 import math
 import re
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 from tograsp.core.errors import ConfigError, InputError, describe
@@ -78,6 +92,7 @@ _CONF_FROM_PLACE = 0.9       # a generic verb read as the action its destination
 _CONF_UNUSUAL_TOOL = 0.8     # the named object is not one the action is done with: its parts are guessed
 _CONF_FROM_PATIENT = 0.7     # unknown verb, read from what it is done to ("run the comb through my hair")
 _CONF_IMPLIED_TOOL = 0.7     # no object named or seen: the tool the knowledge says the action implies
+_CONF_ASSUMED_UNKNOWN = 0.7  # a generic verb's object the knowledge lacks, taken to be the one unrecognised object
 _CONF_NO_VERB = 0.5          # an object but no verb at all: a plain pick
 _CONF_NOT_ON_TABLE = 0.5     # the named object is not among the (all recognised) objects on the table
 
@@ -231,6 +246,7 @@ _KEEP = frozenset({"keep", "keeping", "stay", "staying", "leave", "leaving"})
 _KEEP_ALONE = frozenset({"mind", "careful"})  # "mind the spout", "careful with the blade"
 _FREE = frozenset({"off", "away", "clear", "free", "clean", "uncovered", "open", "untouched", "alone", "dry",
                    "unblocked", "empty"})
+_GENERAL_NOUNS = frozenset({"thing", "object", "item", "stuff", "something", "anything", "whatever"})  # name no kind
 _TRANSFER_GET = frozenset({"get", "fetch", "bring", "grab"})  # "<verb> me the X" is a hand-over
 
 RoleName = Literal["instrument", "direct", "source", "destination", "other"]
@@ -249,6 +265,53 @@ def _tokens(text: str) -> list[str]:
     for pattern, replacement in _CONTRACTIONS:
         lowered = re.sub(pattern, replacement, lowered)
     return re.findall(r"[a-z]+|[,.;:!?]", lowered)
+
+
+#: Words that are a function word in one sense and name a known object in another: word -> the knowledge's
+#: name for that object. The knowledge leaves them out of its names (it would read the modal in "can you ..."
+#: as an object); the parser reads them as the object only where a noun stands (:func:`_noun_senses`).
+_NOUN_SENSES: dict[str, str] = {"can": "tin", "cans": "tins"}
+# Determiners after which a word is a noun whatever follows ("the can", "my can so I can pour").
+_ARTICLES = frozenset({"the", "a", "an", "my", "your", "his", "her", "its", "our", "their", "another", "each",
+                       "every"})
+# What may follow a noun that ends its phrase ("that can.", "the soda can on the left", "this can is empty").
+_PHRASE_END = _PUNCT | _PREPS | _CONJ | _BE | {"please", "too", "now", "again"}
+
+
+def _noun_senses(tokens: list[str]) -> tuple[list[str], tuple[str, ...]]:
+    """``tokens`` with each word of :data:`_NOUN_SENSES` that stands where a noun stands replaced by the object's
+    name, and a note per replacement.
+
+    A noun's place: after an article or a possessive ("the can", "my can"); after another determiner, or after
+    the modifiers of a noun phrase ("that can", "the soda can"), when nothing but the end of the phrase follows;
+    and right after a verb, past an indirect object and a particle ("hand me can", "pick up cans") unless a
+    subject follows ("tell me, can you ..."). Anywhere else the word keeps its function ("can you pass me the
+    mug", "so I can pour").
+    """
+    out = list(tokens)
+    notes = []
+    for i, word in enumerate(tokens):
+        name = _NOUN_SENSES.get(word)
+        if name is None or i == 0:
+            continue
+        after = tokens[i + 1] if i + 1 < len(tokens) else "."
+        phrase_ends = after in _PHRASE_END
+        j = i - 1
+        while j >= 0 and (tokens[j] in _INDIRECT or tokens[j] in _PARTICLES):
+            j -= 1
+        before = tokens[i - 1]
+        k = i - 1
+        while k >= 0 and tokens[k] not in _FUNCTION and tokens[k] not in _PUNCT and i - k <= 3:
+            k -= 1  # back over the modifiers of a noun phrase ("the soda can")
+        noun = (before in _ARTICLES
+                or (before in _DET and phrase_ends)
+                or (k < i - 1 and k >= 0 and tokens[k] in _DET and phrase_ends)
+                or (j >= 0 and tokens[j] not in _FUNCTION and tokens[j] not in _PUNCT
+                    and not _is_in(tokens[j], _CONTROL) and _slot(tokens, j) and after not in _SUBJECTS))
+        if noun:
+            out[i] = name
+            notes.append(f"'{word}' read as a noun, the {_lemmas(name)[-1]}")
+    return out, tuple(notes)
 
 
 def _lemmas(word: str) -> tuple[str, ...]:
@@ -292,6 +355,28 @@ def _object_forms() -> dict[tuple[str, ...], ObjectKnowledge]:
 
 
 _OBJECT_FORMS = _object_forms()
+
+
+def _compound_names() -> dict[str, tuple[tuple[str, ObjectKnowledge], ...]]:
+    """Head word -> (modifier, object) for every two-word name whose head alone names another object.
+
+    From the knowledge's own names: "tea pot" (a kettle) and "pot" (a cooking pot), "milk box" (a carton) and
+    "box", "vacuum jug" (a thermos) and "jug" (a kettle).
+    """
+    found: dict[str, list[tuple[str, ObjectKnowledge]]] = {}
+    for obj in OBJECTS.values():
+        for name in (obj.name, *obj.aliases):
+            words = name.split()
+            if len(words) != 2:
+                continue
+            modifier, head = words
+            for form, other in _OBJECT_FORMS.items():
+                if len(form) == 1 and other is not obj and form[0] in {head, head + "s", head + "es"}:
+                    found.setdefault(form[0], []).append((modifier, obj))
+    return {head: tuple(rows) for head, rows in found.items()}
+
+
+_COMPOUNDS = _compound_names()
 _OBJECT_WORDS = frozenset(w for form in _OBJECT_FORMS for w in form)
 _PART_WORDS = frozenset(PART_WORDS) | {w for o in OBJECTS.values() for w in (*o.part_words, *o.part_cues)}
 _PATIENTS = {p: tuple(a.action for a in ACTIONS.values() if p in a.patients)
@@ -350,6 +435,7 @@ class _Reading:
     verbs: list[_Verb] = field(default_factory=list)
     chunks: list[_Chunk] = field(default_factory=list)
     transfer_at: int | None = None  # a "get me" / "can I have" frame
+    notes: list[str] = field(default_factory=list)  # how words were read, for the rationale
 
 
 def _slot(tokens: list[str], i: int) -> bool:
@@ -425,7 +511,8 @@ def _scores(word: str, cfg: ParseConfig, in_slot: bool) -> dict[str, float]:
 
 
 def _classify(tokens: list[str], cfg: ParseConfig) -> _Reading:
-    reading = _Reading(tokens)
+    tokens, noun_notes = _noun_senses(tokens)
+    reading = _Reading(tokens, notes=list(noun_notes))
     for i, word in enumerate(tokens):
         if word in _PUNCT:
             reading.kinds.append("punct")
@@ -472,7 +559,7 @@ def _classify(tokens: list[str], cfg: ParseConfig) -> _Reading:
             reading.verbs.append(_Verb(i, word, scores, purpose, negated))
         else:
             reading.kinds.append("content")
-    reading.chunks = _chunks(reading)
+    reading.chunks = _by_context(reading, _chunks(reading))
     return reading
 
 
@@ -534,8 +621,12 @@ def _chunks(reading: _Reading) -> list[_Chunk]:
             continue
         words = tokens[i:end]
         content = [w for w in words if w not in _DET]
-        obj, part_word = _name_in(content)
         role, governor = _role(reading, i)
+        if not content:  # determiners only ("the other one", "the same"): it stands for an object, like "it"
+            chunks.append(_Chunk(i, end, words[-1], None, None, role, governor, pronoun=True))
+            i = end
+            continue
+        obj, part_word = _name_in(content)
         chunks.append(_Chunk(i, end, content[-1], obj, part_word, role, governor))
         i = end
     return chunks
@@ -556,6 +647,36 @@ def _name_in(content: list[str]) -> tuple[ObjectKnowledge | None, str | None]:
         if obj is not None and part_named(obj.name, content[0]) is None:
             return obj, None
     return None, part_word
+
+
+def _by_context(reading: _Reading, chunks: list[_Chunk]) -> list[_Chunk]:
+    """Chunks whose one-word object name is the head of another object's two-word name, re-read as that object
+    when the name's modifier stands elsewhere in the same clause ("pour *tea* from the *pot*": a tea pot, which
+    the knowledge calls a kettle). The modifier must not be inside an object's name itself; a note says so."""
+    tokens = reading.tokens
+    in_object = {i for c in chunks if c.obj is not None for i in range(c.start, c.end)}
+    out = []
+    for chunk in chunks:
+        content = [w for w in tokens[chunk.start:chunk.end] if w not in _DET]
+        body = content[:-1] if chunk.part_word is not None and len(content) > 1 else content
+        rows = _COMPOUNDS.get(body[-1], ()) if chunk.obj is not None and body else ()
+        if rows and (len(body) < 2 or tuple(body[-2:]) not in _OBJECT_FORMS) \
+                and _OBJECT_FORMS.get((body[-1],)) is chunk.obj:
+            lo = chunk.start
+            while lo > 0 and tokens[lo - 1] not in _CLAUSE_END:
+                lo -= 1
+            hi = chunk.end
+            while hi < len(tokens) and tokens[hi] not in _CLAUSE_END:
+                hi += 1
+            clause = {form for i in range(lo, hi) if i not in in_object for form in _lemmas(tokens[i])}
+            matches = {obj.name: (modifier, obj) for modifier, obj in rows if modifier in clause}
+            if len(matches) == 1:
+                modifier, other = next(iter(matches.values()))
+                reading.notes.append(f"'{body[-1]}' with '{modifier}' read as a {modifier} {body[-1]}: "
+                                     f"the {other.name}")
+                chunk = replace(chunk, obj=other)
+        out.append(chunk)
+    return out
 
 
 # ------------------------------------------------------------------------------------------ decisions
@@ -683,7 +804,7 @@ def _table_kinds(objects_on_table: Sequence[str] | None) -> tuple[str, ...] | No
         if not isinstance(name, str) or not name.strip():
             raise InputError(describe(f"objects_on_table[{i}]", "a non-empty object name", repr(name),
                                       f"Use {UNKNOWN_OBJECT!r} for an object that was not recognised."))
-        words = tuple(re.findall(r"[a-z]+", name.lower()))
+        words = tuple(_NOUN_SENSES.get(w, w) for w in re.findall(r"[a-z]+", name.lower()))  # a label is a noun
         obj = _OBJECT_FORMS.get(words)
         kinds.append(obj.name if obj is not None else (UNKNOWN_OBJECT if words in {(UNKNOWN_OBJECT,), ("object",)}
                                                        else " ".join(words)))
@@ -713,7 +834,8 @@ def _implied(instruction: str, reading: _Reading, choice: _ActionChoice) -> tupl
 
 
 def _choose_object(instruction: str, reading: _Reading, choice: _ActionChoice,
-                   table: tuple[str, ...] | None) -> tuple[ObjectKnowledge, float, str]:
+                   table: tuple[str, ...] | None) -> tuple[ObjectKnowledge | str, float, str]:
+    """The object to grasp, its confidence factor and a note; a string names an object the knowledge lacks."""
     action = choice.action
     order = _ROLE_ORDER.get(action.action, _ROLE_ORDER["*"])
     rank = {role: i for i, role in enumerate(order)}
@@ -728,15 +850,20 @@ def _choose_object(instruction: str, reading: _Reading, choice: _ActionChoice,
         best = min(named, key=lambda c: (rank[c.role], c.start))
         if unknown and min(rank[c.role] for c in unknown) < rank[best.role]:
             raise _unknown_objects_error(instruction, [c.head for c in unknown])
-        obj, confidence, note = best.obj, 1.0, ""
+        obj, confidence, notes = best.obj, 1.0, []
         assert obj is not None
         if not action.fits(obj.name):
             confidence *= _CONF_UNUSUAL_TOOL
-            note = f"one does not usually {action.action} with a {obj.name}: its parts are guessed"
+            notes.append(f"one does not usually {action.action} with a {obj.name}: its parts are guessed")
         if table is not None and UNKNOWN_OBJECT not in table and obj.name not in table:
             confidence *= _CONF_NOT_ON_TABLE
-            note = f"the {obj.name} is not among the objects on the table {list(table)}"
-        return obj, confidence, note
+            notes.append(f"the {obj.name} is not among the objects on the table {list(table)}")
+        return obj, confidence, "; ".join(notes)
+    if any(c.role == "instrument" for c in unknown):  # "pick up the lemon with the tongs": an unknown tool
+        raise _unknown_objects_error(instruction, [c.head for c in unknown])
+    things = _named_things(reading, choice)
+    if things:
+        return _assumed_object(instruction, reading, things[0], table)
     if unknown:
         raise _unknown_objects_error(instruction, [c.head for c in unknown])
     if table is not None:
@@ -753,6 +880,49 @@ def _choose_object(instruction: str, reading: _Reading, choice: _ActionChoice,
     if not (choice.verb is None and action.action == "pick"):
         return _implied(instruction, reading, choice)
     raise _unknown_objects_error(instruction, [c.head for c in reading.chunks if not c.pronoun] or ["(none)"])
+
+
+def _named_things(reading: _Reading, choice: _ActionChoice) -> list[_Chunk]:
+    """What a generic or hand-over verb is done to when it is no known object: the nouns of its direct object
+    ("pick up the *lemon*", "hand me the *bread*"), not a pronoun, place, part, quantity ("a slice") or a noun
+    that names no kind ("that *thing*": read as before, like a pronoun)."""
+    if choice.action.role == "task" or choice.verb is None:
+        return []
+    return [c for c in reading.chunks
+            if c.obj is None and not c.pronoun and c.role == "direct" and c.governor == choice.verb.index
+            and c.part_word is None and c.head not in _FUNCTION and c.head not in _QUANTIFIERS
+            and not _is_in(c.head, _GENERAL_NOUNS)
+            and not _is_in(c.head, PLACES) and reading.kinds[c.end - 1] == "content"]
+
+
+def _assumed_object(instruction: str, reading: _Reading, thing: _Chunk,
+                    table: tuple[str, ...] | None) -> tuple[str, float, str]:
+    """The one object on the table, taken to be the object a generic verb names that the knowledge lacks.
+
+    Only when exactly one object is on the table and it was not recognised (:data:`UNKNOWN_OBJECT`) or its
+    label is the named word; otherwise the sentence is declined: which object is meant cannot be told, and
+    nothing is known of the named one.
+    """
+    name = " ".join(w for w in reading.tokens[thing.start:thing.end] if w not in _DET)
+    label = table[0] if table is not None and len(table) == 1 else None
+    same = label is not None and bool(set(_lemmas(label.split()[-1])) & set(_lemmas(thing.head)))
+    if label == UNKNOWN_OBJECT or same:
+        seen = (f"the one object on the table is labelled '{label}'" if same
+                else "the one object on the table, which was not recognised, is taken to be it")
+        return (label if same and label is not None else name,
+                _CONF_ONE_ON_TABLE if same else _CONF_ASSUMED_UNKNOWN,
+                f"the {name} is not an object the reasoner knows; {seen}; its parts are not known: any stable grasp")
+    if table is None:
+        raise _unknown_objects_error(instruction, [name])
+    if not table:
+        where = "the table is empty"
+    elif label is not None:
+        where = f"the one object on the table is {'a ' + label if label in OBJECTS else repr(label)}"
+    else:
+        where = f"which of the {len(table)} objects on the table {list(table)} it is cannot be told"
+    raise _decline(instruction, f"a sentence naming one of the known objects {sorted(OBJECTS)}",
+                   f"Not understood: the object '{name}' is not one the reasoner knows, and {where}. Name a "
+                   "known object, or configure a VLM reasoner for other objects.")
 
 
 def _part_statements(reading: _Reading, target: ObjectKnowledge) -> tuple[list[str], list[str]]:
@@ -796,6 +966,30 @@ def _part_statements(reading: _Reading, target: ObjectKnowledge) -> tuple[list[s
                 tokens[chunk.governor], _HOLD):
             stated.append(part)
     return stated, avoid
+
+
+def _working_parts(action: ActionKnowledge, target: ObjectKnowledge, grasp: Sequence[str]) -> tuple[list[str], str]:
+    """The parts to keep free of a tool used for a task it is not made for, whose own parts the action's do not
+    name ("spread butter with the spatula": brushing keeps the bristles free; a spatula has none).
+
+    The action's part words read as the target's parts first (a spatula's "head" is its blade); else, for an
+    elongated tool, its working end: every part whose cue is not that of the part it is held by (the blade,
+    not the handle). An upright object keeps no part free by this rule (which of its parts does the work is
+    not known). Returns the parts and the sentence the rationale carries.
+    """
+    named = [p for p in (part_named(target.name, word) for word in action.parts_for(target.name, "avoid")) if p]
+    if named:
+        parts = list(dict.fromkeys(named))
+        return parts, f"the {' and '.join(parts)} of the {target.name} is what '{action.action}' keeps free"
+    if target.shape != "elongated":
+        return [], ""
+    held = [p for p in grasp if p in target.part_cues] or list(target.default_grasp)
+    held_cues = {target.part_cues[p] for p in held}
+    parts = [p for p, cue in target.part_cues.items() if cue not in held_cues and p not in held]
+    if not parts:
+        return [], ""
+    return parts, (f"the {target.name} is held by its {held[0]}, so its working end, the {' and '.join(parts)}, "
+                   "does the work and stays free")
 
 
 def _owner_of(reading: _Reading, i: int) -> ObjectKnowledge | None:
@@ -853,10 +1047,20 @@ def parse_instruction(instruction: str, config: ParseConfig | None = None, *,
     choice = _choose_action(instruction, reading, named)
     target, object_confidence, object_note = _choose_object(instruction, reading, choice, table)
     action = choice.action
+    confidence = round(choice.confidence * object_confidence, 3)
+    notes = [n for n in (*reading.notes, *choice.notes, object_note) if n]
+    if isinstance(target, str):  # an object the knowledge lacks, for a verb that needs none of its parts
+        logger.debug("parsed %r: %s an unknown %s, confidence %.2f", instruction, action.action, target, confidence)
+        return TaskSpec(instruction, action.action, target, (), (), "; ".join([action.rationale, *notes]), "rule",
+                        confidence)
 
     grasp = list(action.parts_for(target.name, "grasp") or target.default_grasp)
     avoid = [p for p in action.parts_for(target.name, "avoid") if p in target.part_cues]
     rationale = [action.rationale]
+    if not avoid and action.role == "task" and not action.fits(target.name):
+        avoid, why = _working_parts(action, target, grasp)
+        if avoid:
+            rationale.append(why)
     for extra in choice.extras:
         added = [p for p in extra.parts_for(target.name, "avoid") if p in target.part_cues and p not in grasp]
         if added:
@@ -866,8 +1070,8 @@ def parse_instruction(instruction: str, config: ParseConfig | None = None, *,
     if action.action == "hang":  # "hang it by its handle": the handle goes on the hook
         stated = [p for p in stated if p not in action.parts_for(target.name, "avoid")]
     stated = [p for p in dict.fromkeys(stated) if p not in kept_free]
-    if stated:
-        grasp = stated + [p for p in grasp if p not in stated]
+    if stated:  # the sentence says where to hold it: only there (the knowledge's other grasp parts are not asked for)
+        grasp = stated
         avoid = [p for p in avoid if p not in stated]
         rationale.insert(0, f"the instruction says to hold it by the {' and '.join(stated)}")
     if kept_free:
@@ -882,8 +1086,6 @@ def parse_instruction(instruction: str, config: ParseConfig | None = None, *,
                        f"Not understood: every part of the {target.name} ({sorted(target.part_cues)}) is to be "
                        "kept free. Say which part to hold.")
     avoid = [p for p in avoid if p not in grasp]
-    confidence = round(choice.confidence * object_confidence, 3)
-    notes = [n for n in (*choice.notes, object_note) if n]
     if notes:
         rationale.append("; ".join(notes))
     logger.debug("parsed %r: %s %s, grasp %s, avoid %s, confidence %.2f", instruction, action.action, target.name,
