@@ -278,6 +278,25 @@ def test_split_is_passed_only_when_the_generator_has_one():
     _consistent(result["overall"], result["trials"])
     robosuite = run_object_set_benchmark(ObjectSetBenchConfig(tasks=("hand_cereal",), trials=1, split="test"))
     assert robosuite["config"]["split_applied"] is False and robosuite["config"]["seed"] == 0
+    assert robosuite["trials"][0]["held_out_variant"] is None and "subsets" not in robosuite["overall"]
+
+
+def test_own_trials_say_whether_tuning_saw_their_object():
+    from tograsp.sim.objects import generate_object, is_held_out_variant, out_of_tune_range
+
+    result = run_object_set_benchmark(ObjectSetBenchConfig(object_set="own", tasks=("cut",), trials=3, split="test"))
+    subsets = result["overall"]["subsets"]
+    for trial in result["trials"]:
+        spec = generate_object("knife", np.random.default_rng(0), variant=trial["variant"])  # the variant exists
+        assert spec.family == "knife"
+        assert trial["held_out_variant"] in (True, False) and trial["out_of_tune_range"] in (True, False)
+        assert trial["out_of_tune_range"] or not trial["held_out_variant"]  # held out implies outside
+    held_out = [t for t in result["trials"] if t["held_out_variant"]]
+    if held_out:
+        assert subsets["held_out_variant"]["trials"] == len(held_out)
+    assert sum(row["trials"] for row in subsets.values()) == len(result["trials"])
+    assert is_held_out_variant(generate_object("knife", 1000, variant="chef", split="test"))
+    assert not out_of_tune_range(generate_object("knife", 0, variant="thin_handle", split="tune"))
 
 
 @pytest.mark.skipif(not HAS_SPLIT, reason="the scene generator has no split")

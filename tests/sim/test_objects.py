@@ -19,6 +19,7 @@ from tograsp.sim.objects import (
     PartSpec,
     family_variants,
     generate_object,
+    is_held_out_variant,
     object_families,
     out_of_tune_range,
     split_seeds,
@@ -122,9 +123,11 @@ def test_tune_split_stays_inside_its_ranges_and_test_split_is_held_out():
         tune = _draws(family, "tune", 25)
         assert {o.variant for o in tune} <= set(family_variants(family, "tune"))
         assert not any(out_of_tune_range(o) for o in tune), family
-        test = _draws(family, "test", 25)
-        assert {o.variant for o in test} <= set(family_variants(family, "test"))
-        assert all(out_of_tune_range(o) for o in test)
+        test = _draws(family, "test", 60)
+        assert {o.variant for o in test} == set(family_variants(family)), family  # held-out variants included
+        assert any(is_held_out_variant(o) for o in test), family
+        assert all(out_of_tune_range(o) for o in test if is_held_out_variant(o))
+        assert not any(is_held_out_variant(o) for o in tune), family
 
 
 def test_default_draws_every_variant_with_the_full_ranges():
@@ -139,7 +142,8 @@ def _dims(objects, name):
 
 
 def test_test_split_sizes_lie_outside_the_tune_ranges():
-    tune_thermos, wide = _draws("thermos", "tune"), _draws("thermos", "test")
+    tune_thermos = _draws("thermos", "tune")
+    wide = [o for o in _draws("thermos", "test", 60) if is_held_out_variant(o)]
     assert max(_dims(tune_thermos, "diameter_m")) < min(_dims(wide, "diameter_m"))  # wider than any tune thermos
     assert min(_dims(wide, "diameter_m")) > STROKE_M  # and wider than the stroke
     for family in ("knife", "fork", "spoon"):
@@ -148,7 +152,8 @@ def test_test_split_sizes_lie_outside_the_tune_ranges():
                      "handle_thickness_m")
         assert max(thin) <= 0.003 <= min(tune) and min(thin) < 0.0025
     tune_box = _draws("box", "tune")
-    assert max(_dims(_draws("box", "test"), "length_m")) > max(_dims(tune_box, "length_m"))
+    assert max(_dims([o for o in _draws("box", "test", 60) if is_held_out_variant(o)], "length_m")) > max(
+        _dims(tune_box, "length_m"))
 
 
 def test_generation_is_deterministic_named_and_records_its_sizes():
@@ -195,7 +200,8 @@ def test_masses_come_from_densities_and_are_realistic():
 
 
 def test_some_objects_are_wider_than_the_stroke():
-    assert min(_dims(_draws("thermos", "test", 10), "diameter_m")) > STROKE_M
+    wide = [generate_object("thermos", 1000 + i, variant="wide", split="test") for i in range(10)]
+    assert min(_dims(wide, "diameter_m")) > STROKE_M
     assert min(_dims(_draws("pot", None, 10), "diameter_m")) > STROKE_M
     large = [generate_object("bottle", 1000 + i, variant="large_pet", split="test") for i in range(10)]
     assert min(_dims(large, "diameter_m")) > STROKE_M
@@ -253,8 +259,10 @@ def test_scene_config_threads_split_and_variant():
     assert objects[0].variant == "bail_handle"
     cluttered, _ = scene_objects(3, SceneConfig(family="mug", clutter=True, split="tune"))
     assert len(cluttered) >= 4 and not any(out_of_tune_range(o) for o in cluttered)
-    held_out, _ = scene_objects(1003, SceneConfig(family="hammer", clutter=True, split="test"))
-    assert all(out_of_tune_range(o) for o in held_out) and held_out[0].variant == "claw"
+    tested, _ = scene_objects(1003, SceneConfig(family="hammer", clutter=True, split="test"))
+    assert tested[0].family == "hammer" and any(is_held_out_variant(o) for o in tested)
+    claw, _ = scene_objects(1003, SceneConfig(family="hammer", variant="claw", split="test"))
+    assert claw[0].variant == "claw" and out_of_tune_range(claw[0])
     with pytest.raises(InputError, match="1000-1999"):
         scene_objects(3, SceneConfig(family="mug", split="test"))
     with pytest.raises(InputError, match="family"):
@@ -265,7 +273,8 @@ def test_scene_config_threads_split_and_variant():
         SceneConfig(family="hammer", variant="sledge")
     with pytest.raises(InputError, match="split"):
         SceneConfig(split="train")
-    with SimWorld.from_seed(1001, "thermos", scene=SceneConfig(split="test")) as world:
+    wide = SceneConfig(family="thermos", variant="wide", split="test")
+    with SimWorld.from_seed(1001, "thermos", scene=wide) as world:
         meta = world.metadata()
     assert meta["scene"]["split"] == "test" and meta["objects"][0]["variant"] == "wide"
 

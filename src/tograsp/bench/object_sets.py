@@ -371,6 +371,7 @@ def _run_trial(object_set: str, row: TaskDefinition, seed: int, cfg: ObjectSetBe
                              "decision_source": None, "attempts": 0, "held": False, "task_valid": False,
                              "reasons": [], "fallbacks": {}, "error": None}
     with build_world(object_set, row, seed, split=cfg.split, objects=objects) as world:
+        trial.update(_variant_fields(object_set, world.objects[0]))
         observation = world.render(cfg.camera).observation
         gate = replace(pipeline_cfg.reachability, base_frame=observation.base_frame)
         try:
@@ -404,14 +405,36 @@ def _run_trial(object_set: str, row: TaskDefinition, seed: int, cfg: ObjectSetBe
     return trial
 
 
-def _summary(trials: list[dict[str, Any]]) -> dict[str, Any]:
+def _variant_fields(object_set: str, spec: ObjectSpec) -> dict[str, Any]:
+    """The target's variant and whether tuning saw its kind (own set only; None for fixed files)."""
+    if object_set != "own":
+        return {"variant": spec.variant or None, "held_out_variant": None, "out_of_tune_range": None}
+    from tograsp.sim.objects import is_held_out_variant, out_of_tune_range
+
+    return {"variant": spec.variant, "held_out_variant": is_held_out_variant(spec),
+            "out_of_tune_range": out_of_tune_range(spec)}
+
+
+def _subsets(trials: list[dict[str, Any]]) -> dict[str, Any]:
+    """Summaries of the trials whose target tuning never saw, and of the rest (own set only)."""
+    if not trials or trials[0].get("held_out_variant") is None:
+        return {}
+    groups = {"held_out_variant": [t for t in trials if t["held_out_variant"]],
+              "tune_variant_outside_tune_sizes": [t for t in trials if not t["held_out_variant"]
+                                                  and t["out_of_tune_range"]],
+              "inside_tune_ranges": [t for t in trials if not t["out_of_tune_range"]]}
+    return {name: _summary(group, subsets=False) for name, group in groups.items() if group}
+
+
+def _summary(trials: list[dict[str, Any]], subsets: bool = True) -> dict[str, Any]:
     valid = sum(t["task_valid"] for t in trials)
     held = sum(t["held"] for t in trials)
     reasons = Counter(_kind(r) for t in trials for r in t["reasons"])
     fallbacks = Counter(f"{stage}: {_kind(reason)}" for t in trials for stage, reason in t["fallbacks"].items())
     return {"task_valid": f"{valid}/{len(trials)}", "task_valid_count": valid, "held": f"{held}/{len(trials)}",
             "held_count": held, "trials": len(trials), "errors": sum(t["error"] is not None for t in trials),
-            "failure_reasons": dict(reasons.most_common()), "fallbacks": dict(fallbacks.most_common())}
+            "failure_reasons": dict(reasons.most_common()), "fallbacks": dict(fallbacks.most_common()),
+            **({"subsets": _subsets(trials)} if subsets and _subsets(trials) else {})}
 
 
 def run_object_set_benchmark(config: ObjectSetBenchConfig | None = None) -> dict[str, Any]:

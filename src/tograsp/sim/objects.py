@@ -26,11 +26,15 @@ Each variant belongs to one split (:func:`variant_split`): ``"tune"`` variants a
 ones a pipeline may be fitted on, ``"test"`` variants are held out (claw hammers,
 square-handle mugs, thermoses wider than any tune one, 2 mm cutlery handles ...). Each
 size range has a tune sub-range. ``generate_object(..., split="tune")`` draws only tune
-variants with tune sub-ranges; ``split="test"`` only test variants with the full ranges,
-so test objects lie outside what tuning saw; ``split=None`` (default) draws any variant
-with the full ranges. :func:`out_of_tune_range` says whether an object lies outside the
-tune split (a test variant, or a size outside its tune sub-range); benchmarks report
-such objects separately. By convention seeds are split too: tune seeds are
+variants with tune sub-ranges. ``split="test"`` draws every variant, held-out ones
+included, with the full real-world ranges: the objects a user meets, of which the
+held-out variants and the sizes outside the tune sub-ranges are what tuning never saw
+(a test split of held-out variants only would make some tasks impossible by
+construction: every test travel mug a tumbler wider than the stroke). ``split=None``
+(default) draws the same as ``"test"`` but takes any seed. :func:`out_of_tune_range`
+says whether an object lies outside the tune split (a test variant, or a size outside
+its tune sub-range) and :func:`is_held_out_variant` whether its variant is a test one;
+benchmarks report such objects separately. By convention seeds are split too: tune seeds are
 :data:`TUNE_SEEDS` (0-999), test seeds :data:`TEST_SEEDS` (1000-1999); an integer seed
 outside its split's range is refused.
 
@@ -74,6 +78,7 @@ __all__ = [
     "split_seeds",
     "check_split_seed",
     "out_of_tune_range",
+    "is_held_out_variant",
 ]
 
 PartRole = Literal["grasp", "functional", "neutral"]
@@ -1785,8 +1790,9 @@ def generate_object(family: str, seed: int | np.random.Generator, name: str | No
         The variant to make (see :func:`family_variants`); default: drawn from the seed among the
         split's variants.
     split : {"tune", "test"}, optional
-        ``"tune"``: tune variants, sizes from the tune sub-ranges; ``"test"``: test (held-out)
-        variants, sizes from the full real-world ranges; None: any variant, full ranges.
+        ``"tune"``: tune variants, sizes from the tune sub-ranges; ``"test"``: any variant
+        (held-out ones included), sizes from the full real-world ranges; None: the same as
+        ``"test"``, with any seed.
 
     Returns
     -------
@@ -1796,8 +1802,8 @@ def generate_object(family: str, seed: int | np.random.Generator, name: str | No
     Raises
     ------
     InputError
-        If the family, variant or split is unknown, the variant is not in ``split``, or an integer
-        seed lies outside the split's seeds.
+        If the family, variant or split is unknown, a held-out variant is asked of the tune
+        split, or an integer seed lies outside the split's seeds.
     """
     _check_family(family)
     _check_split(split)
@@ -1805,14 +1811,14 @@ def generate_object(family: str, seed: int | np.random.Generator, name: str | No
         check_split_seed(int(seed), split)
     if variant is not None:
         info = variant_info(family, variant)
-        if split is not None and info.split != split:
+        if split == "tune" and info.split != "tune":
             raise InputError(describe(f"variant {variant!r} of {family} with split={split!r}",
                                       f"one of {list(family_variants(family, split))}",
                                       f"a {info.split}-split variant",
                                       f"pass split={info.split!r} or split=None, or another variant"))
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(int(seed))
     if variant is None:
-        names = family_variants(family, split)
+        names = family_variants(family, "tune" if split == "tune" else None)
         info = variant_info(family, names[int(rng.integers(len(names)))])
     sizes = _Sizes(rng, info, tune=split == "tune")
     spec = _GENERATORS[family](sizes)
@@ -1837,6 +1843,20 @@ def out_of_tune_range(spec: ObjectSpec) -> bool:
     if info.split == "test":
         return True
     return any(not info.range(name).contains_tune(value) for name, value in spec.dimensions)
+
+
+def is_held_out_variant(spec: ObjectSpec) -> bool:
+    """True when ``spec``'s variant is a held-out (test-split) variant of its generated family.
+
+    Raises
+    ------
+    InputError
+        If ``spec`` was not made by :func:`generate_object`.
+    """
+    if spec.family not in _GENERATORS:
+        raise InputError(describe("ObjectSpec.family", f"a generated family, one of {sorted(_GENERATORS)}",
+                                  repr(spec.family), "is_held_out_variant judges generated objects only"))
+    return variant_info(spec.family, spec.variant).split == "test"
 
 
 #: Family name -> generator taking a seed or numpy Generator (``generate_object`` with the family bound).

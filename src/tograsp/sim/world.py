@@ -91,12 +91,13 @@ class SceneConfig:
         Draw light directions, intensities and the table colour from the seed.
     split : {"tune", "test"} or None
         Draw every object (target and distractors) from this split of the generators (see
-        :mod:`tograsp.sim.objects`: tune variants and sizes, or held-out test ones); the scene's
-        seed must then lie in the split's seeds (``TUNE_SEEDS`` 0-999, ``TEST_SEEDS`` 1000-1999).
-        None: any variant, the full real-world size ranges.
+        :mod:`tograsp.sim.objects`: tune variants and sub-ranges; or every variant, held-out
+        ones included, with the full real-world ranges); the scene's seed must then lie in the
+        split's seeds (``TUNE_SEEDS`` 0-999, ``TEST_SEEDS`` 1000-1999). None: any variant, the
+        full ranges, any seed.
     variant : str or None
         The target's variant (see :func:`tograsp.sim.objects.family_variants`); needs ``family``
-        and, with ``split``, a variant of that split. None: drawn from the seed.
+        and, with ``split="tune"``, a tune variant. None: drawn from the seed.
     """
 
     family: str | None = None
@@ -121,7 +122,7 @@ class SceneConfig:
             if self.variant not in family_variants(self.family):
                 raise InputError(describe(f"SceneConfig.variant of {self.family}",
                                           f"one of {list(family_variants(self.family))}", repr(self.variant)))
-            if self.split is not None and variant_split(self.family, self.variant) != self.split:
+            if self.split == "tune" and variant_split(self.family, self.variant) != "tune":
                 raise InputError(describe(f"SceneConfig.variant with split={self.split!r}",
                                           f"one of {list(family_variants(self.family, self.split))}",
                                           repr(self.variant)))
