@@ -75,7 +75,7 @@ def test_config_checks(box_observation):
     with pytest.raises(ConfigError, match="ChatClient"):
         select_grasp(box_observation, "pick up the box", PipelineConfig(critic=True, critic_backend="vlm"))
     with pytest.raises(InputError, match="known objects"):
-        select_grasp(box_observation, "fetch the unicorn", PipelineConfig(semantic_isolation=True))
+        select_grasp(box_observation, "pour water from the unicorn", PipelineConfig(semantic_isolation=True))
     unparsed = select_grasp(box_observation, "fetch the unicorn")  # group A needs no parse: recorded, not raised
     assert "instruction not parsed" in unparsed.record.fallbacks["parse"] and unparsed.ranked
     with pytest.raises(ConfigError, match="base frame"):
@@ -123,9 +123,9 @@ def test_semantic_isolation_keeps_grasps_on_the_handle(hammer_scene):
 
 
 def test_rule_critic_rejects_top_grasps_of_a_travel_mug_for_pouring():
-    # tune seed 4: a scene whose geometric top-1 is a grasp the critic must reject (on tune seeds 0-3 the top-1
+    # tune seed 1: a scene whose geometric top-1 is a grasp the critic must reject (on tune seed 0 the top-1
     # happens to be a valid side grasp already, which leaves the critic nothing to show)
-    observation, _ = _scene(4, "travel_mug")
+    observation, _ = _scene(1, "travel_mug")
     instruction = "Pour water from the travel mug."
     baseline = select_grasp(observation, instruction, _config(observation))
     critic = select_grasp(observation, instruction, _config(observation, critic=True))

@@ -128,3 +128,29 @@ def test_table_plane_is_found_in_camera_frame(overhead):
     normal_world = obs.T_base_from_cam[:3, :3] @ result.table.normal
     np.testing.assert_allclose(normal_world, [0, 0, 1], atol=0.01)
     assert result.stats["kept"] == len(result.grasps)
+
+
+def test_a_tool_lying_flat_gets_top_down_grasps_above_the_table(overhead):
+    # a 10 mm bar (a comb's grip): the shallowest fixed insertion (12 mm) would put the tips below the
+    # table, so only the table-limited depth reaches it; that depth has no floor at the fixed depths
+    bar = Box((0.0, 0.0, 0.005), (0.08, 0.012, 0.005))
+    obs = overhead([bar])
+    cfg = AntipodalConfig()
+    grasps = _world(propose_antipodal(obs, None, cfg), obs)
+    down = _vertical(grasps) & _closing_along(grasps, [0, 1, 0])
+    assert down.any()
+    tips = grasps.centers[down]  # the grasp frame's origin is the fingertip centre
+    assert np.all(tips[:, 2] >= cfg.table_clearance_m - 1e-4)
+    assert np.all(tips[:, 2] < 0.01)  # below the bar's top: the pads close on its sides
+
+
+def test_the_object_height_threshold_follows_the_measured_table_noise(overhead):
+    # a 4.5 mm flat piece (a spoon's handle) lies below the fixed 6 mm table margin; on a clean table
+    # the measured spread of the table's heights is ~0 and the floor (2 mm) applies
+    flat = Box((0.0, 0.0, 0.00225), (0.06, 0.012, 0.00225))
+    obs = overhead([flat])
+    measured = propose_antipodal(obs, None, AntipodalConfig())
+    fixed = propose_antipodal(obs, None, AntipodalConfig(table_noise_sigmas=0.0))
+    assert measured.stats["object_height_threshold_m"] == pytest.approx(AntipodalConfig().min_object_height_m)
+    assert fixed.stats["object_height_threshold_m"] == pytest.approx(AntipodalConfig().table_distance_m)
+    assert measured.stats["object_points"] > 20 and fixed.stats["object_points"] == 0

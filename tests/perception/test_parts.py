@@ -607,3 +607,18 @@ def test_clear_of_drops_region_points_near_the_avoided_part(raycast_tool):
     np.testing.assert_array_equal(clear_of(obs, handle, head, 0.0), handle & obs.valid_depth)
     with pytest.raises(InputError, match="distance >= 0"):
         clear_of(obs, handle, head, -0.01)
+
+
+def test_a_tapered_body_reports_its_narrow_band_where_a_side_grasp_fits(built):
+    # a tumbler whose top is wider than the stroke narrows towards its base: the lower body's width is
+    # the band's least wall diameter, not the body's median, so a gripper may take it there
+    from tograsp.sim.objects import generate_object
+
+    spec = generate_object("travel_mug", 1001, variant="wide_tumbler", split="test")
+    dims = dict(spec.dimensions)
+    _obs, _mask, _names, found, _ = built("wide_tumbler", spec)
+    width = {c.label: c.extent_across_m for c in found.cues}
+    assert {"lower body", "upper body"} <= set(width)
+    assert width["lower body"] < width["upper body"] - 0.004
+    top_d, base_d = dims["diameter_m"], dims["diameter_m"] * dims["base_fraction"]
+    assert base_d - 0.006 < width["lower body"] < (top_d + base_d) / 2

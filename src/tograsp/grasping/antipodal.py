@@ -68,7 +68,17 @@ class AntipodalConfig:
     max_range_m : float
         Points farther from the camera are ignored.
     table_distance_m : float
-        RANSAC inlier distance of the table plane; points closer to it are table.
+        RANSAC inlier distance of the table plane, and the most a point may stand above the
+        plane and still be table.
+    table_noise_sigmas : float
+        A point is an object point when it stands higher above the table than this many
+        robust standard deviations of the table's own inlier heights (measured per frame:
+        1.4826 times their median absolute deviation), however low that is
+        (``min_object_height_m``) and at most ``table_distance_m``. A tool lying flat (a
+        comb 3-14 mm thick, a spoon's 3-5 mm handle) stands lower than a fixed noise margin;
+        on a clean table the measured spread lets it be seen. 0: ``table_distance_m`` alone.
+    min_object_height_m : float
+        The lowest height above the table plane an object point may have, whatever the noise.
     table_ransac_iterations : int
         RANSAC hypotheses for the table plane.
     normal_neighbours : int
@@ -146,6 +156,8 @@ class AntipodalConfig:
     voxel_size_m: float = 0.005
     max_range_m: float = 2.5
     table_distance_m: float = 0.006
+    table_noise_sigmas: float = 4.0
+    min_object_height_m: float = 0.002
     table_ransac_iterations: int = 200
     normal_neighbours: int = 12
     cluster_tolerance_m: float = 0.012
@@ -292,7 +304,9 @@ def propose_antipodal(
     table = fit_plane_ransac(cloud, cfg.table_distance_m, cfg.table_ransac_iterations, rng)
     if table is not None:
         height = table.signed_distance(cloud)
-        above = height > cfg.table_distance_m
+        threshold = _object_height_threshold(height, cfg)
+        stats["object_height_threshold_m"] = round(threshold, 5)
+        above = height > threshold
         down = -table.normal
     else:
         above = np.ones(len(cloud), bool)
@@ -523,6 +537,17 @@ def _check_rows(w: dict, frames, center, x0, x_deep, same_object, local_normals,
             "scores": scores}
 
 
+def _object_height_threshold(height: NDArray[np.float64], cfg: AntipodalConfig) -> float:
+    """The height above the table plane from which a voxel is an object point (see ``table_noise_sigmas``)."""
+    if cfg.table_noise_sigmas <= 0:
+        return cfg.table_distance_m
+    inliers = height[np.abs(height) < cfg.table_distance_m]
+    if len(inliers) < 50:
+        return cfg.table_distance_m
+    sigma = 1.4826 * float(np.median(np.abs(inliers - np.median(inliers))))
+    return float(np.clip(cfg.table_noise_sigmas * sigma, cfg.min_object_height_m, cfg.table_distance_m))
+
+
 def _table_limited_depth(center, frames, x0, table: Plane, gripper: GripperGeometry,
                          cfg: AntipodalConfig) -> NDArray[np.float64]:
     """(O,) the deepest insertion that keeps the open hand above the table clearance (a per-frame depth)."""
@@ -534,7 +559,11 @@ def _table_limited_depth(center, frames, x0, table: Plane, gripper: GripperGeome
     limit = gripper.finger_length_m * 0.9
     with np.errstate(divide="ignore", invalid="ignore"):
         depth = np.where(rate < -1e-3, (height - cfg.table_clearance_m - 0.001) / -rate, limit)
-    return np.clip(np.nan_to_num(depth, nan=0.0), min(cfg.insertion_depths_m, default=0.005), limit)
+    # No floor at the fixed insertion depths: a tool lying flat (a comb, a spoon's handle) may stand
+    # lower than the shallowest of them above the table, and only a shallow insertion keeps the tips
+    # clear of the table there. A depth that leaves less than a millimetre of pad on the part is
+    # still evaluated; the support and contact checks decide whether it holds anything.
+    return np.clip(np.nan_to_num(depth, nan=0.0), 0.001, limit)
 
 
 def _to_hand_axes(vectors: NDArray[np.float64], frames: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -346,8 +346,10 @@ class PartCue:
         All tags that describe it (``("narrow", "thick", "end")``); a superset of the label's words
         (``"loop"``, ``"open"``, ``"arch"`` ... say what the tests found).
     extent_across_m : float
-        Extent across the object's main axis (elongated), the body's diameter (body bands),
-        or the reach beyond the body's wall (protrusions, arches: their span).
+        Extent across the object's main axis (elongated), the body's least wall diameter over
+        the band's heights (body bands: where a side grasp of a tapered body fits best), the
+        body's median diameter (top, inside), or the reach beyond the body's wall (protrusions,
+        arches: their span).
     height_m : float
         95th percentile of the part's height above the table.
     points : int
@@ -800,6 +802,19 @@ class _Body:
     def diameter_m(self) -> float:
         return 2 * self.section.mean_radius_m * float(np.median(self.scale))
 
+    def narrowest_diameter_m(self, z_low: float, z_high: float) -> float:
+        """The body's least wall diameter over the height bands that overlap ``[z_low, z_high]`` (metres).
+
+        A tapered body (a tumbler, a bottle's shoulder) is narrower at some heights than its
+        median: a side grasp at that height closes across the narrow section, which is what a
+        gripper's stroke must admit. Bands above the body's top repeat the top band's scale.
+        """
+        lows, highs = self.band_edges[:-1], self.band_edges[1:]
+        overlap = (highs > z_low) & (lows < min(z_high, self.top_m))
+        if not overlap.any():
+            return self.diameter_m
+        return 2 * self.section.mean_radius_m * float(np.min(self.scale[overlap]))
+
     def beyond(self, share: float, sigmas: float) -> float:
         """A distance beyond the wall: ``share`` of the mean radius, at least ``sigmas`` noise deviations."""
         return max(share * self.section.mean_radius_m, sigmas * self.noise_m)
@@ -1214,7 +1229,8 @@ def _upright(cloud: _Cloud, body: _Body, cfg: PartsConfig) -> tuple[list[NDArray
         keep = rest & in_band
         if keep.sum() >= cfg.min_part_points:
             masks.append(_mask_from(cloud.pixels, keep, cloud.image_shape))
-            cues.append(PartCue(name, tuple(name.split()), body.diameter_m, float(np.percentile(z[keep], 95)),
+            low, high = (float(v) for v in np.percentile(z[keep], [5, 95]))
+            cues.append(PartCue(name, tuple(name.split()), body.narrowest_diameter_m(low, high), high,
                                 int(keep.sum())))
     if top.sum() >= cfg.min_part_points:
         top_tags = ("top", "open") if body.is_open else ("top", "closed")
