@@ -300,3 +300,28 @@ def test_over_test_uses_the_parts_own_footprint():
     assert _vertical_rays_hit_boxes(head, above, eye, palm)
     lid = _footprint_samples(5, np.array([0.036, 0.011, 0.0]), 0.038)
     assert np.all(np.hypot(lid[:, 0], lid[:, 1]) <= 0.036 + 1e-12)
+
+
+def _flat_bar_world(gripper_sim=None):
+    # a comb-like ABS bar lying flat: 12 cm x 3.6 cm x 7.6 mm
+    grip = PartSpec("grip", "grasp", (GeomSpec("box", (0.06, 0.018, 0.0038), (0.0, 0.0, 0.0038)),))
+    bar = ObjectSpec("bar", "bar", (grip,), mass_kg=1050.0 * 0.12 * 0.036 * 0.0076)
+    config = WorldConfig() if gripper_sim is None else WorldConfig(gripper_sim=gripper_sim)
+    return SimWorld([bar], config, seed=2, placements=[(0.5, 0.0, 0.3)])
+
+
+@pytest.mark.parametrize("soft", [False, True])
+def test_a_tool_lying_flat_is_held_by_a_shallow_pinch_only_with_firm_pads(soft):
+    from dataclasses import replace
+
+    from tograsp.sim.gripper import GripperSimConfig
+
+    # the fingertips stop 4.6 mm above the table, 3 mm below the bar's top (where the proposer puts them for a
+    # tool lying flat); pads as soft as MuJoCo's default impedance sink deeper than that and ride over the bar
+    sim = replace(GripperSimConfig(), finger_solimp=(0.9, 0.95, 0.001), finger_priority=0) if soft else None
+    with _flat_bar_world(sim) as world:
+        pose = world.object_pose(1)
+        centre = pose[:3, 3].copy()
+        centre[2] = 0.0046
+        outcome = world.execute(frame([0, 0, -1], horizontal(pose[:3, 1]), centre), 0.044)
+    assert (outcome.lifted and outcome.held) is not soft

@@ -35,6 +35,17 @@ class GripperSimConfig:
         MuJoCo (sliding, torsional, rolling) friction of the finger pads.
     finger_condim : int
         Contact dimensionality of the fingers (4 adds torsional friction).
+    finger_solimp : tuple of float
+        MuJoCo solver impedance (dmin, dmax, width m) of the finger contacts. Near 1 over a
+        0.5 mm width: under the 70 N grip force the default impedance (0.9, 0.95, 1 mm), mixed
+        with the object's, let a pad sink several millimetres into the object, deeper than a
+        tool lying flat stands above the fingertips (a 7.6 mm comb taken with the tips 4.6 mm
+        above the table), so the contact turned vertical and the pads rode over the tool
+        instead of squeezing it. Real pads deform by well under a millimetre at that force.
+    finger_priority : int
+        MuJoCo contact priority of the fingers: above the objects' (0), so the fingers' own
+        solref, solimp and friction govern every pad contact rather than a mix with the
+        object's parameters.
     actuator_kp : float
         Position gain of the finger actuators, N/m (the force saturates at ``grip_force_n``).
     finger_armature : float
@@ -51,6 +62,8 @@ class GripperSimConfig:
     finger_mass_kg: float = 0.03
     finger_friction: tuple[float, float, float] = (1.2, 0.02, 0.0001)
     finger_condim: int = 4
+    finger_solimp: tuple[float, float, float] = (0.99, 0.99, 0.0005)
+    finger_priority: int = 1
     actuator_kp: float = 4000.0
     finger_armature: float = 1.0
     finger_damping: float = 250.0
@@ -84,7 +97,8 @@ def gripper_mjcf(geometry: GripperGeometry, config: GripperSimConfig = GripperSi
             f'damping="{config.finger_damping:.6g}" armature="{config.finger_armature:.6g}" solreflimit="0.005 1"/>'
             f'<geom name="gripper/{side}_finger" type="box" pos="{_f(box.center)}" size="{_f(box.half_extents)}" '
             f'mass="{fmass:.6g}" friction="{fr}" condim="{config.finger_condim}" group="{g}" '
-            f'rgba="0.2 0.2 0.22 1" solref="0.005 1"/>'
+            f'rgba="0.2 0.2 0.22 1" solref="0.005 1" solimp="{_f(config.finger_solimp)}" '
+            f'priority="{config.finger_priority:d}"/>'
             f'</body>'
         )
 
