@@ -146,3 +146,43 @@ def test_memory_check_reports_and_repairs_a_lost_crop(tmp_path, capsys):
     assert main([*base, "check", "--repair"]) == 0
     capsys.readouterr()
     assert main([*base, "check"]) == 0
+
+
+def test_memory_export_and_import_round_trip_through_the_command_line(tmp_path, capsys):
+    import numpy as np
+
+    from tests.memory.helpers import experience
+    from tograsp.memory.store import ExperienceStore
+
+    source, target, folder = tmp_path / "a.db", tmp_path / "b.db", tmp_path / "export"
+    made = [experience(part_cue=f"cue {k}", created_utc=f"2024-01-0{k + 1}") for k in range(3)]
+    with ExperienceStore(source) as store:
+        store.add(made[0], object_crop=np.full((4, 6, 3), 200, np.uint8))
+        store.add_many(made[1:])
+    assert main(["memory", "export", "--db", str(source), "--out", str(folder), "--json"]) == 0
+    exported = json.loads(capsys.readouterr().out)
+    assert (exported["experiences"], exported["crops"]) == (3, 1)
+    assert main(["memory", "import", "--db", str(target), str(folder)]) == 0  # --db after the subcommand
+    assert capsys.readouterr().out.startswith("imported 3 of 3 experience(s) (1 crop(s))")
+    assert main(["memory", "--db", str(target), "--json", "import", str(folder)]) == 0  # or before it
+    assert json.loads(capsys.readouterr().out)["skipped_duplicates"] == 3
+    with ExperienceStore(target, read_only=True) as store:
+        assert [e.experience_id for e in store.all()] == [e.experience_id for e in made]
+        assert store.image_path(made[0].experience_id) is not None and store.check().ok
+    assert main(["memory", "export", "--db", str(tmp_path / "absent.db"), "--out", str(tmp_path / "x")]) == 2
+    assert "expected an existing database file" in capsys.readouterr().err and not (tmp_path / "absent.db").exists()
+    (folder / "experiences.jsonl").write_text("{}\n", encoding="utf-8")
+    assert main(["memory", "import", "--db", str(target), str(folder)]) == 2
+    assert "FileFormatError" in capsys.readouterr().err
+
+
+def test_bench_memory_scale_reports_each_size(capsys):
+    assert main(["bench", "memory-scale", "--sizes", "30,60", "--queries", "4", "--linear-max", "30", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    small, large = result["sizes"]
+    assert (small["experiences"], large["experiences"]) == (30, 60)
+    assert small["identical_to_linear_scan"] is True and large["linear_scan_ms"] is None
+    assert main(["bench", "memory-scale", "--sizes", "30", "--queries", "2"]) == 0
+    assert "recall median" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["bench", "memory-scale", "--sizes", "ten"])

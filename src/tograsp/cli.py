@@ -266,9 +266,34 @@ def _experience_row(experience) -> dict[str, Any]:
             "image_embedder": experience.image_embedder}
 
 
+def _cmd_memory_transfer(args: argparse.Namespace) -> int:
+    """``memory export`` (read-only) and ``memory import``: JSON lines plus crops (tograsp.memory.transfer)."""
+    from tograsp.backends import registry
+    from tograsp.memory.transfer import export_experiences, import_experiences
+
+    opener = registry("experience_store").load("sqlite")
+    if args.memory_command == "export":
+        with opener(args.db, read_only=True) as store:
+            report: Any = export_experiences(store, args.out)
+        line = (f"exported {report.experiences} experience(s) and {report.crops} crop(s) to {report.folder}"
+                + (f"; {len(report.missing_crops)} without their lost crop" if report.missing_crops else ""))
+    else:
+        with opener(args.db) as store:
+            report = import_experiences(store, args.folder)
+        line = (f"imported {report.imported} of {report.lines} experience(s) ({report.crops} crop(s)) into {args.db}"
+                + (f"; {report.skipped_duplicates} already there, skipped" if report.skipped_duplicates else ""))
+    if args.json:
+        _write_json(report)
+    else:
+        sys.stdout.write(line + "\n")
+    return 0
+
+
 def _cmd_memory(args: argparse.Namespace) -> int:
     from tograsp.memory.embedders import cosine
 
+    if args.memory_command in ("export", "import"):
+        return _cmd_memory_transfer(args)
     if args.memory_command == "serve":
         from tograsp.hitl_web import CorrectionServer
 
@@ -426,6 +451,33 @@ def _cmd_bench_memory(args: argparse.Namespace) -> int:
     return _bench_report(args, result, args.per_trial, lines)
 
 
+def _sizes(text: str) -> tuple[int, ...]:
+    """``"1000,10000,100000"``: store sizes for ``bench memory-scale``."""
+    from tograsp.bench.memory_scale import parse_sizes
+    from tograsp.core.errors import ConfigError
+
+    try:
+        return parse_sizes(text)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _cmd_bench_memory_scale(args: argparse.Namespace) -> int:
+    from tograsp.bench.memory_scale import MemoryScaleConfig, run_memory_scale_benchmark
+
+    result = run_memory_scale_benchmark(MemoryScaleConfig(sizes=args.sizes, queries=args.queries,
+                                                          linear_max=args.linear_max, seed=args.seed))
+    lines = []
+    for row in result["sizes"]:
+        scan = row["linear_scan_ms"]
+        lines.append(f"{row['experiences']:>8} experiences: build {row['build_s']:.2f} s, index "
+                     f"{row['index_build_s']:.2f} s, recall median {row['recall_ms']['median']:.2f} ms (p95 "
+                     f"{row['recall_ms']['p95']:.2f})"
+                     + (f", linear scan median {scan['median']:.1f} ms, same results: "
+                        f"{row['identical_to_linear_scan']}" if scan is not None else ""))
+    return _bench_report(args, result, True, lines)
+
+
 def _cmd_bench_object_sets(args: argparse.Namespace) -> int:
     from tograsp.bench.object_sets import ObjectSetBenchConfig, run_object_set_benchmark
 
@@ -434,6 +486,8 @@ def _cmd_bench_object_sets(args: argparse.Namespace) -> int:
     lines = [f"{task:<20} task-valid {row['task_valid']}, held {row['held']}"
              + (f", pipeline errors {row['errors']}" if row["errors"] else "")
              for task, row in [*result["per_task"].items(), ("overall", result["overall"])]]
+    lines += [f"  {name.replace('_', ' ')}: task-valid {row['task_valid']}"
+              for name, row in result["overall"].get("subsets", {}).items()]
     lines += [f"  {n} x {reason}" for reason, n in list(result["overall"]["failure_reasons"].items())[:6]]
     return _bench_report(args, result, args.per_trial, lines)
 
@@ -497,6 +551,16 @@ def _cmd_bench_sentences(args: argparse.Namespace) -> int:
     return _bench_report(args, result, args.per_trial, lines)
 
 
+def _cmd_bench_report(args: argparse.Namespace) -> int:
+    from tograsp.bench.report import ReportConfig, write_report
+
+    title = _clean_text(args.title) if args.title else ReportConfig.page_title
+    config = ReportConfig(page_title=title, charts=args.charts)
+    written = write_report(args.results, args.out, config)
+    sys.stdout.write(f"wrote {written} ({len(args.results)} results file(s))\n")
+    return 0
+
+
 def _add_group_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--group", default=None, choices=("A", "B", "C", "D"),
                         help="ablation group of the critic paper (default D: isolation and critic on)")
@@ -548,7 +612,8 @@ def build_parser() -> argparse.ArgumentParser:
     select.add_argument("--json", action="store_true", help="print the decision and grasps as JSON")
     select.set_defaults(handler=_cmd_select)
 
-    memory = commands.add_parser("memory", help="human-corrected experience: add, list, show, delete, search")
+    memory = commands.add_parser("memory", help="human-corrected experience: add, list, show, delete, search, "
+                                                  "export, import")
     memory.add_argument("--db", default="tograsp-memory.db", help="the SQLite experience store")
     memory.add_argument("--json", action="store_true")
     memory.set_defaults(handler=_cmd_memory)
@@ -582,6 +647,15 @@ def build_parser() -> argparse.ArgumentParser:
     search.add_argument("instruction")
     search.add_argument("--top", type=_positive, default=5)
     search.add_argument("--text-embedder", default="auto", choices=_TEXT_EMBEDDERS)
+    export = memory_commands.add_parser("export", help="write every experience to FOLDER: experiences.jsonl (JSON "
+                                                       "lines, oldest first) and crops/<id>.png")
+    export.add_argument("--out", required=True, metavar="FOLDER", help="a new folder (or one without an export)")
+    import_ = memory_commands.add_parser("import", help="store the experiences of an export folder (all lines are "
+                                                        "checked first; IDs already stored are skipped)")
+    import_.add_argument("folder", metavar="FOLDER", help="a folder holding experiences.jsonl")
+    for transfer in (export, import_):  # also accepted after the subcommand: `tograsp memory import --db DB FOLDER`
+        transfer.add_argument("--db", default=argparse.SUPPRESS, help="the SQLite experience store")
+        transfer.add_argument("--json", action="store_true", default=argparse.SUPPRESS)
 
     replay = commands.add_parser("replay", help="re-run a recorded decision offline with its recorded model replies")
     replay.add_argument("--from", dest="run", required=True, help="folder of a demo or select run")
@@ -637,6 +711,16 @@ def build_parser() -> argparse.ArgumentParser:
     memory_bench.add_argument("--json", action="store_true")
     memory_bench.set_defaults(handler=_cmd_bench_memory)
 
+    memory_scale = bench.add_parser("memory-scale", help="recall time against store size (synthetic experiences)")
+    memory_scale.add_argument("--sizes", type=_sizes, default=(1000, 10000, 100000),
+                              help="comma-separated store sizes (default 1000,10000,100000)")
+    memory_scale.add_argument("--queries", type=_positive, default=50, help="timed recalls per size (default 50)")
+    memory_scale.add_argument("--linear-max", type=_count, default=10000,
+                              help="largest size at which the linear scan is timed and compared (default 10000)")
+    memory_scale.add_argument("--seed", type=_count, default=0)
+    memory_scale.add_argument("--json", action="store_true")
+    memory_scale.set_defaults(handler=_cmd_bench_memory_scale)
+
     objects_bench = bench.add_parser("objects", help="target selection in clutter; with --set, task-valid executions "
                                                      "on an object set")
     objects_bench.add_argument("--scenes-per-task", type=_positive, default=5, help="target selection: scenes per task")
@@ -683,6 +767,15 @@ def build_parser() -> argparse.ArgumentParser:
     sentences.add_argument("--per-trial", action="store_true", help="include every sentence's reading in the output")
     sentences.add_argument("--json", action="store_true")
     sentences.set_defaults(handler=_cmd_bench_sentences)
+    report = bench.add_parser("report", help="one self-contained HTML page (tables, charts, trials) from benchmark "
+                                             "JSON files")
+    report.add_argument("results", nargs="+", metavar="RESULTS.json",
+                        help="JSON written by `tograsp bench ... --json` (with --per-trial for the trials grid)")
+    report.add_argument("--out", required=True, metavar="REPORT.html", help="the HTML file to write")
+    report.add_argument("--title", default=None, help="the page's title (default 'tograsp benchmark report')")
+    report.add_argument("--charts", default="auto", choices=("auto", "always", "never"),
+                        help="auto: charts when matplotlib is installed, else the page says they are left out")
+    report.set_defaults(handler=_cmd_bench_report)
     return parser
 
 

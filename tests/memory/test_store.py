@@ -538,3 +538,44 @@ def test_a_version_1_store_is_upgraded_and_its_crops_registered(tmp_path):
     db = sqlite3.connect(path)
     assert db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() == (str(SCHEMA_VERSION),)
     db.close()
+
+
+# ---------------------------------------------------------------------------------------- bulk adds
+
+
+def test_add_many_stores_in_batches_with_crops_and_skips_duplicates_when_asked(tmp_path):
+    from tograsp.memory.store import BulkAdd
+
+    with ExperienceStore(tmp_path / "m.sqlite") as store:
+        made = [experience(part_cue=f"cue {k}", created_utc=f"2024-01-01T00:00:0{k}+00:00") for k in range(7)]
+        result = store.add_many([(e, crop() if k % 3 == 0 else None) for k, e in enumerate(made)], batch_size=3)
+        assert result == BulkAdd(tuple(e.experience_id for e in made), ())
+        assert [e.experience_id for e in store.all()] == list(result.added)
+        assert store.check() == StoreCheck(experiences=7, crops=3)
+        again = store.add_many(iter([made[0], experience(part_cue="new"), made[0]]), skip_existing=True)
+        assert len(again.added) == 1 and again.skipped == (made[0].experience_id, made[0].experience_id)
+        assert len(store) == 8
+        assert store.add_many([]) == BulkAdd()
+
+
+def test_add_many_keeps_the_batches_before_a_failing_one_and_nothing_of_it(tmp_path):
+    with ExperienceStore(tmp_path / "m.sqlite") as store:
+        first = experience(experience_id="first")
+        items = [(first, crop()), (experience(), crop()), (experience(), crop()), (experience(experience_id="first"),
+                                                                                   crop())]
+        with pytest.raises(InputError, match="experience_id: expected an ID not yet in the store, got 'first'"):
+            store.add_many(items, batch_size=2)
+        assert len(store) == 2 and store.check() == StoreCheck(experiences=2, crops=2)  # the second batch left nothing
+        with pytest.raises(InputError, match="add_many item: expected an Experience or an .Experience, crop. pair"):
+            store.add_many([(experience(), None, None)])  # type: ignore[list-item]
+        with pytest.raises(InputError, match="experience: expected an Experience, got str"):
+            store.add_many(["not one"])  # type: ignore[list-item]
+        with pytest.raises(InputError, match="batch_size: expected an integer >= 1, got 0"):
+            store.add_many([experience()], batch_size=0)
+        assert len(store) == 2
+
+
+def test_iterate_reads_every_experience_oldest_first():
+    with ExperienceStore(":memory:") as store:
+        store.add_many([experience(created_utc=f"2024-01-0{k}") for k in (3, 1, 2)])
+        assert [e.created_utc for e in store.iterate()] == ["2024-01-01", "2024-01-02", "2024-01-03"]

@@ -197,6 +197,8 @@ class MiniLMTextEmbedder:
     config_type = MiniLMTextEmbedderConfig
 
     name = "minilm-l6-v2"
+    #: Length of its vectors.
+    dim = 384
 
     def __init__(self, config: MiniLMTextEmbedderConfig | None = None) -> None:
         self.config = _settings(MiniLMTextEmbedderConfig, config, {})
@@ -224,7 +226,7 @@ class MiniLMTextEmbedder:
     def embed(self, texts: list[str]) -> NDArray[np.float32]:
         texts = _check_texts(texts)
         if not texts:
-            return np.zeros((0, 384), np.float32)
+            return np.zeros((0, self.dim), np.float32)
         vectors = self._model.encode(texts, normalize_embeddings=True, convert_to_numpy=True, show_progress_bar=False)
         return np.asarray(vectors, np.float32)
 
@@ -307,6 +309,8 @@ class ColourShapeImageEmbedder:
         self.grid = (int(cfg.grid_along), int(cfg.grid_across))
         self.bins = (int(cfg.hue_bins), int(cfg.saturation_bins))
         self.colour_weight = float(cfg.colour_weight)
+        #: Length of its vectors: the silhouette grid's cells plus the colour histogram's bins.
+        self.dim = self.grid[0] * self.grid[1] + self.bins[0] * self.bins[1]
         self.name = f"colour-shape-{self.grid[0]}x{self.grid[1]}-{self.bins[0]}x{self.bins[1]}-w{self.colour_weight:g}"
 
     def embed(self, rgb: NDArray[np.uint8], mask: NDArray[np.bool_]) -> NDArray[np.float32]:

@@ -24,6 +24,22 @@ Durability and concurrency
 * Schema version 1 (no ``crops`` table) is upgraded in place when opened for writing: the
   crop files present and readable are registered, so that later losses are detected.
 
+Embedding index and bulk writes
+-------------------------------
+* :meth:`ExperienceStore.embedding_index` gives retrieval the embeddings of one kind and one
+  embedder as one contiguous matrix (:class:`~tograsp.memory.index.EmbeddingIndex`), built
+  from the file the first time it is asked for and then kept in step with this object's
+  :meth:`~ExperienceStore.add`, :meth:`~ExperienceStore.add_many` and
+  :meth:`~ExperienceStore.delete`. A change committed through another connection (another
+  process, or another store object on the same file) changes SQLite's ``PRAGMA data_version``;
+  the indexes are then dropped and built again when next asked for.
+* :meth:`ExperienceStore.reading` holds one read transaction, so that everything read inside
+  it (the index, the rows it points to) comes from the same committed state.
+* :meth:`ExperienceStore.add_many` stores many experiences in transactions of ``batch_size``:
+  each experience is stored whole (its row with its crop) or not at all, and an interruption
+  keeps the batches already committed (``skip_existing=True`` lets the same input be given
+  again to finish).
+
 A file of another schema version, a file that is not SQLite and a foreign SQLite database
 are refused and left as they were. A folder given as the path, a file or folder this user
 cannot write (pass ``read_only=True`` to read it) and a missing file opened read-only raise
@@ -41,7 +57,7 @@ import os
 import re
 import secrets
 import sqlite3
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -49,8 +65,9 @@ from numpy.typing import NDArray
 
 from tograsp.core.errors import FileFormatError, InputError, describe
 from tograsp.memory.experience import Experience
+from tograsp.memory.index import EmbeddingIndex, check_kind
 
-__all__ = ["SCHEMA_VERSION", "ExperienceStore", "StoreCheck"]
+__all__ = ["SCHEMA_VERSION", "BulkAdd", "ExperienceStore", "StoreCheck"]
 
 logger = logging.getLogger(__name__)
 
@@ -211,6 +228,26 @@ class StoreCheck:
                 "orphan_files": list(self.orphan_files)}
 
 
+@dataclasses.dataclass(frozen=True)
+class BulkAdd:
+    """What :meth:`ExperienceStore.add_many` stored.
+
+    Attributes
+    ----------
+    added : tuple of str
+        IDs of the experiences stored, in the order given.
+    skipped : tuple of str
+        IDs left out because the store (or an earlier item) already had them (``skip_existing=True``).
+    """
+
+    added: tuple[str, ...] = ()
+    skipped: tuple[str, ...] = ()
+
+
+#: Rows per ``IN (...)`` list when reading rows by number (below SQLite's oldest limit of 999 variables).
+_IN_CHUNK = 500
+
+
 class ExperienceStore:
     """Experiences in a SQLite file (see the module docstring).
 
@@ -243,6 +280,8 @@ class ExperienceStore:
         self.path = Path(path) if str(path) != ":memory:" else None
         self._where = str(path)
         self._registry = True  # False for a version 1 file opened read-only (no crops table)
+        self._indexes: dict[tuple[str, str], EmbeddingIndex] = {}
+        self._indexes_version: int | None = None  # PRAGMA data_version the indexes were built at
         if self.path is None:
             if self.read_only:
                 raise InputError(describe("read_only", "False for an in-memory store", "True",
@@ -422,7 +461,8 @@ class ExperienceStore:
 
     # -- resource handling
     def close(self) -> None:
-        """Close the database."""
+        """Close the database (and drop the embedding indexes)."""
+        self._indexes.clear()
         self._db.close()
 
     def __enter__(self) -> ExperienceStore:
@@ -475,17 +515,9 @@ class ExperienceStore:
             raise
 
     # -- writing
-    def add(self, experience: Experience, object_crop: NDArray[np.uint8] | None = None) -> str:
-        """Store ``experience`` (and its object crop as PNG); returns its ID.
-
-        The crop is written (atomically) before the row commits; if either fails, neither is kept.
-
-        Raises
-        ------
-        InputError
-            If an experience with the same ID exists, the crop is not an image, the crop
-            cannot be written, or the store is read-only.
-        """
+    def _prepare(self, experience: object,
+                 object_crop: NDArray[np.uint8] | None) -> tuple[Experience, list, bytes | None]:
+        """The experience, its column values and its crop as PNG bytes (checked before any transaction)."""
         if not isinstance(experience, Experience):
             raise InputError(describe("experience", "an Experience", type(experience).__name__))
         values = {name: getattr(experience, name) for name in _COLUMNS}
@@ -497,31 +529,129 @@ class ExperienceStore:
                 raise InputError(describe("experience_id", "letters, digits, '_', '-' or '.' (not first), at most "
                                           "128, to name the crop file", repr(experience.experience_id)))
             png = _encode_png(object_crop)
-        written: Path | None = None
+        return experience, [values[c] for c in _COLUMNS], png
+
+    def _insert(self, prepared: tuple[Experience, list, bytes | None], written: list[Path],
+                skip_existing: bool) -> int | None:
+        """Insert one prepared experience inside the caller's write transaction; its row number, or None if skipped.
+
+        The crop file is written (atomically) before the transaction commits and appended to ``written``,
+        so that the caller removes it when the transaction does not commit.
+        """
+        experience, values, png = prepared
+        if skip_existing and self._db.execute("SELECT 1 FROM experiences WHERE experience_id = ?",
+                                              (experience.experience_id,)).fetchone() is not None:
+            return None
         try:
-            with self._write("add an experience"):
-                try:
-                    self._db.execute(f"INSERT INTO experiences ({', '.join(_COLUMNS)}) VALUES "
-                                     f"({', '.join('?' * len(_COLUMNS))})", [values[c] for c in _COLUMNS])
-                except sqlite3.IntegrityError as exc:
-                    raise InputError(describe("experience_id", "an ID not yet in the store",
-                                              repr(experience.experience_id))) from exc
-                if png is not None and self.images_dir is not None:
-                    self._db.execute("INSERT OR REPLACE INTO crops VALUES (?, ?, ?)",
-                                     (experience.experience_id, hashlib.sha256(png).hexdigest(), len(png)))
-                    try:
-                        written = _write_atomically(self.images_dir, f"{experience.experience_id}.png", png)
-                    except OSError as exc:
-                        raise InputError(describe("object crop", f"a PNG file written in {self.images_dir}",
-                                                  f"an error ({exc})",
-                                                  "Check the folder's free space and permissions.")) from exc
+            cursor = self._db.execute(f"INSERT INTO experiences ({', '.join(_COLUMNS)}) VALUES "
+                                      f"({', '.join('?' * len(_COLUMNS))})", values)
+        except sqlite3.IntegrityError as exc:
+            raise InputError(describe("experience_id", "an ID not yet in the store",
+                                      repr(experience.experience_id))) from exc
+        if png is not None and self.images_dir is not None:
+            self._db.execute("INSERT OR REPLACE INTO crops VALUES (?, ?, ?)",
+                             (experience.experience_id, hashlib.sha256(png).hexdigest(), len(png)))
+            try:
+                written.append(_write_atomically(self.images_dir, f"{experience.experience_id}.png", png))
+            except OSError as exc:
+                raise InputError(describe("object crop", f"a PNG file written in {self.images_dir}",
+                                          f"an error ({exc})",
+                                          "Check the folder's free space and permissions.")) from exc
+        rowid = cursor.lastrowid
+        assert rowid is not None  # an INSERT always sets it
+        return int(rowid)
+
+    def _add_batch(self, batch: list[tuple[Experience, list, bytes | None]], skip_existing: bool,
+                   doing: str) -> tuple[list[tuple[int, Experience]], list[str]]:
+        """One transaction storing ``batch``: the (row number, experience) pairs added and the IDs skipped."""
+        written: list[Path] = []
+        added: list[tuple[int, Experience]] = []
+        skipped: list[str] = []
+        try:
+            with self._write(doing):
+                for prepared in batch:
+                    rowid = self._insert(prepared, written, skip_existing)
+                    if rowid is None:
+                        skipped.append(prepared[0].experience_id)
+                    else:
+                        added.append((rowid, prepared[0]))
         except BaseException:
-            if written is not None:  # the commit failed after the crop was renamed into place
-                written.unlink(missing_ok=True)
+            for file in written:  # the transaction did not commit: its crops go too
+                file.unlink(missing_ok=True)
             raise
+        self._index_added(added)
+        return added, skipped
+
+    def add(self, experience: Experience, object_crop: NDArray[np.uint8] | None = None) -> str:
+        """Store ``experience`` (and its object crop as PNG); returns its ID.
+
+        The crop is written (atomically) before the row commits; if either fails, neither is kept.
+
+        Raises
+        ------
+        InputError
+            If an experience with the same ID exists, the crop is not an image, the crop
+            cannot be written, or the store is read-only.
+        """
+        self._add_batch([self._prepare(experience, object_crop)], False, "add an experience")
         logger.info("stored experience %s (%s: %s)", experience.experience_id, experience.instruction,
                     experience.part_cue)
         return experience.experience_id
+
+    def add_many(self, items: Iterable[Experience | tuple[Experience, NDArray[np.uint8] | None]], *,
+                 skip_existing: bool = False, batch_size: int = 500) -> BulkAdd:
+        """Store many experiences (each optionally with its object crop), ``batch_size`` per transaction.
+
+        ``items`` is read lazily, one batch at a time. Each experience is stored whole (row and
+        crop) or not at all; when a batch fails, it is rolled back and the batches before it stay.
+
+        Parameters
+        ----------
+        items : iterable of Experience or (Experience, crop or None)
+            What to store, in order.
+        skip_existing : bool
+            Leave out, instead of failing on, an experience whose ID the store (or an earlier item) has.
+        batch_size : int
+            Experiences per transaction (>= 1).
+
+        Returns
+        -------
+        BulkAdd
+            The IDs stored and skipped.
+
+        Raises
+        ------
+        InputError
+            As :meth:`add` (a duplicate ID only without ``skip_existing``), or when an item is not
+            an Experience or an (Experience, crop) pair.
+        """
+        if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
+            raise InputError(describe("batch_size", "an integer >= 1", repr(batch_size)))
+        added: list[str] = []
+        skipped: list[str] = []
+        batch: list[tuple[Experience, list, bytes | None]] = []
+
+        def flush() -> None:
+            done, left_out = self._add_batch(batch, skip_existing, "add experiences")
+            added.extend(e.experience_id for _, e in done)
+            skipped.extend(left_out)
+            batch.clear()
+
+        for item in items:
+            if isinstance(item, tuple):
+                if len(item) != 2:
+                    raise InputError(describe("add_many item", "an Experience or an (Experience, crop) pair",
+                                              f"a tuple of {len(item)}"))
+                batch.append(self._prepare(item[0], item[1]))
+            else:
+                batch.append(self._prepare(item, None))
+            if len(batch) >= batch_size:
+                flush()
+        if batch:
+            flush()
+        logger.info("stored %d experiences in %s%s", len(added), self._where,
+                    f" ({len(skipped)} already there, skipped)" if skipped else "")
+        return BulkAdd(tuple(added), tuple(skipped))
 
     def delete(self, experience_id: str) -> bool:
         """Remove one experience (and its crop); True when it existed.
@@ -530,13 +660,109 @@ class ExperienceStore:
         them leaves an orphan file (see :meth:`repair`), never a row without its crop.
         """
         with self._write("delete an experience"):
+            found = self._db.execute("SELECT rowid FROM experiences WHERE experience_id = ?",
+                                     (experience_id,)).fetchone()
             cursor = self._db.execute("DELETE FROM experiences WHERE experience_id = ?", (experience_id,))
             if self._registry:
                 self._db.execute("DELETE FROM crops WHERE experience_id = ?", (experience_id,))
+        if found is not None:
+            for index in self._indexes.values():
+                index._remove([int(found[0])])
         file = self._crop_file(experience_id)
         if file is not None:
             file.unlink(missing_ok=True)
         return cursor.rowcount > 0
+
+    # -- the embedding indexes
+    def _index_added(self, added: list[tuple[int, Experience]]) -> None:
+        """Append what this connection just committed to the indexes already built (dropping one that cannot follow)."""
+        if not added or not self._indexes:
+            return
+        for key, index in list(self._indexes.items()):
+            kind, embedder = key
+            rows = [(rowid, e) for rowid, e in added if getattr(e, f"{kind}_embedder") == embedder]
+            if rows and not index._append([r for r, _ in rows], [getattr(e, f"{kind}_embedding") for _, e in rows],
+                                          [e.instruction for _, e in rows] if kind == "text" else None):
+                del self._indexes[key]  # row numbers out of order (reused): built again when next asked for
+
+    @contextlib.contextmanager
+    def reading(self) -> Iterator[None]:
+        """One read transaction: everything read inside sees the same committed state.
+
+        Nested uses (and use inside a write) join the transaction already open. Writers in other
+        processes wait (up to their busy timeout) for it to end, so keep it short.
+        """
+        if self._db.in_transaction:
+            yield
+            return
+        self._db.execute("BEGIN")
+        try:
+            yield
+        finally:
+            if self._db.in_transaction:
+                self._db.execute("ROLLBACK")
+
+    def embedding_index(self, kind: str, embedder: str) -> EmbeddingIndex:
+        """The embeddings of kind ``kind`` (``"text"`` or ``"image"``) made by ``embedder``, as one matrix.
+
+        Built from the file on first use, kept in step with this object's writes, and built again
+        after another connection changed the file (see the module docstring). The index is this
+        store's: read it, do not change it; it holds rows only while the store is open.
+
+        Raises
+        ------
+        InputError
+            If ``kind`` is neither ``"text"`` nor ``"image"``.
+        """
+        kind = check_kind(kind)
+        with self.reading():
+            (version,) = self._db.execute("PRAGMA data_version").fetchone()
+            if version != self._indexes_version:
+                if self._indexes:
+                    logger.info("experience store %s was changed by another connection; its embedding indexes "
+                                "are built again", self._where)
+                self._indexes.clear()
+                self._indexes_version = int(version)
+            index = self._indexes.get((kind, embedder))
+            if index is None:
+                index = self._indexes[(kind, embedder)] = self._build_index(kind, embedder)
+        return index
+
+    def _build_index(self, kind: str, embedder: str) -> EmbeddingIndex:
+        """Read every ``kind`` embedding of ``embedder`` into a new index (inside the caller's read transaction).
+
+        The rows are read once, in row-number order, grouped by embedding length; the most common
+        length becomes the matrix's, the rows of other lengths are kept aside by the index.
+        """
+        column, name = f"{kind}_embedding", f"{kind}_embedder"
+        text = kind == "text"
+        cursor = self._db.execute(f"SELECT rowid, {column}{', instruction' if text else ''} FROM experiences "
+                                  f"WHERE {name} = ? ORDER BY rowid", (embedder,))
+        chunks: list[tuple[list[int], list[bytes], list[str] | None]] = []
+        lengths: dict[int, int] = {}
+        while rows := cursor.fetchmany(8192):
+            blobs = [row[1] for row in rows]
+            for blob in blobs:
+                lengths[len(blob)] = lengths.get(len(blob), 0) + 1
+            chunks.append(([row[0] for row in rows], blobs, [row[2] for row in rows] if text else None))
+        bad = [n for n in lengths if n % 4]
+        if bad:
+            raise FileFormatError(describe(column, "float32 blobs", f"a blob of {bad[0]} bytes"))
+        size = max(sorted(lengths), key=lambda n: lengths[n]) if lengths else 0
+        dim = size // 4
+        index = EmbeddingIndex(kind, embedder, dim, capacity=sum(lengths.values()))
+        while chunks:
+            rowids, blobs, instructions = chunks.pop(0)
+            vectors: NDArray[np.float32] | list[NDArray[np.float32]]
+            if all(len(b) == size for b in blobs):
+                vectors = np.frombuffer(b"".join(blobs), "<f4").reshape(len(blobs), dim)
+            else:
+                vectors = [_vector(b, column) for b in blobs]
+            appended = index._append(rowids, vectors, instructions)
+            assert appended  # rows are read in row-number order
+        logger.debug("built the %s embedding index of %s in %s: %d rows of %d", kind, embedder, self._where,
+                     len(index), dim)
+        return index
 
     # -- checking
     def _scan(self) -> tuple[StoreCheck, dict[str, Path]]:
@@ -629,6 +855,89 @@ class ExperienceStore:
         """Every experience, oldest first."""
         rows = self._db.execute(f"SELECT {', '.join(_COLUMNS)} FROM experiences ORDER BY created_utc, rowid")
         return [self._experience(row) for row in rows]
+
+    def iterate(self) -> Iterator[Experience]:
+        """Every experience, oldest first, read one at a time (all from one read transaction).
+
+        The transaction lasts until the iterator is exhausted or closed: do not write to this store
+        meanwhile, and do not keep a half-read iterator (writers elsewhere wait for it).
+        """
+        with self.reading():
+            cursor = self._db.execute(f"SELECT {', '.join(_COLUMNS)} FROM experiences ORDER BY created_utc, rowid")
+            for row in cursor:
+                yield self._experience(row)
+
+    def fields(self, rowids: Sequence[int] | NDArray[np.int64], columns: Sequence[str]) -> dict[int, tuple]:
+        """Some columns of the rows with these SQLite row numbers (see :attr:`EmbeddingIndex.rowids`).
+
+        Returns ``{row number: (value per column)}`` for the rows that exist; embeddings come as
+        float32 arrays, other columns as stored. Call it inside :meth:`reading` to read the same
+        state as an index.
+
+        Raises
+        ------
+        InputError
+            If a column is not one of the experience table's.
+        """
+        unknown = [c for c in columns if c not in _COLUMNS]
+        if unknown or not columns:
+            raise InputError(describe("columns", f"some of {list(_COLUMNS)}", list(columns)))
+        wanted = [int(r) for r in rowids]
+        vectors = [i for i, c in enumerate(columns) if c.endswith("_embedding")]
+        out: dict[int, tuple] = {}
+        for start in range(0, len(wanted), _IN_CHUNK):
+            chunk = wanted[start: start + _IN_CHUNK]
+            rows = self._db.execute(f"SELECT rowid, {', '.join(columns)} FROM experiences WHERE rowid IN "
+                                    f"({', '.join('?' * len(chunk))})", chunk)
+            for row in rows:
+                values = list(row[1:])
+                for i in vectors:
+                    values[i] = _vector(values[i], columns[i])
+                out[int(row[0])] = tuple(values)
+        return out
+
+    def experience_at(self, rowid: int) -> Experience:
+        """The experience in the row with this SQLite row number.
+
+        Raises
+        ------
+        InputError
+            If there is no such row.
+        """
+        row = self._db.execute(f"SELECT {', '.join(_COLUMNS)} FROM experiences WHERE rowid = ?",
+                               (int(rowid),)).fetchone()
+        if row is None:
+            raise InputError(describe("rowid", "the row number of a stored experience", rowid,
+                                      "Take it from the store's embedding index."))
+        return self._experience(row)
+
+    def crop_recorded(self, experience_id: str) -> bool:
+        """Whether the store recorded a crop for this experience (present on disk or not)."""
+        if not self._registry:  # version 1 read-only: the files are the only record
+            return self.image_path(experience_id) is not None
+        return self._db.execute("SELECT 1 FROM crops WHERE experience_id = ?", (experience_id,)).fetchone() is not None
+
+    def read_crop(self, experience_id: str) -> bytes | None:
+        """The stored object crop's PNG bytes, when it is recorded, present and intact (None otherwise).
+
+        A crop that differs from what was written (or, in a version 1 store read-only, cannot be
+        decoded) is reported with a warning and not returned.
+        """
+        path = self.image_path(experience_id)
+        if path is None:
+            return None
+        data = path.read_bytes()
+        if self._registry:
+            recorded = self._db.execute("SELECT sha256, size_bytes FROM crops WHERE experience_id = ?",
+                                        (experience_id,)).fetchone()
+            intact = recorded is not None and len(data) == int(recorded[1]) \
+                and hashlib.sha256(data).hexdigest() == recorded[0]
+        else:
+            intact = _png_readable(path)
+        if not intact:
+            logger.warning("experience %s: its crop %s is damaged (`tograsp memory check`)", experience_id, path)
+            return None
+        return data
 
     def get(self, experience_id: str) -> Experience:
         """One experience by ID.
