@@ -664,7 +664,7 @@ def _ground_task_region(slot: _Slot, recorder: _Recorder, observation: Observati
         footprint = None
     antipodal = cfg.proposer == "antipodal"  # its margins are what it needs to open around a part
     capacity = check_capacity(task, parts, choice, result.candidates, gripper_preset(cfg.gripper), CapacityConfig(
-        jaw_clearance_m=cfg.antipodal.jaw_margin_m if antipodal else 0.0,
+        jaw_clearance_m=min(cfg.antipodal.jaw_margin_m, cfg.antipodal.min_jaw_margin_m) if antipodal else 0.0,
         fingertip_clearance_m=cfg.antipodal.table_clearance_m if antipodal else 0.0),
         object_width_m=footprint, elongation=found.elongation)
     choice = capacity.selection

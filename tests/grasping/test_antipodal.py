@@ -154,3 +154,13 @@ def test_the_object_height_threshold_follows_the_measured_table_noise(overhead):
     assert measured.stats["object_height_threshold_m"] == pytest.approx(AntipodalConfig().min_object_height_m)
     assert fixed.stats["object_height_threshold_m"] == pytest.approx(AntipodalConfig().table_distance_m)
     assert measured.stats["object_points"] > 20 and fixed.stats["object_points"] == 0
+
+
+def test_a_body_near_the_stroke_is_taken_with_the_hand_fully_open(overhead):
+    # 7.6 cm across: with 4 mm a jaw it needs 8.4 cm, more than the 8 cm stroke; fully open leaves 2 mm a jaw
+    cylinder = Cylinder((0.0, 0.0), 0.038, 0.12)
+    obs = overhead([cylinder])
+    wide = _world(propose_antipodal(obs), obs)
+    assert len(wide) and np.allclose(wide.widths_m[_vertical(wide)], FRANKA.max_width_m)
+    strict = propose_antipodal(obs, None, AntipodalConfig(min_jaw_margin_m=AntipodalConfig().jaw_margin_m))
+    assert not _vertical(_world(strict, obs)).any()  # the old rule: never closed across the body from above

@@ -109,6 +109,12 @@ class AntipodalConfig:
         widest section.
     jaw_margin_m : float
         Free space left between each jaw and the object slice before closing.
+    min_jaw_margin_m : float
+        A slice too wide for ``jaw_margin_m`` on each side within the stroke may still be taken
+        with the hand fully open, when that leaves at least this much free space per jaw (a
+        travel mug 7.5 cm across in the 8 cm stroke: 2.5 mm a side). Such grasps are recorded
+        at the full stroke. A stated design choice: about twice the depth noise of a body's
+        fitted diameter; equal to ``jaw_margin_m`` turns it off.
     fingertip_margin_m : float
         Free space required beyond each fingertip along the approach (a finger may not
         rest its tip on a surface that continues under it).
@@ -118,7 +124,13 @@ class AntipodalConfig:
     approach_corridor_m : float
         Length of the straight approach (pre-grasp retreat) swept by fingers and palm.
     table_clearance_m : float
-        The closed hand and its approach must stay this far above the table plane.
+        The closed hand and its approach must stay this far above the table plane. Chosen on the
+        tune split of the generated objects (``tograsp bench objects --set own --split tune``,
+        20 trials per task): 3 mm gave 107 of 180 task-valid trials, 1.5 mm 117 (cutlery with
+        3-5 mm handles is held only with the tips this low). On a robot this assumes the
+        table plane is known to about a millimetre (the plane fitted to ~10^5 depth points
+        is) and an arm repeatable to 0.1 mm (the Franka's datasheet); raise it for a table
+        known less well.
     max_view_angle_deg : float
         Largest angle between the approach and the camera's viewing ray at the seed
         (larger means approaching from the unseen back of the object).
@@ -171,10 +183,11 @@ class AntipodalConfig:
     insertion_depths_m: tuple[float, ...] = (0.012, 0.028, 0.045)
     table_limited_depth: bool = True
     jaw_margin_m: float = 0.004
+    min_jaw_margin_m: float = 0.002
     fingertip_margin_m: float = 0.01
     collision_margin_m: float = 0.003
     approach_corridor_m: float = 0.05
-    table_clearance_m: float = 0.003
+    table_clearance_m: float = 0.0015
     max_view_angle_deg: float = 100.0
     occlusion_tolerance_m: float = 0.012
     min_support_points: int = 6
@@ -466,7 +479,11 @@ def _check_rows(w: dict, frames, center, x0, x_deep, same_object, local_normals,
     held, Y = w["held"], w["y"]
     w["y_min"] = np.where(held, Y, np.inf).min(axis=1)
     w["y_max"] = np.where(held, Y, -np.inf).max(axis=1)
-    w["width"] = w["y_max"] - w["y_min"] + 2 * cfg.jaw_margin_m
+    span = w["y_max"] - w["y_min"]
+    w["width"] = span + 2 * cfg.jaw_margin_m
+    near_stroke = (w["width"] > gripper.max_width_m) & (span + 2 * min(cfg.min_jaw_margin_m, cfg.jaw_margin_m)
+                                                        <= gripper.max_width_m)
+    w["width"] = np.where(near_stroke, gripper.max_width_m, w["width"])  # opened fully
     if not keep("too_wide", w["width"] <= gripper.max_width_m):
         return None
     if not keep("squeezes_neighbour", ~(w["in_jaws"] & ~same_object).any(axis=1)):

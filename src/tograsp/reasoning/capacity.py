@@ -53,8 +53,9 @@ class CapacityConfig:
     ----------
     jaw_clearance_m : float
         Free space each open jaw needs beside the part before it closes (the pipeline passes the
-        antipodal proposer's ``jaw_margin_m``, so a part the proposer could never open around is
-        the one declared too wide). 0: the bare stroke.
+        least the antipodal proposer opens around a part with, its ``min_jaw_margin_m`` with the
+        hand fully open, so a part the proposer could never open around is the one declared too
+        wide). 0: the bare stroke.
     fingertip_clearance_m : float
         How high above the table the fingertips stay (the pipeline passes the proposer's
         ``table_clearance_m``): a tool end lower than this cannot be pinched from above. 0: not checked.
