@@ -164,9 +164,24 @@ def test_hammer_head_is_avoided_and_handle_preferred():
 def test_top_down_in_the_upper_third_is_only_rejected_when_steep():
     cfg = RuleCriticConfig()
     ds = [desc(1, tilt=cfg.top_down_tilt_deg - 1, tag="upper"), desc(2, tilt=cfg.top_down_tilt_deg, tag="upper"),
-          desc(3, tilt=10, tag="middle")]
+          desc(3, tilt=cfg.top_down_tilt_deg, tag="middle")]
     result = rule_critic(POUR, ds, cfg)
     assert [audit_of(result, i).level for i in (1, 2, 3)] == [2, 3, 3]
+
+
+def test_a_steep_grasp_on_the_body_is_rejected_at_any_height_when_the_top_stays_free():
+    # handing over a tin by its body, its top clear: from above, the fingers pass beside the top on the way down
+    cfg = RuleCriticConfig()
+    tin = parse_instruction("Hand me the can.")
+    assert "body" in tin.grasp_parts and "top" in tin.avoid_parts
+    for task in (tin, POUR):
+        result = rule_critic(task, [desc(1, tilt=10, tag="middle"), desc(2, tilt=80, tag="middle"),
+                                    desc(3, tilt=10, tag="lower", part="lower body")], cfg)
+        assert [audit_of(result, i).level for i in (1, 2, 3)] == [2, 3, 2], task.instruction
+        assert "pass the top" in audit_of(result, 1).reason
+    # a hammer keeps its head free, not a top: a steep grasp on its handle stays
+    hammer = rule_critic(HAMMER, [desc(1, tilt=10, tag="middle", part="narrow thick end")], cfg)
+    assert audit_of(hammer, 1).level == 3
 
 
 # ---------------------------------------------------------------------------------------- optimisation (tiers)

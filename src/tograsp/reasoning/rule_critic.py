@@ -185,6 +185,21 @@ class RuleCriticResult:
     audits: tuple[CandidateAudit, ...]
 
 
+#: Part names that stand for an object's top: a task that keeps one free and takes the body cannot come from above.
+TOP_PARTS = ("top", "opening", "lid", "cap", "rim", "mouth", "neck")
+
+
+def _body_below_kept_top(task: TaskSpec) -> bool:
+    """True when the task may take the body and keeps the top free (a tin handed over by its body, its top clear).
+
+    A hand that takes a body from above passes its fingers beside the top on the way down and
+    covers it, so a top-down grasp on the body is rejected for such a task whatever the
+    knowledge's approach says for the object; a grasp on a handle (a mug's, a kettle's) is
+    not: the handle stands beside the top.
+    """
+    return "body" in task.grasp_parts and any(p in TOP_PARTS for p in task.avoid_parts)
+
+
 def _covers_top(d: Descriptor, task: TaskSpec, side_only: bool, object_height_m: float | None,
                 cfg: RuleCriticConfig) -> str | None:
     """Why the grasp would cover the top a side-only task needs clear, or None."""
@@ -193,6 +208,7 @@ def _covers_top(d: Descriptor, task: TaskSpec, side_only: bool, object_height_m:
     if d.z_tag == "upper" and d.approach_tilt_deg < cfg.top_down_tilt_deg:
         return (f"top-down ({d.approach_tilt_deg:.0f} deg) over the upper third would cover the top, which the "
                 f"{task.action} task needs clear")
+
     if object_height_m is None:
         return None
     clearance = min(cfg.top_clearance_m, cfg.top_clearance_fraction * object_height_m)
@@ -214,6 +230,10 @@ def _audit(d: Descriptor, task: TaskSpec, role: str, side_only: bool, heights: t
     covers = _covers_top(d, task, side_only, object_height_m, cfg)
     if covers is not None:
         return CandidateAudit(d.id, 2, 0, 0.0, covers)
+    on_body = role == "grasp:body" or (not role.startswith("grasp:") and task.grasp_parts == ("body",))
+    if on_body and _body_below_kept_top(task) and d.approach_tilt_deg < cfg.top_down_tilt_deg:
+        return CandidateAudit(d.id, 2, 0, 0.0, f"top-down ({d.approach_tilt_deg:.0f} deg) on the body: the fingers "
+                                               f"pass the top on the way down, which the {task.action} task needs clear")
     utility = d.score
     if heights and d.z_tag in heights:
         utility += cfg.height_bonus * (1.0 if d.z_tag == heights[0] else 0.5)
