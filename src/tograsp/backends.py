@@ -42,6 +42,8 @@ __all__ = [
     "entry_point_backends",
     "backend_instance",
     "clear_backend_cache",
+    "experience_store_backend",
+    "open_experience_store",
     "reset_registries",
 ]
 
@@ -71,6 +73,8 @@ _GRASPNET_INSTALL = ("pip install graspnetAPI torch, build graspnet-baseline's p
 _ANYGRASP_INSTALL = ("pip install graspnetAPI torch and install the AnyGrasp SDK "
                      "(https://github.com/graspnet/anygrasp_sdk, licence and weights from its authors) "
                      "so that its gsnet module is importable")
+
+_POSTGRES_INSTALL = "pip install 'tograsp[postgres]' (psycopg[binary]>=3.1)"
 
 #: Built-in backends: kind -> tuples (name, target, description, requires, extra, install hint or None).
 #: Only backends that exist in this version are listed.
@@ -136,6 +140,10 @@ BUILTIN_BACKENDS.update({
     "experience_store": (
         ("sqlite", "tograsp.memory.store:ExperienceStore",
          "offline default: one SQLite file, object crops as PNG files beside it", (), None, None),
+        ("postgres", "tograsp.memory.pg_store:PostgresExperienceStore",
+         "PostgreSQL for a fleet (--db postgresql://user@host/dbname): crops in the database, concurrent "
+         "writers, other processes' writes followed by a change counter and LISTEN/NOTIFY",
+         ("psycopg",), "postgres", _POSTGRES_INSTALL),
     ),
     "executor": (
         ("mujoco", "tograsp.sim.robot:SimRobot",
@@ -364,6 +372,59 @@ def backend_instance(kind: str, name: str, config: object | Mapping[str, Any] | 
         _INSTANCES[key] = (factory, instance)
     logger.info("created %s (%s)", what, "no settings" if resolved is None else type(resolved).__name__)
     return instance
+
+
+# --- the experience store named by --db ------------------------------------------------------------
+
+#: URL schemes of the PostgreSQL store (``tograsp.memory.pg_store.URL_SCHEMES``, kept here so that choosing imports
+#: nothing).
+_POSTGRES_SCHEMES = ("postgresql", "postgres")
+
+
+def experience_store_backend(db: str) -> str:
+    """The experience_store backend that ``db`` names: ``"postgres"`` for a ``postgresql://`` (or ``postgres://``)
+    URL, ``"sqlite"`` for anything else (a file path, ``":memory:"``).
+
+    Raises
+    ------
+    InputError
+        For a URL of another scheme (``mysql://...``), which is neither.
+    """
+    text = str(db)
+    scheme, sep, _ = text.partition("://")
+    if not sep:
+        return "sqlite"
+    if scheme.lower() in _POSTGRES_SCHEMES:
+        return "postgres"
+    raise InputError(describe("experience store", "a SQLite file path or a postgresql://user@host/dbname URL",
+                              f"a {scheme}:// URL", "tograsp keeps experiences in SQLite or PostgreSQL."))
+
+
+def open_experience_store(db: str, *, read_only: bool = False) -> Any:
+    """Open the experience store ``db`` names (the one place ``--db`` becomes a store).
+
+    Parameters
+    ----------
+    db : str
+        A SQLite file path (or ``":memory:"``), or ``postgresql://[user[:password]@]host[:port]/dbname``.
+    read_only : bool
+        Open an existing store for reading only.
+
+    Returns
+    -------
+    object
+        A store of the registered ``sqlite`` or ``postgres`` experience_store backend (a context manager).
+
+    Raises
+    ------
+    BackendUnavailableError
+        For a PostgreSQL URL when psycopg is not installed (``pip install 'tograsp[postgres]'``).
+    InputError
+        As the store's constructor, or for a URL of another scheme.
+    """
+    name = experience_store_backend(db)
+    opener = registry("experience_store").load(name)
+    return opener(db, read_only=True) if read_only else opener(db)
 
 
 def clear_backend_cache() -> None:

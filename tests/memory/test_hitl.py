@@ -12,7 +12,6 @@ from tograsp.core.errors import InputError
 from tograsp.core.records import Candidates
 from tograsp.memory.embedders import ColourShapeImageEmbedder, HashingTextEmbedder
 from tograsp.memory.hitl import make_experience, object_crop
-from tograsp.memory.store import ExperienceStore
 
 
 def scene() -> tuple[np.ndarray, np.ndarray]:
@@ -114,14 +113,14 @@ def test_make_experience_validates_the_record():
         make_experience("", "", "hammer", parts(), 1, rgb, mask, "elongated", 4.0, FakeText(), FakeImage())
 
 
-def test_a_correction_with_real_embedders_is_stored_and_recalled(tmp_path):
+def test_a_correction_with_real_embedders_is_stored_and_recalled(backend):
     from tograsp.memory.retrieval import Recaller
 
     rgb, mask = scene()
     text, image = HashingTextEmbedder(), ColourShapeImageEmbedder()
     e = make_experience("Sweep the table", "sweep", "hammer", parts(), 1, rgb, mask, "elongated", 4.0, text, image)
     np.testing.assert_array_equal(e.image_embedding, image.embed(rgb, mask))
-    with ExperienceStore(tmp_path / "m.sqlite") as store:
+    with backend.open("m") as store:  # SQLite and PostgreSQL
         store.add(e, object_crop(rgb, mask))
         assert store.image_path(e.experience_id) is not None
         r = Recaller(store, text, image).recall("sweep the table!", "hammer", rgb, mask, "elongated", 4.0)

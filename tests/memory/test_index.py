@@ -1,4 +1,7 @@
-"""The embedding index: its contents, kept in step with the store, and recall through it equal to the linear scan."""
+"""The embedding index: its contents, kept in step with the store, and recall through it equal to the linear scan.
+
+The tests that take ``backend`` run against the SQLite and the PostgreSQL store (tests/memory/conftest.py).
+"""
 
 from __future__ import annotations
 
@@ -23,10 +26,11 @@ MASK = np.ones((8, 8), bool)
 def fresh(store: ExperienceStore, kind: str, embedder: str) -> EmbeddingIndex:
     """The index a new store object on the same data builds (the reference of an updated one)."""
     index = EmbeddingIndex(kind, embedder)
-    rows = store._db.execute(f"SELECT rowid, {kind}_embedding, instruction FROM experiences WHERE {kind}_embedder = ? "
-                             "ORDER BY rowid", (embedder,)).fetchall()
+    mark = "?" if isinstance(store, ExperienceStore) else "%s"  # sqlite3 or psycopg, on the store's connection
+    rows = store._db.execute(f"SELECT rowid, {kind}_embedding, instruction FROM experiences WHERE {kind}_embedder = "
+                             f"{mark} ORDER BY rowid", (embedder,)).fetchall()
     if rows:
-        index._append([r[0] for r in rows], [np.frombuffer(r[1], "<f4") for r in rows],
+        index._append([r[0] for r in rows], [np.frombuffer(bytes(r[1]), "<f4") for r in rows],
                       [r[2] for r in rows] if kind == "text" else None)
     return index
 
@@ -42,8 +46,8 @@ def assert_same_index(a: EmbeddingIndex, b: EmbeddingIndex) -> None:
 # ---------------------------------------------------------------------------------------- the index itself
 
 
-def test_the_index_holds_normalised_rows_in_row_order_as_one_float32_matrix():
-    with ExperienceStore(":memory:") as store:
+def test_the_index_holds_normalised_rows_in_row_order_as_one_float32_matrix(backend):
+    with backend.fresh() as store:
         vectors = [np.array([3.0, 4.0], np.float32), np.array([0.0, 0.0], np.float32), unit(0.5)]
         for k, v in enumerate(vectors):
             store.add(experience(text_embedding=v, instruction=f"  Task {k % 2} "))
@@ -65,9 +69,9 @@ def test_the_index_holds_normalised_rows_in_row_order_as_one_float32_matrix():
             store.embedding_index("audio", "fake-text")
 
 
-def test_scores_stay_within_their_error_bounds_of_the_exact_cosine():
+def test_scores_stay_within_their_error_bounds_of_the_exact_cosine(backend):
     rng = np.random.default_rng(3)
-    with ExperienceStore(":memory:") as store:
+    with backend.fresh() as store:
         vectors = rng.standard_normal((300, 384)).astype(np.float32) * rng.uniform(0.1, 10, (300, 1)).astype(np.float32)
         store.add_many(experience(text_embedding=v) for v in vectors)
         index = store.embedding_index("text", "fake-text")
@@ -79,8 +83,8 @@ def test_scores_stay_within_their_error_bounds_of_the_exact_cosine():
             assert np.abs(gathered - exact).max() <= index.gathered_error < 1e-6
 
 
-def test_rows_of_another_length_are_kept_aside_and_score_like_cosine():
-    with ExperienceStore(":memory:") as store:
+def test_rows_of_another_length_are_kept_aside_and_score_like_cosine(backend):
+    with backend.fresh() as store:
         store.add(experience(text_embedding=np.array([1.0, 0.0, 0.0], np.float32)))
         for s in (0.2, 0.4):
             store.add(experience(text_embedding=unit(s)))
@@ -93,8 +97,8 @@ def test_rows_of_another_length_are_kept_aside_and_score_like_cosine():
         assert index.odd_rows == 0 and len(index) == 2
 
 
-def test_the_index_follows_this_stores_adds_and_deletes_without_being_built_again(tmp_path):
-    with ExperienceStore(tmp_path / "m.sqlite") as store:
+def test_the_index_follows_this_stores_adds_and_deletes_without_being_built_again(backend):
+    with backend.open("m") as store:
         first = [store.add(experience(text_embedding=unit(s), instruction=f"task {k}"), object_crop=None)
                  for k, s in enumerate((0.1, 0.5, 0.9))]
         texts, images = store.embedding_index("text", "fake-text"), store.embedding_index("image", "fake-image")
@@ -116,16 +120,16 @@ def test_the_index_follows_this_stores_adds_and_deletes_without_being_built_agai
         assert texts.dim == 5 and len(texts) == 1 and store.embedding_index("text", "fake-text") is texts
 
 
-def test_a_change_by_another_connection_makes_the_index_be_built_again(tmp_path):
-    path = tmp_path / "shared.sqlite"
-    with ExperienceStore(path) as ours, ExperienceStore(path) as theirs:
+def test_a_change_by_another_connection_makes_the_index_be_built_again(backend):
+    with backend.open("shared") as ours, backend.open("shared") as theirs:
         kept = ours.add(experience(text_embedding=unit(0.9), part_cue="ours"))
         recaller = Recaller(ours, FakeText(), FakeImage())
         texts = ours.embedding_index("text", "fake-text")
         assert ours.embedding_index("text", "fake-text") is texts  # nothing changed: the same index
         theirs.add(experience(text_embedding=unit(0.99), image_embedding=unit(0.99), part_cue="theirs"))
         again = ours.embedding_index("text", "fake-text")
-        assert again is not texts and len(again) == 2
+        # SQLite builds it again; PostgreSQL brings the same index up to date (the rows added and deleted since)
+        assert (again is not texts if backend.name == "sqlite" else again is texts) and len(again) == 2
         r = recaller.recall("Sweep", "hammer", RGB, MASK, "elongated", 4.0)
         assert r.experience is not None and r.experience.part_cue == "theirs"
         theirs.delete(r.experience.experience_id)
@@ -136,8 +140,8 @@ def test_a_change_by_another_connection_makes_the_index_be_built_again(tmp_path)
         assert_same_index(ours.embedding_index("text", "fake-text"), fresh(ours, "text", "fake-text"))
 
 
-def test_rows_and_experiences_are_read_by_row_number():
-    with ExperienceStore(":memory:") as store:
+def test_rows_and_experiences_are_read_by_row_number(backend):
+    with backend.fresh() as store:
         e = experience()
         store.add(e)
         (rowid,) = store.embedding_index("text", "fake-text").rowids.tolist()
@@ -205,10 +209,10 @@ def random_store(store: ExperienceStore, rng: np.random.Generator, n: int, dim: 
 
 
 @pytest.mark.parametrize("seed", range(6))
-def test_recall_through_the_index_equals_the_linear_scan_on_random_stores(seed):
+def test_recall_through_the_index_equals_the_linear_scan_on_random_stores(backend, seed):
     rng = np.random.default_rng(seed)
     dim, image_dim = 3, 4
-    with ExperienceStore(":memory:") as store:
+    with backend.fresh() as store:
         random_store(store, rng, int(rng.integers(20, 120)), dim, image_dim)
         text, image = VectorText(), FakeImage()
         configs = [RetrievalConfig(), RetrievalConfig(text_threshold=0.5, image_threshold=0.5, instance_threshold=0.2,
@@ -231,7 +235,7 @@ def test_recall_through_the_index_equals_the_linear_scan_on_random_stores(seed):
         assert levels == {"none", "task", "object", "instance"}
 
 
-def test_recall_through_the_index_equals_the_linear_scan_with_real_sized_embeddings():
+def test_recall_through_the_index_equals_the_linear_scan_with_real_sized_embeddings(backend):
     rng = np.random.default_rng(11)
     dim, image_dim = 384, 336
 
@@ -239,7 +243,7 @@ def test_recall_through_the_index_equals_the_linear_scan_with_real_sized_embeddi
         base = rng.standard_normal((4, d)).astype(np.float32)  # a few look-alikes, as repeated tasks give
         return (base[rng.integers(0, 4, n)] + 0.3 * rng.standard_normal((n, d))).astype(np.float32)
 
-    with ExperienceStore(":memory:") as store:
+    with backend.fresh() as store:
         random_store(store, rng, 400, dim, image_dim, vectors)
         stored = store.all()
         text, image = VectorText(), FakeImage()
@@ -256,23 +260,26 @@ def test_recall_through_the_index_equals_the_linear_scan_with_real_sized_embeddi
         assert "instance" in levels
 
 
-@settings(max_examples=60)
-@given(texts=st.lists(st.floats(-1.0, 1.0), min_size=1, max_size=8),
-       images=st.lists(st.floats(-1.0, 1.0), min_size=8, max_size=8),
-       query=st.floats(-1.0, 1.0), threshold=st.sampled_from([0.0, 0.5, 0.6, 0.7, 0.9]))
-def test_index_and_scan_agree_on_every_threshold_boundary(texts, images, query, threshold):
-    with ExperienceStore(":memory:") as store:
-        for k, (t, i) in enumerate(zip(texts, images[: len(texts)], strict=True)):
-            store.add(experience(text_embedding=unit(abs(t)), image_embedding=unit(abs(i)),
-                                 instruction=f"task {k % 2}", created_utc=f"2024-01-0{1 + k % 3}"))
-        text, image = VectorText(), FakeImage(vector=unit(abs(query)))
-        config = RetrievalConfig(text_threshold=threshold, image_threshold=threshold)
-        indexed, scanned = both(store, text, image, config, ("x", "hammer", "elongated", 4.0))
-        assert compare_recalls(indexed, scanned) == ()
+def test_index_and_scan_agree_on_every_threshold_boundary(backend):
+    @settings(max_examples=60)
+    @given(texts=st.lists(st.floats(-1.0, 1.0), min_size=1, max_size=8),
+           images=st.lists(st.floats(-1.0, 1.0), min_size=8, max_size=8),
+           query=st.floats(-1.0, 1.0), threshold=st.sampled_from([0.0, 0.5, 0.6, 0.7, 0.9]))
+    def agree(texts, images, query, threshold):
+        with backend.fresh() as store:  # emptied for every example
+            for k, (t, i) in enumerate(zip(texts, images[: len(texts)], strict=True)):
+                store.add(experience(text_embedding=unit(abs(t)), image_embedding=unit(abs(i)),
+                                     instruction=f"task {k % 2}", created_utc=f"2024-01-0{1 + k % 3}"))
+            text, image = VectorText(), FakeImage(vector=unit(abs(query)))
+            config = RetrievalConfig(text_threshold=threshold, image_threshold=threshold)
+            indexed, scanned = both(store, text, image, config, ("x", "hammer", "elongated", 4.0))
+            assert compare_recalls(indexed, scanned) == ()
+
+    agree()
 
 
-def test_compare_recalls_names_the_differences():
-    with ExperienceStore(":memory:") as store:
+def test_compare_recalls_names_the_differences(backend):
+    with backend.fresh() as store:
         a, b = experience(text_embedding=unit(0.9)), experience(text_embedding=unit(0.9), elongation=4.4)
         store.add_many([a, b])
         r = Recaller(store, FakeText(), FakeImage()).recall("x", "hammer", RGB, MASK, "elongated", 4.0)
@@ -291,13 +298,13 @@ def test_task_key_is_the_grouping_of_the_scan():
     assert len({task_key(s) for s in ("a", "A ", " a", "\ta\n")}) == 1
 
 
-def test_near_ties_below_the_float32_error_are_decided_as_the_scan_decides():
+def test_near_ties_below_the_float32_error_are_decided_as_the_scan_decides(backend):
     # variants of one vector a few float32 ulps apart, each its own task: their order is below the error of the
     # float32 product, so the index must recompute them exactly to pick the scan's best task and image
     rng = np.random.default_rng(5)
     dim = 384
     base = rng.standard_normal((3, dim)).astype(np.float32)
-    with ExperienceStore(":memory:") as store:
+    with backend.fresh() as store:
         items = []
         for b, vector in enumerate(base):
             for v in range(6):
@@ -321,10 +328,10 @@ def test_near_ties_below_the_float32_error_are_decided_as_the_scan_decides():
         assert flips  # the float32 product alone would have chosen another task
 
 
-def test_scores_exactly_on_a_threshold_pass_as_in_the_scan():
+def test_scores_exactly_on_a_threshold_pass_as_in_the_scan(backend):
     rng = np.random.default_rng(8)
     dim = 384
-    with ExperienceStore(":memory:") as store:
+    with backend.fresh() as store:
         base = rng.standard_normal(dim).astype(np.float32)
         items = [experience(text_embedding=(base + 0.5 * rng.standard_normal(dim)).astype(np.float32),
                             image_embedding=(base[:336] + 0.5 * rng.standard_normal(336)).astype(np.float32),

@@ -1,7 +1,8 @@
 """The retrieval cascade (task -> object -> instance) and the geometry activation gate, with exact similarities.
 
 The fake embedders of :mod:`tests.memory.helpers` return (1, 0) for the query, and every stored
-embedding is ``unit(s)``, so each similarity is exactly the ``s`` the test chose.
+embedding is ``unit(s)``, so each similarity is exactly the ``s`` the test chose. Every test with a
+store runs against the SQLite and the PostgreSQL store (the ``backend`` fixture).
 """
 
 from __future__ import annotations
@@ -17,16 +18,16 @@ from tests.memory.helpers import FakeImage, FakeText, experience, unit
 from tograsp.core.errors import ConfigError
 from tograsp.memory.embedders import ImageEmbedder, TextEmbedder, cosine
 from tograsp.memory.retrieval import Recall, Recaller, RetrievalConfig, instance_distance
-from tograsp.memory.store import ExperienceStore
 
 RGB = np.zeros((8, 8, 3), np.uint8)
 MASK = np.ones((8, 8), bool)
 SWEEP = "Sweep the hammer across the table"
 
 
-def recall(*experiences, instruction=SWEEP, target="hammer", shape="elongated", elongation=4.0, config=None,
+def recall(backend, *experiences, instruction=SWEEP, target="hammer", shape="elongated", elongation=4.0, config=None,
            text=None, image=None) -> Recall:
-    store = ExperienceStore(":memory:")
+    """The recall from a new store holding ``experiences`` (of the ``backend`` fixture's kind)."""
+    store = backend.fresh()
     for e in experiences:
         store.add(e)
     recaller = Recaller(store, text or FakeText(), image or FakeImage(), config)
@@ -40,32 +41,33 @@ def test_fakes_implement_the_protocols():
     assert isinstance(FakeText(), TextEmbedder) and isinstance(FakeImage(), ImageEmbedder)
 
 
-def test_empty_store_stops_at_none():
-    r = recall()
+def test_empty_store_stops_at_none(backend):
+    r = recall(backend)
     assert (r.level, r.activated, r.experience) == ("none", False, None)
     assert r.text_similarity is r.image_similarity is r.instance_distance is None
     assert r.reason == "no experience embedded with fake-text in the store" and r.candidates == ()
 
 
-def test_experiences_of_another_text_embedder_are_ignored():
-    r = recall(experience(text_embedder="hashing-1024", text_embedding=unit(1.0)))
+def test_experiences_of_another_text_embedder_are_ignored(backend):
+    r = recall(backend, experience(text_embedder="hashing-1024", text_embedding=unit(1.0)))
     assert (r.level, r.activated) == ("none", False)
     assert "no experience embedded with fake-text" in r.reason
     # the same experience embedded by the recaller's embedder is found
-    assert recall(experience(text_embedding=unit(1.0))).level == "instance"
+    assert recall(backend, experience(text_embedding=unit(1.0))).level == "instance"
 
 
-def test_text_below_threshold_stops_at_none_and_names_the_threshold():
-    r = recall(experience(text_embedding=unit(0.6)))
+def test_text_below_threshold_stops_at_none_and_names_the_threshold(backend):
+    r = recall(backend, experience(text_embedding=unit(0.6)))
     assert (r.level, r.activated, r.experience) == ("none", False, None)
     assert r.text_similarity == pytest.approx(0.6, abs=1e-6)
     assert r.image_similarity is None and r.instance_distance is None
     assert "best 0.60" in r.reason and "< 0.7" in r.reason and SWEEP in r.reason
-    assert recall(experience(text_embedding=unit(0.6)), config=RetrievalConfig(text_threshold=0.55)).level != "none"
+    assert recall(backend, experience(text_embedding=unit(0.6)),
+                  config=RetrievalConfig(text_threshold=0.55)).level != "none"
 
 
-def test_task_matched_but_image_below_threshold_stops_at_task():
-    r = recall(experience(text_embedding=unit(0.9), image_embedding=unit(0.5)))
+def test_task_matched_but_image_below_threshold_stops_at_task(backend):
+    r = recall(backend, experience(text_embedding=unit(0.9), image_embedding=unit(0.5)))
     assert (r.level, r.activated, r.experience) == ("task", False, None)
     assert r.text_similarity == pytest.approx(0.9, abs=1e-6)
     assert r.image_similarity == pytest.approx(0.5, abs=1e-6)
@@ -73,38 +75,38 @@ def test_task_matched_but_image_below_threshold_stops_at_task():
     assert len(r.candidates) == 1 and r.candidates[0]["image"] == pytest.approx(0.5, abs=1e-6)
 
 
-def test_another_image_embedder_counts_as_no_likeness():
-    r = recall(experience(image_embedding=unit(1.0), image_embedder="other-image"))
+def test_another_image_embedder_counts_as_no_likeness(backend):
+    r = recall(backend, experience(image_embedding=unit(1.0), image_embedder="other-image"))
     assert r.level == "task" and r.image_similarity == 0.0
 
 
-def test_label_mismatch_weight_applies():
+def test_label_mismatch_weight_applies(backend):
     same = experience(image_embedding=unit(0.8))
-    assert recall(same).image_similarity == pytest.approx(0.8, abs=1e-6)
-    r = recall(experience(image_embedding=unit(0.8), target_object="mallet"))
+    assert recall(backend, same).image_similarity == pytest.approx(0.8, abs=1e-6)
+    r = recall(backend, experience(image_embedding=unit(0.8), target_object="mallet"))
     assert r.level == "task" and r.image_similarity == pytest.approx(0.4, abs=1e-6)  # 0.8 x 0.5 < 0.6
-    r = recall(experience(image_embedding=unit(0.8), target_object="mallet"),
+    r = recall(backend, experience(image_embedding=unit(0.8), target_object="mallet"),
                config=RetrievalConfig(label_mismatch_weight=1.0))
     assert r.level == "instance" and r.image_similarity == pytest.approx(0.8, abs=1e-6)
 
 
-def test_other_shape_class_stops_at_object():
-    r = recall(experience(object_shape="upright", elongation=4.0))
+def test_other_shape_class_stops_at_object(backend):
+    r = recall(backend, experience(object_shape="upright", elongation=4.0))
     assert (r.level, r.activated, r.experience) == ("object", False, None)
     assert r.instance_distance == math.inf and r.image_similarity == pytest.approx(0.9, abs=1e-6)
     assert "differ in geometry" in r.reason and "> 0.5" in r.reason
 
 
-def test_too_different_elongation_stops_at_object():
-    r = recall(experience(elongation=4.0 * math.exp(0.7)))
+def test_too_different_elongation_stops_at_object(backend):
+    r = recall(backend, experience(elongation=4.0 * math.exp(0.7)))
     assert r.level == "object" and not r.activated
     assert r.instance_distance == pytest.approx(0.7)
     assert "instance distance 0.70 > 0.5" in r.reason
 
 
-def test_all_levels_pass_and_the_gate_opens_within_its_threshold():
+def test_all_levels_pass_and_the_gate_opens_within_its_threshold(backend):
     e = experience(elongation=4.0 * math.exp(0.2))
-    r = recall(e)
+    r = recall(backend, e)
     assert r.level == "instance" and r.activated
     assert r.experience is not None and r.experience.experience_id == e.experience_id
     assert r.experience.part_cue == "wide thick end"
@@ -113,65 +115,65 @@ def test_all_levels_pass_and_the_gate_opens_within_its_threshold():
     assert "geometry gate passed" in r.reason and e.experience_id[:8] in r.reason and "'wide thick end'" in r.reason
 
 
-def test_retrieved_but_not_activated_between_gate_and_instance_thresholds():
+def test_retrieved_but_not_activated_between_gate_and_instance_thresholds(backend):
     e = experience(elongation=4.0 * math.exp(0.45))  # 0.35 < 0.45 <= 0.5
-    r = recall(e)
+    r = recall(backend, e)
     assert r.level == "instance" and not r.activated
     assert r.experience is not None and r.experience.experience_id == e.experience_id  # recorded, not applied
     assert "geometry gate closed (0.45 > 0.35)" in r.reason
-    assert recall(e, config=RetrievalConfig(gate_threshold=0.5)).activated
+    assert recall(backend, e, config=RetrievalConfig(gate_threshold=0.5)).activated
 
 
-def test_thresholds_are_inclusive():
+def test_thresholds_are_inclusive(backend):
     # similarities of exactly the threshold pass (values chosen exactly representable)
     config = RetrievalConfig(text_threshold=0.5, image_threshold=0.5, instance_threshold=0.0, gate_threshold=0.0)
-    r = recall(experience(text_embedding=unit(0.5), image_embedding=unit(0.5), elongation=4.0), config=config)
+    r = recall(backend, experience(text_embedding=unit(0.5), image_embedding=unit(0.5), elongation=4.0), config=config)
     assert r.level == "instance" and r.activated and r.instance_distance == 0.0
 
 
-def test_the_nearest_instance_of_the_best_task_wins():
+def test_the_nearest_instance_of_the_best_task_wins(backend):
     far = experience(elongation=4.0 * math.exp(0.3), image_embedding=unit(0.99), part_cue="far")
     near = experience(elongation=4.0 * math.exp(0.1), image_embedding=unit(0.7), part_cue="near")
     unlike = experience(elongation=4.0, image_embedding=unit(0.2), part_cue="unlike")  # nearest, but not alike
     other_task = experience(instruction="Stir the soup with the hammer", text_embedding=unit(0.8), elongation=4.0,
                             image_embedding=unit(1.0), part_cue="other task")
-    r = recall(far, near, unlike, other_task)
+    r = recall(backend, far, near, unlike, other_task)
     assert r.level == "instance" and r.experience.part_cue == "near"
     assert r.instance_distance == pytest.approx(0.1)
     assert {row["experience_id"] for row in r.candidates} == {far.experience_id, near.experience_id,
                                                               unlike.experience_id}  # only the best task's
     # equal distances: the more similar image wins
     twin = experience(elongation=near.elongation, image_embedding=unit(0.95), part_cue="twin")
-    assert recall(far, near, twin).experience.part_cue == "twin"
+    assert recall(backend, far, near, twin).experience.part_cue == "twin"
 
 
-def test_best_task_is_the_most_similar_instruction_and_matches_case_insensitively():
+def test_best_task_is_the_most_similar_instruction_and_matches_case_insensitively(backend):
     best = experience(instruction="SWEEP the hammer across the table ", text_embedding=unit(0.95), part_cue="a")
     same_task = experience(text_embedding=unit(0.95), part_cue="b", elongation=4.0 * math.exp(0.05))
     worse = experience(instruction="Brush the table with the hammer", text_embedding=unit(0.85), part_cue="c")
-    r = recall(worse, same_task, best)
+    r = recall(backend, worse, same_task, best)
     assert r.level == "instance" and r.experience.part_cue == "a"  # distance 0 beats 0.05
     assert len(r.candidates) == 2
 
 
-def test_ties_in_text_similarity_go_to_the_newest_task():
+def test_ties_in_text_similarity_go_to_the_newest_task(backend):
     old = experience(instruction="old task", created_utc="2024-01-01T00:00:00+00:00", part_cue="old")
     new = experience(instruction="new task", created_utc="2024-06-01T00:00:00+00:00", part_cue="new")
-    assert recall(old, new).experience.part_cue == "new"
-    assert recall(new, old).experience.part_cue == "new"
+    assert recall(backend, old, new).experience.part_cue == "new"
+    assert recall(backend, new, old).experience.part_cue == "new"
 
 
-def test_the_query_is_embedded_with_the_recallers_embedders():
+def test_the_query_is_embedded_with_the_recallers_embedders(backend):
     text, image = FakeText(vectors={"Pour water": unit(0.0)}), FakeImage()
-    r = recall(experience(text_embedding=unit(1.0)), instruction="Pour water", text=text, image=image)
+    r = recall(backend, experience(text_embedding=unit(1.0)), instruction="Pour water", text=text, image=image)
     assert text.calls == [["Pour water"]] and r.level == "none" and r.text_similarity == pytest.approx(0.0, abs=1e-6)
     assert image.calls == 0  # the cascade stopped before the image was needed
-    recall(experience(), text=text, image=image)
+    recall(backend, experience(), text=text, image=image)
     assert image.calls == 1
 
 
-def test_recall_reads_the_store_each_time():
-    store = ExperienceStore(":memory:")
+def test_recall_reads_the_store_each_time(backend):
+    store = backend.fresh()
     recaller = Recaller(store, FakeText(), FakeImage())
     assert recaller.recall(SWEEP, "hammer", RGB, MASK, "elongated", 4.0).level == "none"
     store.add(experience())
@@ -226,20 +228,23 @@ def test_retrieval_config_defaults_follow_the_paper():
 # ---------------------------------------------------------------------------------------- properties
 
 
-@settings(max_examples=200)
-@given(text=st.floats(0.0, 1.0), image=st.floats(0.0, 1.0), log_ratio=st.floats(-1.0, 1.0),
-       same_shape=st.booleans(), same_label=st.booleans())
-def test_cascade_level_follows_the_thresholds(text, image, log_ratio, same_shape, same_label):
-    cfg = RetrievalConfig()
-    e = experience(text_embedding=unit(text), image_embedding=unit(image), elongation=4.0 * math.exp(log_ratio),
-                   object_shape="elongated" if same_shape else "upright",
-                   target_object="hammer" if same_label else "mallet")
-    r = recall(e)
-    t = cosine(unit(1.0), unit(text))  # the float32 vectors' exact similarity, so boundaries agree
-    i = cosine(unit(1.0), unit(image)) * (1.0 if same_label else cfg.label_mismatch_weight)
-    d = abs(math.log(e.elongation / 4.0)) if same_shape else math.inf
-    expected = ("none" if t < cfg.text_threshold else "task" if i < cfg.image_threshold
-                else "object" if d > cfg.instance_threshold else "instance")
-    assert r.level == expected
-    assert r.activated == (expected == "instance" and d <= cfg.gate_threshold)
-    assert (r.experience is not None) == (expected == "instance")
+def test_cascade_level_follows_the_thresholds(backend):
+    @settings(max_examples=200)
+    @given(text=st.floats(0.0, 1.0), image=st.floats(0.0, 1.0), log_ratio=st.floats(-1.0, 1.0),
+           same_shape=st.booleans(), same_label=st.booleans())
+    def follows(text, image, log_ratio, same_shape, same_label):
+        cfg = RetrievalConfig()
+        e = experience(text_embedding=unit(text), image_embedding=unit(image), elongation=4.0 * math.exp(log_ratio),
+                       object_shape="elongated" if same_shape else "upright",
+                       target_object="hammer" if same_label else "mallet")
+        r = recall(backend, e)
+        t = cosine(unit(1.0), unit(text))  # the float32 vectors' exact similarity, so boundaries agree
+        i = cosine(unit(1.0), unit(image)) * (1.0 if same_label else cfg.label_mismatch_weight)
+        d = abs(math.log(e.elongation / 4.0)) if same_shape else math.inf
+        expected = ("none" if t < cfg.text_threshold else "task" if i < cfg.image_threshold
+                    else "object" if d > cfg.instance_threshold else "instance")
+        assert r.level == expected
+        assert r.activated == (expected == "instance" and d <= cfg.gate_threshold)
+        assert (r.experience is not None) == (expected == "instance")
+
+    follows()

@@ -1,9 +1,15 @@
-"""The SQLite experience store: round trips, persistence, crops on disk, refusing foreign files, durability."""
+"""The experience stores: round trips, persistence, crops, refusing foreign databases, durability.
+
+Every test that takes the ``backend`` fixture runs twice: against the SQLite store and against the
+PostgreSQL store on a real server (tests/memory/conftest.py). The others are about what only a
+SQLite file has (its folder, its permissions, crop files beside it, version 1, ``:memory:``).
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import os
+import re
 import sqlite3
 
 import numpy as np
@@ -12,6 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.memory.helpers import experience, unit
+from tests.memory.store_backends import open_store
 from tograsp.core.errors import FileFormatError, InputError
 from tograsp.memory.experience import Experience
 from tograsp.memory.store import SCHEMA_VERSION, ExperienceStore, StoreCheck
@@ -43,15 +50,14 @@ def crop() -> np.ndarray:
     return image
 
 
-def test_add_get_all_len_delete_round_trip(tmp_path):
-    path = tmp_path / "sub" / "memory.sqlite"  # the folder is created
+def test_add_get_all_len_delete_round_trip(backend):
     first = experience(created_utc="2024-01-02T00:00:00+00:00", elongation=4.0123456789012345,
                        text_embedding=np.array([0.1, -0.2, 0.3], np.float32) / np.float32(0.374165738))
     second = experience(instruction="Pour water from the kettle", action="pour", target_object="kettle",
                         part_cue="handle-like protrusion", part_role="avoid", object_shape="upright", elongation=1.1,
                         reasoning="", source="oracle:simulator", created_utc="2024-01-01T00:00:00+00:00",
                         image_embedding=np.linspace(-1, 1, 7, dtype=np.float32))
-    with ExperienceStore(path) as store:
+    with backend.open("sub/memory") as store:  # SQLite: the folder is created
         assert len(store) == 0 and store.all() == []
         assert store.add(first) == first.experience_id
         assert store.add(second) == second.experience_id
@@ -65,47 +71,46 @@ def test_add_get_all_len_delete_round_trip(tmp_path):
         assert store.delete(first.experience_id) is True
         assert store.delete(first.experience_id) is False
         assert len(store) == 1 and [e.experience_id for e in store.all()] == [second.experience_id]
-    assert path.is_file()
+    assert backend.exists("sub/memory")
 
 
-def test_same_creation_time_keeps_insertion_order():
-    with ExperienceStore(":memory:") as store:
+def test_same_creation_time_keeps_insertion_order(backend):
+    with backend.fresh() as store:
         ids = [store.add(experience(created_utc="2024-05-05T10:00:00+00:00", part_cue=f"cue {k}")) for k in range(5)]
         assert [e.experience_id for e in store.all()] == ids
 
 
-def test_duplicate_id_is_rejected_and_the_first_kept():
+def test_duplicate_id_is_rejected_and_the_first_kept(backend):
     original = experience(experience_id="abc123")
-    with ExperienceStore(":memory:") as store:
+    with backend.fresh() as store:
         store.add(original)
         with pytest.raises(InputError, match=r"experience_id: expected an ID not yet in the store, got 'abc123'"):
             store.add(experience(experience_id="abc123", part_cue="top"))
         assert len(store) == 1 and store.get("abc123").part_cue == original.part_cue
 
 
-def test_unknown_id_says_how_to_see_the_ids():
-    with ExperienceStore(":memory:") as store:
+def test_unknown_id_says_how_to_see_the_ids(backend):
+    with backend.fresh() as store:
         store.add(experience())
         with pytest.raises(InputError, match=r"one of the 1 stored IDs, got 'nope'\. `tograsp memory list` shows them"):
             store.get("nope")
 
 
-def test_add_rejects_what_is_not_an_experience():
-    with ExperienceStore(":memory:") as store, pytest.raises(InputError, match="expected an Experience, got dict"):
+def test_add_rejects_what_is_not_an_experience(backend):
+    with backend.fresh() as store, pytest.raises(InputError, match="expected an Experience, got dict"):
         store.add({"instruction": "x"})  # type: ignore[arg-type]
 
 
-def test_object_crop_is_written_as_png_and_deleted_with_its_experience(tmp_path):
+def test_object_crop_is_written_as_png_and_deleted_with_its_experience(backend):
     from PIL import Image
 
-    path = tmp_path / "memory.sqlite"
     e = experience()
-    with ExperienceStore(path) as store:
-        assert store.images_dir == tmp_path / "memory_images"
+    with backend.open() as store:
+        assert store.images_dir == backend.images_dir()  # SQLite: <stem>_images beside the file
         assert store.image_path(e.experience_id) is None
         store.add(e, object_crop=crop())
         png = store.image_path(e.experience_id)
-        assert png == tmp_path / "memory_images" / f"{e.experience_id}.png" and png.is_file()
+        assert png == backend.images_dir() / f"{e.experience_id}.png" and png.is_file()
         np.testing.assert_array_equal(np.asarray(Image.open(png).convert("RGB")), crop())  # lossless
         without = store.add(experience())
         assert store.image_path(without) is None
@@ -113,23 +118,21 @@ def test_object_crop_is_written_as_png_and_deleted_with_its_experience(tmp_path)
         assert not png.exists() and store.image_path(e.experience_id) is None
 
 
-def test_reopening_the_file_keeps_the_data(tmp_path):
-    path = tmp_path / "memory.sqlite"
+def test_reopening_the_file_keeps_the_data(backend):
     e = experience()
-    with ExperienceStore(path) as store:
+    with backend.open() as store:
         store.add(e, object_crop=crop())
-    with ExperienceStore(str(path)) as again:  # a str path works as well
+    with backend.open(location=str(backend.location())) as again:  # SQLite: a str path works as well
         assert len(again) == 1
         assert_same(again.get(e.experience_id), e)
         assert again.image_path(e.experience_id) is not None
         again.add(experience())
-    with ExperienceStore(path) as third:
+    with backend.open() as third:
         assert len(third) == 2
-    db = sqlite3.connect(path)
-    assert db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() == (str(SCHEMA_VERSION),)
-    blob = db.execute("SELECT text_embedding FROM experiences WHERE experience_id = ?", (e.experience_id,)).fetchone()
-    db.close()
-    assert blob[0] == np.asarray(e.text_embedding, "<f4").tobytes()  # little-endian float32, nothing pickled
+    with backend.raw() as db:
+        assert db.execute("SELECT value FROM meta WHERE key = 'schema_version'") == [(backend.version,)]
+        (blob,), = db.execute("SELECT text_embedding FROM experiences WHERE experience_id = ?", (e.experience_id,))
+    assert blob == np.asarray(e.text_embedding, "<f4").tobytes()  # little-endian float32, nothing pickled
 
 
 def test_a_file_that_is_not_sqlite_is_refused(tmp_path):
@@ -140,43 +143,36 @@ def test_a_file_that_is_not_sqlite_is_refused(tmp_path):
     assert path.read_text().startswith("these are my notes")
 
 
-def _database_of_version(path, version: str) -> None:
-    db = sqlite3.connect(path)
-    db.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
-    db.execute("INSERT INTO meta VALUES ('schema_version', ?)", (version,))
-    db.commit()
-    db.close()
+def _database_of_version(backend, name: str, version: str) -> None:
+    with backend.raw(name) as db:
+        db.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+        db.execute("INSERT INTO meta VALUES ('schema_version', ?)", (version,))
 
 
-def test_another_schema_version_is_refused(tmp_path):
-    path = tmp_path / "future.sqlite"
-    _database_of_version(path, "99")
-    with pytest.raises(FileFormatError, match=rf"expected schema version {SCHEMA_VERSION} \(or 1, upgraded on "
-                                              r"opening\), got version 99\. Use a tograsp version"):
-        ExperienceStore(path)
+def test_another_schema_version_is_refused(backend):
+    _database_of_version(backend, "future", "99")
+    with pytest.raises(FileFormatError, match=rf"expected schema version {re.escape(backend.expected_version)}, "
+                                              r"got version 99\. Use a tograsp version"):
+        backend.open("future")
 
 
-def test_a_refused_database_is_left_unchanged(tmp_path):
-    path = tmp_path / "future.sqlite"
-    _database_of_version(path, "99")
-    before = tables(path)
+def test_a_refused_database_is_left_unchanged(backend):
+    _database_of_version(backend, "future", "99")
+    before = backend.tables("future")
     with pytest.raises(FileFormatError):
-        ExperienceStore(path)
-    assert tables(path) == before
+        backend.open("future")
+    assert backend.tables("future") == before == {"meta"}
 
 
-def test_a_foreign_sqlite_database_is_refused(tmp_path):
-    path = tmp_path / "music.sqlite"
-    db = sqlite3.connect(path)
-    db.execute("CREATE TABLE songs (title TEXT)")
-    db.execute("INSERT INTO songs VALUES ('Blue in Green')")
-    db.commit()
-    db.close()
+def test_a_foreign_sqlite_database_is_refused(backend):
+    with backend.raw("music") as db:
+        db.execute("CREATE TABLE songs (title TEXT)")
+        db.execute("INSERT INTO songs VALUES ('Blue in Green')")
     try:
         with pytest.raises(FileFormatError, match="tograsp"):
-            ExperienceStore(path).close()
+            backend.open("music").close()
     finally:
-        assert tables(path) == {"songs"}
+        assert backend.tables("music") == {"songs"}
 
 
 def test_in_memory_store_works_without_images():
@@ -193,15 +189,22 @@ def test_in_memory_store_works_without_images():
 _text = st.text(alphabet=st.characters(blacklist_categories=("Cs",)), min_size=1, max_size=40).filter(str.strip)
 
 
-@settings(max_examples=30)
-@given(instruction=_text, cue=_text, reasoning=st.text(max_size=40), elongation=st.floats(1e-3, 1e3),
-       vector=st.lists(st.floats(-1e6, 1e6, width=32), min_size=1, max_size=16))
-def test_any_valid_experience_round_trips_exactly(instruction, cue, reasoning, elongation, vector):
-    e = experience(instruction=instruction, part_cue=cue, reasoning=reasoning, elongation=elongation,
-                   text_embedding=np.array(vector, np.float32), image_embedding=unit(0.3))
-    with ExperienceStore(":memory:") as store:
-        store.add(e)
-        assert_same(store.get(e.experience_id), e)
+def test_any_valid_experience_round_trips_exactly(backend):
+    with backend.fresh() as store:  # one store; every example adds an experience of its own ID
+
+        @settings(max_examples=30)
+        @given(instruction=_text, cue=_text, reasoning=st.text(max_size=40), elongation=st.floats(1e-3, 1e3),
+               vector=st.lists(st.floats(-1e6, 1e6, width=32), min_size=1, max_size=16))
+        def round_trip(instruction, cue, reasoning, elongation, vector):
+            e = experience(instruction=instruction, part_cue=cue, reasoning=reasoning, elongation=elongation,
+                           text_embedding=np.array(vector, np.float32), image_embedding=unit(0.3))
+            store.add(e)
+            assert_same(store.get(e.experience_id), e)
+
+        round_trip()
+        with_nul = experience(instruction="a\x00b", part_cue="\ue000\x00\ue0000", reasoning="\x00")
+        store.add(with_nul)  # PostgreSQL text cannot hold U+0000: the store escapes it, reversibly
+        assert_same(store.get(with_nul.experience_id), with_nul)
 
 
 # -- durability: creation, concurrency, kills, permissions, crops written before the row commits
@@ -227,20 +230,23 @@ def _fork_or_spawn():
     return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
 
 
-def _create_and_add(path: str, barrier, errors, tag: str) -> None:
+def _create_and_add(kind: str, path: str, options: dict, barrier, errors, tag: str) -> None:
     """Child process: wait for the others, then create (or open) the store and add one experience."""
     try:
         barrier.wait(timeout=30)
-        with ExperienceStore(path) as store:
+        with open_store(kind, path, **options) as store:
             store.add(experience(part_cue=f"cue {tag}"), object_crop=crop())
     except BaseException as exc:  # reported to the parent, which fails the test with it
         errors.put(f"{tag}: {type(exc).__name__}: {exc}")
         raise SystemExit(1) from None
 
 
-def _killed_at(path: str, hook: str, with_crop: bool) -> None:
-    """Child process: die (no clean-up, like SIGKILL) when the store reaches ``hook``."""
+def _killed_at(path: str, hook: str, with_crop: bool, kind: str = "sqlite", options: dict | None = None) -> None:
+    """Child process: die (no clean-up, like SIGKILL) when the store of ``kind`` reaches ``hook``."""
     import tograsp.memory.store as module
+
+    if kind == "postgres":
+        import tograsp.memory.pg_store as module  # type: ignore[no-redef]
 
     def die(*args, **kwargs):
         os._exit(3)
@@ -249,7 +255,7 @@ def _killed_at(path: str, hook: str, with_crop: bool) -> None:
         module.os.fsync = die  # type: ignore[assignment]
     else:
         setattr(module, hook, die)
-    with ExperienceStore(path) as store:
+    with open_store(kind, path, **(options or {})) as store:
         store.add(experience(), object_crop=crop() if with_crop else None)
     os._exit(0)
 
@@ -262,13 +268,15 @@ def _run_child(target, *args) -> int:
     return process.exitcode
 
 
-def test_processes_creating_the_same_new_store_at_once_all_succeed(tmp_path):
+def test_processes_creating_the_same_new_store_at_once_all_succeed(backend):
     ctx = _fork_or_spawn()
     writers, rounds = 3, 10
     for r in range(rounds):
-        path = tmp_path / f"race{r}.sqlite"
+        name = f"race{r}"
+        path = backend.location(name)
         barrier, errors = ctx.Barrier(writers), ctx.Queue()
-        processes = [ctx.Process(target=_create_and_add, args=(str(path), barrier, errors, f"{r}.{k}"))
+        processes = [ctx.Process(target=_create_and_add, args=(backend.name, path, backend.options(name), barrier,
+                                                               errors, f"{r}.{k}"))
                      for k in range(writers)]
         for p in processes:
             p.start()
@@ -276,46 +284,41 @@ def test_processes_creating_the_same_new_store_at_once_all_succeed(tmp_path):
             p.join(60)
         problems = [errors.get(timeout=5) for p in processes if p.exitcode != 0]
         assert not problems, problems
-        assert tables(path) == {"meta", "experiences", "crops"}
-        db = sqlite3.connect(path)
-        assert db.execute("SELECT value FROM meta").fetchall() == [(str(SCHEMA_VERSION),)]  # one version row
-        db.close()
-        with ExperienceStore(path) as store:
+        assert backend.tables(name) == backend.expected_tables
+        with backend.raw(name) as db:
+            assert db.execute("SELECT value FROM meta") == [(backend.version,)]  # one version row
+        with backend.open(name) as store:
             assert len(store) == writers and store.check().ok
             assert all(store.image_path(e.experience_id) is not None for e in store.all())
 
 
-def test_a_writer_waits_for_another_and_gives_up_with_a_clear_error(tmp_path):
+def test_a_writer_waits_for_another_and_gives_up_with_a_clear_error(backend):
     import threading
 
-    path = tmp_path / "busy.sqlite"
-    ExperienceStore(path).close()
-    other = sqlite3.connect(path, isolation_level=None, check_same_thread=False)
-    other.execute("BEGIN IMMEDIATE")  # another process holds the write lock
-    try:
-        with ExperienceStore(path, busy_timeout_s=0.2) as store, \
+    backend.open("busy").close()
+    with backend.hold_write_lock("busy") as other:  # another process holds the write lock
+        with backend.open("busy", busy_timeout_s=0.2) as store, \
                 pytest.raises(InputError, match=r"\(add an experience\): expected a database no other process keeps "
                                                 r"locked for more than 0.2 s"):
             store.add(experience())
-        with ExperienceStore(path, busy_timeout_s=10) as store:
-            assert store._db.execute("PRAGMA busy_timeout").fetchone() == (10000,)
-            threading.Timer(0.3, other.execute, ("COMMIT",)).start()
+        with backend.open("busy", busy_timeout_s=10) as store:
+            assert backend.busy_timeout_ms(store) == 10000
+            threading.Timer(0.3, other.release).start()
             store.add(experience())  # waits for the other writer instead of failing
             assert len(store) == 1
-    finally:
-        if other.in_transaction:
-            other.execute("ROLLBACK")
-        other.close()
     with pytest.raises(InputError, match="busy_timeout_s: expected a time > 0"):
-        ExperienceStore(path, busy_timeout_s=0)
+        backend.open("busy", busy_timeout_s=0)
 
 
-def test_a_process_killed_while_creating_the_store_leaves_nothing_half_made(tmp_path):
-    path = tmp_path / "killed.sqlite"
-    assert _run_child(_killed_at, str(path), "_write_version", False) == 3  # died between schema and version row
-    with ExperienceStore(path) as store:  # the schema was rolled back with the transaction: created afresh
+def test_a_process_killed_while_creating_the_store_leaves_nothing_half_made(backend):
+    path = backend.location("killed")
+    # died between schema and version row
+    assert _run_child(_killed_at, path, "_write_version", False, backend.name, backend.options("killed")) == 3
+    if backend.name == "postgres":
+        assert backend.tables("killed") == set()  # the server rolled the creating transaction back
+    with backend.open("killed") as store:  # the schema was rolled back with the transaction: created afresh
         assert len(store) == 0 and store.check().ok
-    assert tables(path) == {"meta", "experiences", "crops"}
+    assert backend.tables("killed") == backend.expected_tables
 
 
 @pytest.mark.parametrize("statements", [_V1_SCHEMA, _V1_SCHEMA.split(";")[0]], ids=["all-tables", "meta-only"])
@@ -334,20 +337,16 @@ def test_a_creation_interrupted_by_an_older_version_is_finished_on_opening(tmp_p
         assert len(again) == 1 and again.check().ok
 
 
-def test_tograsp_tables_with_rows_but_no_version_are_refused_unchanged(tmp_path):
-    path = tmp_path / "edited.sqlite"
-    with ExperienceStore(path) as store:
+def test_tograsp_tables_with_rows_but_no_version_are_refused_unchanged(backend):
+    with backend.open("edited") as store:
         store.add(experience())
-    db = sqlite3.connect(path)
-    db.execute("DELETE FROM meta")
-    db.commit()
-    db.close()
+    with backend.raw("edited") as db:
+        db.execute("DELETE FROM meta")
     with pytest.raises(FileFormatError, match="tograsp's tables with rows but no schema version.*another program"):
-        ExperienceStore(path)
-    db = sqlite3.connect(path)
-    assert db.execute("SELECT COUNT(*) FROM experiences").fetchone() == (1,)
-    assert db.execute("SELECT COUNT(*) FROM meta").fetchone() == (0,)
-    db.close()
+        backend.open("edited")
+    with backend.raw("edited") as db:
+        assert db.execute("SELECT COUNT(*) FROM experiences") == [(1,)]
+        assert db.execute("SELECT COUNT(*) FROM meta") == [(0,)]
 
 
 def test_a_folder_as_the_database_path_is_refused(tmp_path):
@@ -373,24 +372,25 @@ def _deny_writes(monkeypatch, denied) -> None:
     monkeypatch.setattr(os, "access", access)
 
 
-def test_a_read_only_file_is_refused_for_writing_and_readable_read_only(tmp_path, monkeypatch):
-    path = tmp_path / "shared.sqlite"
-    with ExperienceStore(path) as store:
+def test_a_read_only_file_is_refused_for_writing_and_readable_read_only(backend, monkeypatch):
+    with backend.open("shared") as store:
         kept = store.add(experience(), object_crop=crop())
-    _deny_writes(monkeypatch, path)
-    with pytest.raises(InputError, match=r"expected a file this user can write, got a read-only file\. Make it "
-                                         r"writable \(chmod u\+w\), or open it read-only"):
-        ExperienceStore(path)
-    with ExperienceStore(path, read_only=True) as store:
+    # SQLite: a file this user may not write; PostgreSQL: a role that may only read the tables
+    path, refusal = backend.deny_writes("shared", monkeypatch)
+    with pytest.raises(InputError, match=refusal):
+        backend.open("shared", location=path)
+    with backend.open("shared", location=path, read_only=True) as store:
         assert store.read_only and len(store) == 1 and store.image_path(kept) is not None
         assert store.check().ok
         for write in (lambda: store.add(experience()), lambda: store.delete(kept), store.repair):
             with pytest.raises(InputError, match="expected a store opened for writing.*got one opened read-only"):
                 write()
-    with pytest.raises(InputError, match="expected an existing database file .opened read-only., got no such file"):
-        ExperienceStore(tmp_path / "absent.sqlite", read_only=True)
-    with pytest.raises(InputError, match="read_only: expected False for an in-memory store"):
-        ExperienceStore(":memory:", read_only=True)
+    absent, refusal = backend.missing_read_only()
+    with pytest.raises(InputError, match=refusal):
+        backend.open("absent", location=str(absent), read_only=True)
+    if backend.name == "sqlite":
+        with pytest.raises(InputError, match="read_only: expected False for an in-memory store"):
+            ExperienceStore(":memory:", read_only=True)
 
 
 def test_a_read_only_folder_is_refused_with_the_reason(tmp_path, monkeypatch):
@@ -429,28 +429,25 @@ def test_real_read_only_permissions_give_typed_errors(tmp_path):
         path.chmod(0o644)
 
 
-def test_a_failure_while_writing_the_crop_leaves_no_row_and_no_file(tmp_path, monkeypatch):
-    path = tmp_path / "memory.sqlite"
-    with ExperienceStore(path) as store:
-        def full_disk(fd):
-            raise OSError(28, "No space left on device")
-
-        monkeypatch.setattr(os, "fsync", full_disk)
-        with pytest.raises(InputError, match=r"object crop: expected a PNG file written in .*No space left on device"):
+def test_a_failure_while_writing_the_crop_leaves_no_row_and_no_file(backend, monkeypatch):
+    with backend.open() as store:
+        refusal = backend.fail_crop_writes("memory", monkeypatch)  # a full disk, for the file or the server
+        with pytest.raises(InputError, match=refusal):
             store.add(experience(), object_crop=crop())
         monkeypatch.undo()
+        backend.allow_crop_writes("memory")
         assert len(store) == 0
-        assert list((tmp_path / "memory_images").iterdir()) == []  # no crop, no temporary file
+        assert backend.crop_leftovers() == []  # no crop, no temporary file
         assert store.check().ok
         with pytest.raises(InputError, match="object_crop: expected a non-empty"):
             store.add(experience(), object_crop=np.zeros((4, 4), np.float64))  # type: ignore[arg-type]
         assert len(store) == 0
 
 
-def test_a_duplicate_id_does_not_overwrite_the_stored_crop(tmp_path):
+def test_a_duplicate_id_does_not_overwrite_the_stored_crop(backend, tmp_path):
     from PIL import Image
 
-    with ExperienceStore(tmp_path / "m.sqlite") as store:
+    with backend.open("m") as store:
         store.add(experience(experience_id="same"), object_crop=crop())
         with pytest.raises(InputError, match="an ID not yet in the store"):
             store.add(experience(experience_id="same"), object_crop=np.zeros((5, 5, 3), np.uint8))
@@ -543,10 +540,10 @@ def test_a_version_1_store_is_upgraded_and_its_crops_registered(tmp_path):
 # ---------------------------------------------------------------------------------------- bulk adds
 
 
-def test_add_many_stores_in_batches_with_crops_and_skips_duplicates_when_asked(tmp_path):
+def test_add_many_stores_in_batches_with_crops_and_skips_duplicates_when_asked(backend):
     from tograsp.memory.store import BulkAdd
 
-    with ExperienceStore(tmp_path / "m.sqlite") as store:
+    with backend.open("m") as store:
         made = [experience(part_cue=f"cue {k}", created_utc=f"2024-01-01T00:00:0{k}+00:00") for k in range(7)]
         result = store.add_many([(e, crop() if k % 3 == 0 else None) for k, e in enumerate(made)], batch_size=3)
         assert result == BulkAdd(tuple(e.experience_id for e in made), ())
@@ -558,8 +555,8 @@ def test_add_many_stores_in_batches_with_crops_and_skips_duplicates_when_asked(t
         assert store.add_many([]) == BulkAdd()
 
 
-def test_add_many_keeps_the_batches_before_a_failing_one_and_nothing_of_it(tmp_path):
-    with ExperienceStore(tmp_path / "m.sqlite") as store:
+def test_add_many_keeps_the_batches_before_a_failing_one_and_nothing_of_it(backend):
+    with backend.open("m") as store:
         first = experience(experience_id="first")
         items = [(first, crop()), (experience(), crop()), (experience(), crop()), (experience(experience_id="first"),
                                                                                    crop())]
@@ -575,7 +572,7 @@ def test_add_many_keeps_the_batches_before_a_failing_one_and_nothing_of_it(tmp_p
         assert len(store) == 2
 
 
-def test_iterate_reads_every_experience_oldest_first():
-    with ExperienceStore(":memory:") as store:
+def test_iterate_reads_every_experience_oldest_first(backend):
+    with backend.fresh() as store:
         store.add_many([experience(created_utc=f"2024-01-0{k}") for k in (3, 1, 2)])
         assert [e.created_utc for e in store.iterate()] == ["2024-01-01", "2024-01-02", "2024-01-03"]

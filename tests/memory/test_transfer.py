@@ -1,4 +1,7 @@
-"""Bulk export and import: round trips, duplicates skipped, bad lines named by number, nothing half imported."""
+"""Bulk export and import: round trips, duplicates skipped, bad lines named by number, nothing half imported.
+
+Every test with a store runs against the SQLite and the PostgreSQL store (the ``backend`` fixture).
+"""
 
 from __future__ import annotations
 
@@ -12,7 +15,6 @@ from tests.memory.helpers import FakeImage, FakeText, experience, unit
 from tests.memory.test_store import assert_same, crop
 from tograsp.core.errors import FileFormatError, InputError
 from tograsp.memory.retrieval import Recaller, compare_recalls
-from tograsp.memory.store import ExperienceStore
 from tograsp.memory.transfer import (
     EXPERIENCES_FILE,
     experience_from_json,
@@ -25,11 +27,11 @@ RGB = np.zeros((8, 8, 3), np.uint8)
 MASK = np.ones((8, 8), bool)
 
 
-def filled(path, n: int = 5) -> list:
-    """A store at ``path`` with ``n`` experiences, the even ones with a crop; returns them."""
+def filled(backend, name: str, n: int = 5) -> list:
+    """The store ``name`` with ``n`` experiences, the even ones with a crop; returns them."""
     rng = np.random.default_rng(0)
     made = []
-    with ExperienceStore(path) as store:
+    with backend.open(name) as store:
         for k in range(n):
             e = experience(instruction=f"Task {k % 2} — ünïcode\u2028line", part_cue=f"cue {k}",
                            text_embedding=rng.standard_normal(7).astype(np.float32),
@@ -40,14 +42,14 @@ def filled(path, n: int = 5) -> list:
     return made
 
 
-def test_export_then_import_gives_the_same_store(tmp_path):
-    made = filled(tmp_path / "a.sqlite")
-    with ExperienceStore(tmp_path / "a.sqlite", read_only=True) as source:
+def test_export_then_import_gives_the_same_store(backend, tmp_path):
+    made = filled(backend, "a")
+    with backend.open("a", read_only=True) as source:
         report = export_experiences(source, tmp_path / "out")
         assert (report.experiences, report.crops, report.missing_crops) == (5, 3, ())
         lines = (tmp_path / "out" / EXPERIENCES_FILE).read_text(encoding="utf-8").splitlines()
         assert len(lines) == 5 and json.loads(lines[0])["crop"].startswith("crops/")
-        with ExperienceStore(tmp_path / "b.sqlite") as target:
+        with backend.open("b") as target:
             done = import_experiences(target, tmp_path / "out", batch_size=2)
             assert (done.lines, done.imported, done.skipped_duplicates, done.crops) == (5, 5, 0, 3)
             assert [e.experience_id for e in target.all()] == [e.experience_id for e in source.all()]
@@ -69,11 +71,11 @@ def test_export_then_import_gives_the_same_store(tmp_path):
             assert len(target) == 5
 
 
-def test_an_interrupted_import_is_finished_by_importing_again(tmp_path):
-    filled(tmp_path / "a.sqlite", 6)
-    with ExperienceStore(tmp_path / "a.sqlite") as source:
+def test_an_interrupted_import_is_finished_by_importing_again(backend, tmp_path):
+    filled(backend, "a", 6)
+    with backend.open("a") as source:
         export_experiences(source, tmp_path / "out")
-    with ExperienceStore(tmp_path / "b.sqlite") as target:
+    with backend.open("b") as target:
         lines = (tmp_path / "out" / EXPERIENCES_FILE).read_text(encoding="utf-8").splitlines(keepends=True)
         (tmp_path / "part").mkdir()
         (tmp_path / "part" / EXPERIENCES_FILE).write_text("".join(lines[:2]) + "\n\n", encoding="utf-8")
@@ -84,13 +86,13 @@ def test_an_interrupted_import_is_finished_by_importing_again(tmp_path):
         assert (rest.imported, rest.skipped_duplicates) == (4, 2) and len(target) == 6 and target.check().ok
 
 
-def test_a_line_repeating_an_id_is_skipped(tmp_path):
+def test_a_line_repeating_an_id_is_skipped(backend, tmp_path):
     e = experience(text_embedding=unit(0.3))
     (tmp_path / "in").mkdir()
     line = json.dumps(experience_to_json(e))
     other = json.dumps({**experience_to_json(e), "part_cue": "changed"})
     (tmp_path / "in" / EXPERIENCES_FILE).write_text(f"{line}\n{other}\n", encoding="utf-8")
-    with ExperienceStore(":memory:") as store:
+    with backend.fresh() as store:
         report = import_experiences(store, tmp_path / "in")
         assert (report.lines, report.imported, report.skipped_duplicates) == (2, 1, 1)
         assert store.get(e.experience_id).part_cue == e.part_cue  # the first line wins
@@ -124,7 +126,7 @@ def good(**changes) -> str:
     (good(crop=5), r"line 2: crop: expected a path relative to the folder, or null, got int 5"),
     (good(experience_id="a/b", crop="crops/ok.png"), r"line 2: experience_id: expected letters, digits"),
 ])
-def test_a_bad_line_is_named_by_its_number_and_nothing_is_imported(tmp_path, line, match):
+def test_a_bad_line_is_named_by_its_number_and_nothing_is_imported(backend, tmp_path, line, match):
     folder = tmp_path / "in"
     write_lines(folder, good(), line, good())
     (folder / "crops").mkdir()
@@ -132,22 +134,22 @@ def test_a_bad_line_is_named_by_its_number_and_nothing_is_imported(tmp_path, lin
     from PIL import Image
 
     Image.fromarray(crop()).save(folder / "crops" / "ok.png")
-    with ExperienceStore(tmp_path / "m.sqlite") as store:
+    with backend.open("m") as store:
         with pytest.raises(FileFormatError, match=r"1 of 3 line\(s\) are not experiences.*nothing was imported.*"
                                                   + match):
             import_experiences(store, folder)
         assert len(store) == 0 and store.check().ok
 
 
-def test_every_bad_line_is_listed(tmp_path):
+def test_every_bad_line_is_listed(backend, tmp_path):
     write_lines(tmp_path / "in", *(["{"] * 25), good())
-    with ExperienceStore(":memory:") as store, \
+    with backend.fresh() as store, \
             pytest.raises(FileFormatError, match=r"25 of 26 line\(s\).*line 1: .*line 20: .*and 5 more bad line"):
         import_experiences(store, tmp_path / "in")
 
 
-def test_a_folder_without_an_export_is_refused(tmp_path):
-    with ExperienceStore(":memory:") as store:
+def test_a_folder_without_an_export_is_refused(backend, tmp_path):
+    with backend.fresh() as store:
         with pytest.raises(InputError, match="expected a folder holding experiences.jsonl, got no such folder"):
             import_experiences(store, tmp_path / "absent")
         with pytest.raises(InputError, match="got no experiences.jsonl in it.*tograsp memory export"):
@@ -158,20 +160,20 @@ def test_a_folder_without_an_export_is_refused(tmp_path):
             import_experiences(store, tmp_path / "in")
 
 
-def test_export_refuses_a_file_or_an_earlier_export_and_leaves_out_a_lost_crop(tmp_path):
-    made = filled(tmp_path / "a.sqlite", 3)
+def test_export_refuses_a_file_or_an_earlier_export_and_leaves_out_a_lost_crop(backend, tmp_path):
+    made = filled(backend, "a", 3)
     (tmp_path / "file").write_text("x")
-    with ExperienceStore(tmp_path / "a.sqlite") as store:
+    with backend.open("a") as store:
         with pytest.raises(InputError, match="expected a folder .or the name of a new one., got a file"):
             export_experiences(store, tmp_path / "file")
-        store.image_path(made[0].experience_id).unlink()
+        backend.lose_crop("a", store, made[0].experience_id)
         report = export_experiences(store, tmp_path / "out")
         assert report.missing_crops == (made[0].experience_id,) and report.crops == 1
         with pytest.raises(InputError, match="expected a folder without experiences.jsonl, got one that holds an "
                                              "export already"):
             export_experiences(store, tmp_path / "out")
         assert not list((tmp_path / "out").glob(".*.tmp"))
-    with ExperienceStore(":memory:") as empty:
+    with backend.fresh() as empty:
         assert export_experiences(empty, tmp_path / "empty").experiences == 0
         assert (tmp_path / "empty" / EXPERIENCES_FILE).read_text() == ""
 
@@ -183,7 +185,7 @@ def test_json_of_an_experience_round_trips_bit_for_bit():
     assert crop_path == "crops/x.png"
 
 
-def test_a_crop_linked_from_outside_the_folder_is_refused(tmp_path):
+def test_a_crop_linked_from_outside_the_folder_is_refused(backend, tmp_path):
     from PIL import Image
 
     Image.fromarray(crop()).save(tmp_path / "outside.png")
@@ -191,6 +193,6 @@ def test_a_crop_linked_from_outside_the_folder_is_refused(tmp_path):
     write_lines(folder, good(crop="crops/link.png"))
     (folder / "crops").mkdir()
     (folder / "crops" / "link.png").symlink_to(tmp_path / "outside.png")
-    with ExperienceStore(":memory:") as store:
+    with backend.fresh() as store:
         with pytest.raises(FileFormatError, match="expected a path inside the folder"):
             import_experiences(store, folder)
