@@ -344,9 +344,17 @@ def test_decision_invariants(descriptors, task, policy, height):
             near = height is not None and height - d.z_m < min(cfg.top_clearance_m, cfg.top_clearance_fraction * height)
             return (d.z_tag == "upper" and d.approach_tilt_deg < cfg.top_down_tilt_deg) or near
 
+        tops = {"top", "opening", "lid", "cap", "rim", "mouth", "neck"}
+
+        def from_above(d):  # a steep grasp on the body past a top the task keeps free
+            role = roles.get(d.part_label or "", "other")
+            on_body = role == "grasp:body" or (not role.startswith("grasp:") and task.grasp_parts == ("body",))
+            return (on_body and "body" in task.grasp_parts and bool(tops & set(task.avoid_parts))
+                    and d.approach_tilt_deg < cfg.top_down_tilt_deg)
+
         safe = {a.id for a in result.audits if a.level > 1
                 and not roles.get(by_id[a.id].part_label or "", "other").startswith("avoid:")
-                and not (top_free and covers(by_id[a.id]))}
+                and not (top_free and covers(by_id[a.id])) and not from_above(by_id[a.id])}
         if safe:
             assert result.decision.source == "fallback:best-score" and set(ranked) == safe
             assert [by_id[i].score for i in ranked] == sorted((by_id[i].score for i in safe), reverse=True)
@@ -381,3 +389,10 @@ def test_cup_pour_accepts_a_low_side_grasp_on_the_body():
                          object_height_m=0.07)
     assert audit_of(result, 1).level == 3
     assert result.decision.source == "rule"
+
+
+def test_the_fallback_never_executes_a_steep_body_grasp_past_a_top_to_keep_free():
+    tin = parse_instruction("Hand me the can.")
+    result = rule_critic(tin, [desc(1, tilt=5, tag="middle"), desc(2, tilt=10, tag="lower")],
+                         RuleCriticConfig(when_none_valid="fallback"))
+    assert result.decision.selected_id is None and result.decision.ranked_ids == ()

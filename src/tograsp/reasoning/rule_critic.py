@@ -200,6 +200,15 @@ def _body_below_kept_top(task: TaskSpec) -> bool:
     return "body" in task.grasp_parts and any(p in TOP_PARTS for p in task.avoid_parts)
 
 
+def _body_from_above(d: Descriptor, task: TaskSpec, role: str, cfg: RuleCriticConfig) -> str | None:
+    """Why a steep grasp on the body passes a top the task keeps free (see :func:`_body_below_kept_top`), or None."""
+    on_body = role == "grasp:body" or (not role.startswith("grasp:") and task.grasp_parts == ("body",))
+    if on_body and _body_below_kept_top(task) and d.approach_tilt_deg < cfg.top_down_tilt_deg:
+        return (f"top-down ({d.approach_tilt_deg:.0f} deg) on the body: the fingers pass the top on the way down, "
+                f"which the {task.action} task needs clear")
+    return None
+
+
 def _covers_top(d: Descriptor, task: TaskSpec, side_only: bool, object_height_m: float | None,
                 cfg: RuleCriticConfig) -> str | None:
     """Why the grasp would cover the top a side-only task needs clear, or None."""
@@ -230,10 +239,9 @@ def _audit(d: Descriptor, task: TaskSpec, role: str, side_only: bool, heights: t
     covers = _covers_top(d, task, side_only, object_height_m, cfg)
     if covers is not None:
         return CandidateAudit(d.id, 2, 0, 0.0, covers)
-    on_body = role == "grasp:body" or (not role.startswith("grasp:") and task.grasp_parts == ("body",))
-    if on_body and _body_below_kept_top(task) and d.approach_tilt_deg < cfg.top_down_tilt_deg:
-        return CandidateAudit(d.id, 2, 0, 0.0, f"top-down ({d.approach_tilt_deg:.0f} deg) on the body: the fingers "
-                                               f"pass the top on the way down, which the {task.action} task needs clear")
+    from_above = _body_from_above(d, task, role, cfg)
+    if from_above is not None:
+        return CandidateAudit(d.id, 2, 0, 0.0, from_above)
     utility = d.score
     if heights and d.z_tag in heights:
         utility += cfg.height_bonus * (1.0 if d.z_tag == heights[0] else 0.5)
@@ -292,7 +300,8 @@ def rule_critic(task: TaskSpec, descriptors: Sequence[Descriptor], config: RuleC
         top_free = side_only and any("top" in (part_cue(task.target_object, p) or "").split() for p in task.avoid_parts)
         safe = [d for d in passed if cfg.fallback_on_avoided or not (
             roles.get(d.part_label or "", "other").startswith("avoid:")
-            or (top_free and _covers_top(d, task, side_only, object_height_m, cfg) is not None))]
+            or (top_free and _covers_top(d, task, side_only, object_height_m, cfg) is not None)
+            or _body_from_above(d, task, roles.get(d.part_label or "", "other"), cfg) is not None)]
         if cfg.when_none_valid == "abstain" or not safe:
             if safe or not audits:
                 why = f"{reason}; abstaining"
