@@ -1,0 +1,91 @@
+"""The result tables in docs/benchmarks.md say what the committed JSON under docs/results/ says.
+
+A table is checked when a marker ``<!-- results: docs/results/NAME.json -->`` stands on one of
+the three lines above it. Each row whose first cell names a task of that file (or "overall")
+must carry, in order, the file's ``k/n`` counts for that row: per group for the protocol
+benchmark (``task_valid_counts``), task-valid then held for an object-set benchmark
+(``per_task``). Other rows are free text.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs" / "benchmarks.md"
+MARKER = re.compile(r"<!--\s*results:\s*(\S+\.json)\s*-->")
+COUNT = re.compile(r"\b(\d+)/(\d+)\b")
+
+
+def expected_rows(data: dict) -> dict[str, list[str]]:
+    """Row name -> the k/n counts the docs must show for it, from one results file."""
+    if "task_valid_counts" in data:
+        groups = data["config"]["groups"]
+        rows = {task: [counts[g] for g in groups] for task, counts in data["task_valid_counts"].items()}
+        rows["overall"] = [data["overall"][g] for g in groups]
+        return rows
+    if "per_task" in data:
+        rows = {task: [row["task_valid"], row["held"]] for task, row in data["per_task"].items()}
+        rows["overall"] = [data["overall"]["task_valid"], data["overall"]["held"]]
+        return rows
+    raise AssertionError(f"unknown results file kind: {sorted(data)}")
+
+
+def checked_tables(text: str) -> list[tuple[str, list[list[str]]]]:
+    """(results path, table rows as cells) for every marked table of ``text``."""
+    lines = text.splitlines()
+    found = []
+    for i, line in enumerate(lines):
+        match = MARKER.search(line)
+        if not match:
+            continue
+        j = i + 1
+        while j < len(lines) and j <= i + 3 and not lines[j].startswith("|"):
+            j += 1
+        rows = []
+        while j < len(lines) and lines[j].startswith("|"):
+            rows.append([c.strip() for c in lines[j].strip().strip("|").split("|")])
+            j += 1
+        assert rows, f"marker on line {i + 1} of {DOCS.name} has no table under it"
+        found.append((match.group(1), rows))
+    return found
+
+
+def check_table(path: str, rows: list[list[str]]) -> int:
+    data = json.loads((ROOT / path).read_text())
+    expected = expected_rows(data)
+    compared = 0
+    for cells in rows:
+        name = cells[0].replace("*", "").strip()
+        if name not in expected:
+            continue
+        shown = [f"{a}/{b}" for a, b in COUNT.findall(" | ".join(cells[1:]))]
+        assert shown[:len(expected[name])] == expected[name], (
+            f"{path}: row {name!r} shows {shown}, the file says {expected[name]}")
+        compared += 1
+    return compared
+
+
+def test_every_marked_table_matches_its_results_file():
+    tables = checked_tables(DOCS.read_text())
+    assert tables, "docs/benchmarks.md marks no result table"
+    for path, rows in tables:
+        assert (ROOT / path).is_file(), f"{path} is named in the docs but not committed"
+        assert check_table(path, rows) >= 2, f"{path}: fewer than two rows of its table could be checked"
+
+
+def test_a_table_that_disagrees_with_its_file_is_caught(tmp_path):
+    path = "docs/results/object_set_own_test.json"
+    data = json.loads((ROOT / path).read_text())
+    task = next(iter(data["per_task"]))
+    right = [[task, data["per_task"][task]["task_valid"], data["per_task"][task]["held"]],
+             ["overall", data["overall"]["task_valid"], data["overall"]["held"]]]
+    assert check_table(path, right) == 2
+    k, n = (int(v) for v in data["per_task"][task]["task_valid"].split("/"))
+    wrong = [[task, f"{(k + 1) % (n + 1)}/{n}", data["per_task"][task]["held"]]]
+    with pytest.raises(AssertionError, match="the file says"):
+        check_table(path, wrong)
