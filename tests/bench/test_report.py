@@ -206,7 +206,8 @@ def test_object_set_table_equals_the_json():
     assert counted == Counter({(t, reason): n for t, row in data["per_task"].items()
                                for reason, n in row["failure_reasons"].items()})
     config = dict(page.table("config")[1:])
-    assert config["object_set"] == "own" and config["trials"] == "5" and config["split_applied"] == "true"
+    assert config["object_set"] == "own" and config["trials"] == str(data["config"]["trials"])
+    assert config["split_applied"] == "true"
 
 
 def test_protocol_tables_equal_the_json_and_its_intervals():
