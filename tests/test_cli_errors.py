@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import io
 import json
+import struct
+import time
 import zipfile
+import zlib
 
 import numpy as np
 import pytest
@@ -149,3 +152,105 @@ def test_the_metadata_of_a_good_scene_still_reads(scene_file):
     scene = load_scene(scene_file)
     assert scene.observation.rgb.dtype == np.uint8
     assert json.dumps(scene.metadata) == "{}"
+
+
+# ---------------------------------------------------------------------------- found by the fuzz suite (bench fuzz)
+
+
+def _set_in_headers(raw: bytes, local_at: int, central_at: int, value: bytes) -> bytes:
+    """Overwrite a field of every local and central zip header (the flags, the compression method)."""
+    data = bytearray(raw)
+    for signature, at in ((b"PK\x03\x04", local_at), (b"PK\x01\x02", central_at)):
+        start = data.find(signature)
+        while start != -1:
+            data[start + at:start + at + len(value)] = value
+            start = data.find(signature, start + 4)
+    return bytes(data)
+
+
+def _raw_zip(members: dict[str, tuple[bytes, int, int]]) -> bytes:
+    """A zip of raw deflate streams: name -> (stream, uncompressed size, CRC-32)."""
+    out, central = io.BytesIO(), []
+    for name, (stream, size, crc) in members.items():
+        offset, encoded = out.tell(), name.encode()
+        out.write(struct.pack("<4sHHHHHIIIHH", b"PK\x03\x04", 20, 0, 8, 0, 0x21, crc, len(stream), size,
+                              len(encoded), 0) + encoded + stream)
+        central.append(struct.pack("<4sHHHHHHIIIHHHHHII", b"PK\x01\x02", 20, 20, 0, 8, 0, 0x21, crc, len(stream),
+                                   size, len(encoded), 0, 0, 0, 0, 0, offset) + encoded)
+    start = out.tell()
+    out.write(b"".join(central))
+    out.write(struct.pack("<4sHHHHIIH", b"PK\x05\x06", 0, 0, len(central), len(central), out.tell() - start,
+                          start, 0))
+    return out.getvalue()
+
+
+def _deflate(data: bytes) -> bytes:
+    compressor = zlib.compressobj(6, zlib.DEFLATED, -15)
+    return compressor.compress(data) + compressor.flush()
+
+
+@pytest.mark.parametrize("how, match", [("encrypted", "encrypted"), ("method_99", "compression method"),
+                                        ("corrupt", "decompressing")])
+def test_an_encrypted_unsupported_or_corrupt_archive_is_a_clean_error(tmp_path, scene_file, how, match):
+    raw = scene_file.read_bytes()
+    if how == "encrypted":
+        hostile = _set_in_headers(raw, 6, 8, b"\x01\x00")
+    elif how == "method_99":
+        hostile = _set_in_headers(raw, 8, 10, struct.pack("<H", 99))
+    else:
+        members = {f"{n}.npy": (_deflate(d), len(d), zlib.crc32(d)) for n, d in _members_of(scene_file).items()}
+        stream, size, crc = members["depth_m.npy"]
+        members["depth_m.npy"] = (stream[:8] + bytes(b ^ 0x5A for b in stream[8:]), size, crc)
+        hostile = _raw_zip(members)
+    path = tmp_path / f"{how}.npz"
+    path.write_bytes(hostile)
+    with pytest.raises(FileFormatError, match=match):
+        load_scene(path)
+
+
+@pytest.mark.parametrize("member, match", [("K", "small matrix"), ("depth_m", "bytes decompressed")])
+def test_a_zip_bomb_is_refused_from_its_header(tmp_path, scene_file, member, match):
+    # 2 GiB of float64 zeros (within the element limit) from a few kB of deflate: after a full flush
+    # the stream refers to nothing before it, so one compressed MiB repeated inflates MiB after MiB
+    blocks = 2047
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(header, {"descr": "<f8", "fortran_order": False,
+                                                  "shape": (blocks * (1 << 20) // 8,)})
+    compressor = zlib.compressobj(9, zlib.DEFLATED, -15)
+    head = compressor.compress(header.getvalue()) + compressor.flush(zlib.Z_FULL_FLUSH)
+    zeros = compressor.compress(bytes(1 << 20)) + compressor.flush(zlib.Z_FULL_FLUSH)
+    members = {f"{n}.npy": (_deflate(d), len(d), zlib.crc32(d)) for n, d in _members_of(scene_file).items()}
+    members[f"{member}.npy"] = (head + zeros * blocks + compressor.flush(), header.tell() + blocks * (1 << 20), 0)
+    path = tmp_path / "bomb.npz"
+    path.write_bytes(_raw_zip(members))
+    assert path.stat().st_size < 4 << 20
+    started = time.perf_counter()
+    with pytest.raises(FileFormatError, match=match):
+        load_scene(path)
+    assert time.perf_counter() - started < 2  # refused before inflating anything
+
+
+@pytest.mark.parametrize("surrogate", ["\udfff", "\ud800", "\ud800\udc00"])
+def test_lone_surrogates_outside_the_escape_range_are_replaced(tmp_path, scene_file, surrogate):
+    from tograsp.cli import _clean_text
+
+    assert main(["select", str(scene_file), f"pick up the box {surrogate}", "--out", str(tmp_path / "run")]) in (0, 1)
+    assert _clean_text(f"a{surrogate}b") == "a" + "\ufffd" * len(surrogate) + "b"
+    assert _clean_text("caf\udcc3\udca9") == "caf\u00e9"
+
+
+@pytest.mark.parametrize("setting", ["antipodal.seed = -1", "antipodal.closing_angles_deg = []",
+                                     "antipodal.insertion_depths_m = [nan, nan, nan]",
+                                     "antipodal.num_seeds = -9223372036854775808", "parts.slices = 1000000000"])
+def test_an_out_of_range_proposer_or_parts_setting_is_one_line(tmp_path, scene_file, capsys, setting):
+    # fuzz cases config:3226622224 (a ValueError from numpy), config:2639312409 (7.5 GiB), an IndexError and a hang
+    config = tmp_path / "c.toml"
+    config.write_text(setting + "\n", encoding="utf-8")
+    started = time.perf_counter()
+    assert main(["select", str(scene_file), "Pick up the box.", "--config", str(config),
+                 "--out", str(tmp_path / "o")]) == 2
+    line = _one_line_error(capsys)
+    section, key = setting.split(" = ")[0].split(".")
+    assert "ConfigError" in line and f"{'AntipodalConfig' if section == 'antipodal' else 'PartsConfig'}.{key}: " \
+        "expected" in line, line
+    assert time.perf_counter() - started < 10

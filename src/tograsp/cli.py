@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import re
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -55,7 +56,12 @@ def _part_ids(text: str) -> list[int]:
 
 
 def _clean_text(text: str) -> str:
-    """Command-line text with undecodable bytes replaced (they arrive as lone surrogates)."""
+    """Command-line text with undecodable bytes replaced (they arrive as lone surrogates U+DC80-U+DCFF).
+
+    Other lone surrogates (from ``main(argv)`` called in-process, or quoted in an error message)
+    become U+FFFD too, instead of failing to encode.
+    """
+    text = re.sub("[\ud800-\udc7f\udd00-\udfff]", "\ufffd", text)
     return text.encode("utf-8", "surrogateescape").decode("utf-8", "replace")
 
 
@@ -175,10 +181,11 @@ def _image_embedder() -> Any:
     return backend_instance("image_embedder", "colour-shape")
 
 
-def _store(db: str) -> Any:
-    from tograsp.backends import registry
+def _store(db: str, read_only: bool = False) -> Any:
+    """The experience store ``db`` names: a SQLite file, or a postgresql:// URL."""
+    from tograsp.backends import open_experience_store
 
-    return registry("experience_store").load("sqlite")(db)
+    return open_experience_store(db, read_only=read_only)
 
 
 def _recaller(db: str, text: str):
@@ -188,7 +195,8 @@ def _recaller(db: str, text: str):
 
 
 def _pipeline_from_args(args: argparse.Namespace, pipeline):
-    """Apply --group, --proposer and --vlm to a PipelineConfig; returns (config, client or None)."""
+    """Apply --group, --proposer, --segmenter, --part-proposer and --vlm to a PipelineConfig; returns (config,
+    client or None)."""
     from dataclasses import replace
 
     from tograsp.pipeline import group_config
@@ -197,6 +205,10 @@ def _pipeline_from_args(args: argparse.Namespace, pipeline):
         pipeline = group_config(args.group, pipeline)
     if getattr(args, "proposer", None) is not None:
         pipeline = replace(pipeline, proposer=args.proposer)
+    if getattr(args, "segmenter", None) is not None:
+        pipeline = replace(pipeline, object_segmenter=args.segmenter)
+    if getattr(args, "part_proposer", None) is not None:
+        pipeline = replace(pipeline, part_proposer=args.part_proposer)
     client = None
     if args.vlm:
         from tograsp.reasoning.vlm_client import OpenAICompatibleClient, VLMConfig
@@ -268,17 +280,15 @@ def _experience_row(experience) -> dict[str, Any]:
 
 def _cmd_memory_transfer(args: argparse.Namespace) -> int:
     """``memory export`` (read-only) and ``memory import``: JSON lines plus crops (tograsp.memory.transfer)."""
-    from tograsp.backends import registry
     from tograsp.memory.transfer import export_experiences, import_experiences
 
-    opener = registry("experience_store").load("sqlite")
     if args.memory_command == "export":
-        with opener(args.db, read_only=True) as store:
+        with _store(args.db, read_only=True) as store:
             report: Any = export_experiences(store, args.out)
         line = (f"exported {report.experiences} experience(s) and {report.crops} crop(s) to {report.folder}"
                 + (f"; {len(report.missing_crops)} without their lost crop" if report.missing_crops else ""))
     else:
-        with opener(args.db) as store:
+        with _store(args.db) as store:
             report = import_experiences(store, args.folder)
         line = (f"imported {report.imported} of {report.lines} experience(s) ({report.crops} crop(s)) into {args.db}"
                 + (f"; {report.skipped_duplicates} already there, skipped" if report.skipped_duplicates else ""))
@@ -295,8 +305,14 @@ def _cmd_memory(args: argparse.Namespace) -> int:
     if args.memory_command in ("export", "import"):
         return _cmd_memory_transfer(args)
     if args.memory_command == "serve":
+        from tograsp.backends import experience_store_backend
+        from tograsp.core.errors import InputError, describe
         from tograsp.hitl_web import CorrectionServer
 
+        if experience_store_backend(args.db) != "sqlite":  # the correction page opens SQLite files only
+            raise InputError(describe("memory serve --db", "a SQLite file", "a PostgreSQL URL",
+                                      "Serve with a SQLite file, then `tograsp memory export` it and `tograsp memory "
+                                      "import` the folder into the PostgreSQL store."))
         server = CorrectionServer(args.run, args.db, _text_embedder(args.text_embedder), _image_embedder(),
                                   args.scene, args.host, args.port, allow_remote=args.allow_remote)
         sys.stdout.write(f"correction page for {args.run}: {server.url} (Ctrl-C to stop)\n")
@@ -561,6 +577,40 @@ def _cmd_bench_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fuzz_kinds(text: str) -> tuple[str, ...]:
+    from tograsp.bench.fuzz import parse_kinds
+
+    try:
+        return parse_kinds(text)
+    except ToGraspError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _cmd_bench_fuzz(args: argparse.Namespace) -> int:
+    from tograsp.bench.fuzz import OUTCOMES, FuzzConfig, parse_replay, replay_case, run_fuzz
+
+    config = FuzzConfig(cases=args.cases, seed=args.seed, kinds=args.kinds, time_limit_s=args.time_limit,
+                        cli_share=args.cli_share, cli_entry="tograsp.cli:main")
+    if args.replay is not None:
+        row = replay_case(*parse_replay(args.replay), config)
+        if args.json:
+            _write_json(row)
+        else:
+            sys.stdout.write(f"{row['kind']} seed {row['seed']} ({row['variant']}, via {row['via']}): {row['outcome']}"
+                             + (f" {row['error_type']}: {row['message']}" if row.get("error_type") else "") + "\n"
+                             + (row.get("traceback") or ""))
+        return 0 if row["outcome"] in ("clean_error", "ran") else 1
+    result = run_fuzz(config)
+    lines = [f"fuzz: {result['cases']} cases (seed {args.seed}) in {result['timings_s']['total']:.1f} s: "
+             + ", ".join(f"{o} {result['counts'][o]}" for o in OUTCOMES)]
+    lines += [f"  {kind:<12} " + ", ".join(f"{o} {n}" for o, n in row.items())
+              for kind, row in result["by_kind"].items()]
+    lines += [f"  {f['outcome']}: {f['kind']} seed {f['seed']} ({f['variant']}): {f['error_type']}: "
+              f"{str(f['message'])[:160]} -> {f['replay']}" for f in result["failures"]]
+    _bench_report(args, result, True, lines)
+    return 0 if result["passed"] else 1
+
+
 def _add_group_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--group", default=None, choices=("A", "B", "C", "D"),
                         help="ablation group of the critic paper (default D: isolation and critic on)")
@@ -574,6 +624,12 @@ def _add_group_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--proposer", default=None,
                         help="grasp_proposer backend (antipodal, contact_graspnet, graspnet_baseline, anygrasp or a "
                              "plug-in; its settings come from [backend_options.NAME] in --config)")
+    parser.add_argument("--segmenter", default=None,
+                        help="object_segmenter backend (tabletop, grounded-sam or a plug-in; settings from "
+                             "[backend_options.NAME] in --config)")
+    parser.add_argument("--part-proposer", default=None,
+                        help="part_proposer backend (geometric-cues, ghs, sam-parts or a plug-in; settings from "
+                             "[backend_options.NAME] in --config)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -614,7 +670,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     memory = commands.add_parser("memory", help="human-corrected experience: add, list, show, delete, search, "
                                                   "export, import")
-    memory.add_argument("--db", default="tograsp-memory.db", help="the SQLite experience store")
+    memory.add_argument("--db", default="tograsp-memory.db",
+                        help="the experience store: a SQLite file, or postgresql://user@host/dbname")
     memory.add_argument("--json", action="store_true")
     memory.set_defaults(handler=_cmd_memory)
     memory_commands = memory.add_subparsers(dest="memory_command", required=True, metavar="MEMORY_COMMAND")
@@ -654,7 +711,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                         "checked first; IDs already stored are skipped)")
     import_.add_argument("folder", metavar="FOLDER", help="a folder holding experiences.jsonl")
     for transfer in (export, import_):  # also accepted after the subcommand: `tograsp memory import --db DB FOLDER`
-        transfer.add_argument("--db", default=argparse.SUPPRESS, help="the SQLite experience store")
+        transfer.add_argument("--db", default=argparse.SUPPRESS,
+                              help="the experience store: a SQLite file, or postgresql://user@host/dbname")
         transfer.add_argument("--json", action="store_true", default=argparse.SUPPRESS)
 
     replay = commands.add_parser("replay", help="re-run a recorded decision offline with its recorded model replies")
@@ -776,6 +834,21 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--charts", default="auto", choices=("auto", "always", "never"),
                         help="auto: charts when matplotlib is installed, else the page says they are left out")
     report.set_defaults(handler=_cmd_bench_report)
+    fuzz = bench.add_parser("fuzz", help="malformed scenes, instructions, configs and VLM replies through the real "
+                                         "entry points: clean errors, runs, uncaught errors, hangs, workspace "
+                                         "violations (exit status 1 unless the last three are 0)")
+    fuzz.add_argument("--cases", type=_positive, default=200, help="number of cases (default 200)")
+    fuzz.add_argument("--seed", type=_count, default=0)
+    fuzz.add_argument("--kinds", type=_fuzz_kinds, default=("scene", "instruction", "config", "reply"),
+                      help="comma-separated kinds among scene, instruction, config, reply (default all)")
+    fuzz.add_argument("--time-limit", type=float, default=60.0, metavar="SECONDS",
+                      help="per-case limit; a case still running then is a hang (default 60)")
+    fuzz.add_argument("--cli-share", type=float, default=0.1,
+                      help="share of scene, instruction and config cases run through `tograsp select` (default 0.1)")
+    fuzz.add_argument("--replay", default=None, metavar="KIND:SEED",
+                      help="run one case again (the 'replay' entry of a failing case) and show its traceback")
+    fuzz.add_argument("--json", action="store_true")
+    fuzz.set_defaults(handler=_cmd_bench_fuzz)
     return parser
 
 

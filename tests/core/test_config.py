@@ -71,3 +71,47 @@ def test_toml_section_and_resolved_file(tmp_path):
     assert data["type"].endswith("DemoConfig")
     assert config_from_mapping(DemoConfig, data["config"]) == config
     assert config_to_mapping(config)["gate"]["z_range_m"] == [0.0, 0.5]
+
+
+# ---------------------------------------------------------------------------- found by the fuzz suite (bench fuzz)
+
+
+def _toml(tmp_path, text: str):
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    return path
+
+
+def test_an_integer_beyond_the_float_range_is_a_config_error():
+    with pytest.raises(ConfigError, match="within the float range"):
+        config_from_mapping(GateConfig, {"max_radius_m": 10**400})
+
+
+def test_an_integer_literal_of_thousands_of_digits_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError, match="4300 digits"):
+        load_toml_config(GateConfig, _toml(tmp_path, "max_radius_m = " + "9" * 5000))
+
+
+@pytest.mark.parametrize("text", ["a = " + "[" * 100000 + "]" * 100000,                  # tomllib recursion
+                                  "a = " + "{b = " * 40 + "1" + "}" * 40,                  # read, then too deep
+                                  "[" + ".".join(["a"] * 100000) + "]\nb = 1\n",           # quadratic in tomllib
+                                  "a." + ".".join(["b"] * 40) + " = 1\n"])
+def test_deeply_nested_settings_are_refused_quickly(tmp_path, text):
+    import time
+
+    started = time.perf_counter()
+    with pytest.raises(ConfigError, match="nested"):
+        load_toml_config(GateConfig, _toml(tmp_path, text))
+    assert time.perf_counter() - started < 5
+
+
+@pytest.mark.parametrize("section", ["max_radius_m", "max_radius_m.x", "rows", "missing"])
+def test_a_section_that_is_not_a_table_is_a_config_error(tmp_path, section):
+    path = _toml(tmp_path, "max_radius_m = 0.7\nrows = [{a = 1}]\n")
+    with pytest.raises(ConfigError, match=r"table"):
+        load_toml_config(GateConfig, path, section)
+
+
+def test_a_mapping_is_required():
+    with pytest.raises(ConfigError, match="a table of GateConfig settings"):
+        config_from_mapping(GateConfig, [("max_radius_m", 0.7)])  # type: ignore[arg-type]

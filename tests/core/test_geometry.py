@@ -186,3 +186,40 @@ def test_rotation_helpers_agree_with_scipy():
 def test_position_quat_rejects_non_unit_quaternion():
     with pytest.raises(InputError, match="unit quaternion"):
         position_quat_to_pose([0, 0, 0], [0, 0, 0, 2.0])
+
+
+# ---------------------------------------------------------------------------- found by the fuzz suite (bench fuzz)
+
+
+@pytest.mark.parametrize("fx, cx", [(0.5, 31.5), (5e-324, 31.5), (1e-12, 31.5), (1e12, 31.5), (60.0, 1e300)])
+def test_intrinsics_must_be_in_pixels(fx, cx):
+    from tograsp.core.geometry import check_intrinsics
+
+    with pytest.raises(InputError, match="pixel intrinsics"):
+        check_intrinsics([[fx, 0.0, cx], [0.0, fx, 23.5], [0.0, 0.0, 1.0]])
+    check_intrinsics([[1.0, 0.0, -40.0], [0.0, 1.0, 900.0], [0.0, 0.0, 1.0]])  # odd, but pixels
+
+
+@pytest.mark.parametrize("far", [1e154, -1e300, 2e6])
+def test_a_translation_beyond_a_thousand_kilometres_is_refused(far):
+    from tograsp.core.geometry import check_transform, check_transforms
+
+    T = np.eye(4)
+    T[0, 3] = far
+    with pytest.raises(InputError, match="translation"):
+        check_transform(T)
+    with pytest.raises(InputError, match="translation"):
+        check_transforms(np.stack([np.eye(4), T]))
+    T[0, 3] = 999.0
+    check_transform(T)
+
+
+@pytest.mark.parametrize("iterations, distance", [(-1, 0.01), (0, 0.01), (True, 0.01), (10, float("nan")), (10, 0.0)])
+def test_ransac_arguments_are_checked(iterations, distance):
+    # found by the fuzz suite: antipodal.table_ransac_iterations = -1 crashed numpy deep in the proposer
+    from tograsp.core.pointcloud import fit_plane_ransac
+
+    points = np.random.default_rng(0).uniform(-1, 1, (100, 3)) * [1, 1, 0]
+    with pytest.raises(InputError, match="iterations|distance_m"):
+        fit_plane_ransac(points, distance, iterations, np.random.default_rng(0))
+    assert fit_plane_ransac(points, 0.01, 10, np.random.default_rng(0)) is not None

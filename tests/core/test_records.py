@@ -89,3 +89,13 @@ def test_ground_truth_rejects_fractional_labels_and_bad_poses():
         SceneGroundTruth(np.full((2, 2), 1.7))
     with pytest.raises(InputError, match="object_poses_base"):
         SceneGroundTruth(np.zeros((2, 2)), object_poses_base={1: np.zeros((4, 4))})
+
+
+# ---------------------------------------------------------------------------- found by the fuzz suite (bench fuzz)
+
+
+@pytest.mark.parametrize("first_id", [2**63 - 1, 2**31, -1, True])
+def test_candidate_ids_are_small_integers(first_id):
+    with pytest.raises(InputError, match="first_id"):
+        Candidates(np.ones((2, 3, 3), bool), ("a", "b"), np.ones(2), ("m", "m"), first_id)
+    assert Candidates(np.ones((2, 3, 3), bool), ("a", "b"), np.ones(2), ("m", "m"), 2**31 - 3).ids[-1] == 2**31 - 2

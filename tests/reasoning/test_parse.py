@@ -593,3 +593,27 @@ def test_a_word_inside_a_known_objects_name_is_not_read_as_a_patient():
     # "pan" is what one brushes oil on, but in "the frying pan" it names the object
     task = parse_instruction("Use the frying pan to pick.")
     assert (task.action, task.target_object) == ("pick", "frying pan")
+
+
+# ---------------------------------------------------------------------------- found by the fuzz suite (bench fuzz)
+
+
+def test_an_instruction_over_the_length_limit_is_declined_at_once():
+    import time
+
+    from tograsp.reasoning.parse import MAX_INSTRUCTION_CHARS
+
+    started = time.perf_counter()
+    with pytest.raises(InputError, match=f"at most {MAX_INSTRUCTION_CHARS} characters"):
+        parse_instruction("pick up the box " * 20000)  # read in quadratic time before the limit
+    with pytest.raises(InputError, match="characters"):
+        parse_instruction("a" * 1_000_000)
+    assert time.perf_counter() - started < 2
+
+
+def test_a_long_clause_of_objects_is_read_in_linear_time():
+    import time
+
+    started = time.perf_counter()
+    parse_instruction(("pour the tea from the pot " * 80)[:2000])  # one clause, every 'pot' re-read with 'tea'
+    assert time.perf_counter() - started < 2

@@ -294,3 +294,18 @@ def test_validate_reply_without_candidates_accepts_no_id_and_records_extra_keys(
     assert good.reply is not None and good.reply.avoid_ids == [2]
     assert good.problems == ("avoid_ids: IDs [1] are also chosen to grasp; dropped here",)
     assert validate_reply(TaskParseReply, [1]).problems == ("reply is a JSON array, expected an object",)
+
+
+# ---------------------------------------------------------------------------- found by the fuzz suite (bench fuzz)
+
+
+@pytest.mark.parametrize("raw, words", [("[" * 100000 + "]" * 100000, "nested too deeply"),
+                                        ('{"ranked_ids": [' + "9" * 5000 + "]}", "small integers")])
+def test_unreadable_json_is_a_recorded_problem_not_an_exception(raw, words):
+    from tograsp.reasoning.reply_models import load_json_reply
+
+    parsed, value, problems = load_json_reply(raw)
+    assert (parsed, value) == (False, None) and words in problems[-1]
+    descriptors = [Descriptor(i, (1.0, 1.0), 0.1 * i, 10.0, "neutral", 0.05, "middle") for i in (1, 2)]
+    checked = validate_critic_reply(raw, descriptors)
+    assert checked.fell_back and checked.decision.ranked_ids == (2, 1)

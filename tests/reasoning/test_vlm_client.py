@@ -684,3 +684,16 @@ def test_a_loopback_endpoint_never_uses_the_proxy(openai_server, monkeypatch):
     monkeypatch.setenv("http_proxy", f"http://127.0.0.1:{_free_port()}")
     openai_server.push("direct")
     assert _ask(OpenAICompatibleClient(_config(openai_server.base_url))).text == "direct"
+
+
+# ---------------------------------------------------------------------------- found by the fuzz suite (bench fuzz)
+
+
+@pytest.mark.parametrize("body", [b"[" * 100000 + b"]" * 100000, b'{"choices": ' + b"9" * 5000 + b"}"])
+def test_an_unreadable_chat_completion_body_is_a_model_reply_error(openai_server, body):
+    openai_server.push((200, body), (500, body))
+    client = OpenAICompatibleClient(VLMConfig(openai_server.base_url, "m", max_retries=0))
+    with pytest.raises(ModelReplyError, match="chat.completion JSON object"):
+        client.chat([{"role": "user", "content": "hi"}])
+    with pytest.raises(BackendUnavailableError, match="HTTP 500"):  # the error body is quoted, not parsed
+        client.chat([{"role": "user", "content": "hi"}])

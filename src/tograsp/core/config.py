@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import tomllib
 import types
 import typing
@@ -75,7 +76,11 @@ def _convert(value: Any, annotation: Any, where: str) -> Any:
     if annotation is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(describe(where, "a number", repr(value)))
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:  # an integer beyond the float range (TOML allows long integer literals)
+            raise ConfigError(describe(where, "a number within the float range (about 1.8e308)",
+                                       f"an integer of {len(str(abs(value)))} digits")) from None
     if annotation is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(describe(where, "an integer", repr(value)))
@@ -119,6 +124,9 @@ def config_from_mapping(cls: type[C], data: Mapping[str, Any], *, _where: str | 
     if not dataclasses.is_dataclass(cls):
         raise ConfigError(describe("cls", "a dataclass type", repr(cls)))
     where = _where or cls.__name__
+    if not isinstance(data, Mapping):
+        raise ConfigError(describe(where, f"a table of {cls.__name__} settings", f"a {type(data).__name__}",
+                                   "Point --section at a [table] of the file, not at a value."))
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = sorted(set(data) - set(fields))
@@ -152,15 +160,55 @@ def load_toml_config(cls: type[C], path: str | Path, section: str | None = None)
         raise ConfigError(describe(str(source), "a TOML file", "a folder" if source.is_dir() else "no such file",
                                    "Check the --config path."))
     try:
-        data: Mapping[str, Any] = tomllib.loads(source.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        text = source.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
         raise ConfigError(describe(str(source), "a valid TOML file", str(exc))) from exc
+    if _DOTTED_RUN.search(text):  # tomllib reads a dotted key in time quadratic in its length
+        raise ConfigError(describe(str(source), f"keys nested at most {MAX_CONFIG_DEPTH} deep",
+                                   f"a dotted key of over {MAX_CONFIG_DEPTH} parts",
+                                   "Write each setting as key = value under its [table]."))
+    try:
+        data: Any = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(describe(str(source), "a valid TOML file", str(exc))) from exc
+    except RecursionError:
+        raise ConfigError(describe(str(source), "a TOML file of settings", "values nested too deeply to read",
+                                   "Write each setting as key = value under its [table].")) from None
+    except ValueError as exc:  # tomllib lets int() refuse a literal of over 4300 digits
+        raise ConfigError(describe(str(source), "a valid TOML file", str(exc).split(";")[0],
+                                   "Write numbers within the 64-bit range TOML allows.")) from None
+    _check_depth(data, str(source))
     if section is not None:
         for key in section.split("."):
-            if key not in data:
-                raise ConfigError(describe(str(source), f"a [{section}] table", f"tables {sorted(data)}"))
+            if not isinstance(data, Mapping) or key not in data:
+                tables = sorted(k for k, v in data.items() if isinstance(v, Mapping)) if isinstance(
+                    data, Mapping) else []
+                raise ConfigError(describe(str(source), f"a [{section}] table", f"tables {tables}",
+                                           "Name a table of the file with --section (dots for nested tables)."))
             data = data[key]
     return config_from_mapping(cls, data, _where=f"{source}:{section or cls.__name__}")
+
+
+#: Deepest nesting of tables and arrays read from a config file (the deepest setting is three tables down).
+MAX_CONFIG_DEPTH = 32
+
+#: A dotted key of more than MAX_CONFIG_DEPTH parts (bare or quoted), which tomllib reads in quadratic time.
+#: Possessive quantifiers and the look-behind keep the search itself linear in the file's length.
+_KEY_PART = r"""(?:(?<![A-Za-z0-9_-])[A-Za-z0-9_-]++|"[^"\n]*+"|'[^'\n]*+')"""
+_DOTTED_RUN = re.compile(_KEY_PART + r"(?:[ \t]*+\.[ \t]*+" + _KEY_PART + f"){{{MAX_CONFIG_DEPTH}}}")
+
+
+def _check_depth(data: Any, where: str) -> None:
+    """Refuse tables and arrays nested deeper than :data:`MAX_CONFIG_DEPTH` (checked without recursion)."""
+    level: list[Any] = [data]
+    for _ in range(MAX_CONFIG_DEPTH + 1):
+        level = [child for node in level for child in (
+            node.values() if isinstance(node, Mapping) else node if isinstance(node, list) else ())
+            if isinstance(child, (Mapping, list))]
+        if not level:
+            return
+    raise ConfigError(describe(where, f"tables and arrays nested at most {MAX_CONFIG_DEPTH} deep",
+                               "deeper nesting", "Write each setting as key = value under its [table]."))
 
 
 def write_resolved_config(config: Any, directory: str | Path, name: str = "config.resolved.json") -> Path:

@@ -34,6 +34,8 @@ __all__ = [
     "check_transform",
     "check_transforms",
     "check_intrinsics",
+    "MAX_INTRINSIC_PX",
+    "MAX_TRANSLATION_M",
     "check_depth",
     "check_rgb",
     "check_mask",
@@ -155,8 +157,8 @@ def check_transform(value: ArrayLike, name: str = "T", atol: float = ORTHONORMAL
     Raises
     ------
     InputError
-        If it is not finite, the rotation block is not a proper rotation, or the
-        last row is not ``[0, 0, 0, 1]``.
+        If it is not finite, the rotation block is not a proper rotation, the last
+        row is not ``[0, 0, 0, 1]``, or the translation is beyond :data:`MAX_TRANSLATION_M`.
     """
     transform = check_finite(value, name, (4, 4))
     check_rotation(transform[:3, :3], f"{name}[:3, :3]", atol)
@@ -165,7 +167,21 @@ def check_transform(value: ArrayLike, name: str = "T", atol: float = ORTHONORMAL
             describe(f"{name}[3]", "[0, 0, 0, 1]", transform[3].tolist(),
                      "Pass a homogeneous rigid transform, not a projection.")
         )
+    _check_translation(transform[None], name)
     return transform
+
+
+#: Largest translation accepted in a rigid transform, in metres: a robot's frames lie within a few metres of
+#: each other, and squared distances of far larger values overflow.
+MAX_TRANSLATION_M = 1e6
+
+
+def _check_translation(transforms: NDArray[np.float64], name: str) -> None:
+    largest = float(np.abs(transforms[:, :3, 3]).max()) if len(transforms) else 0.0
+    if largest > MAX_TRANSLATION_M:
+        raise InputError(describe(f"{name} translation", f"metres within {MAX_TRANSLATION_M:g} of the origin",
+                                  f"a component of {largest:g}", "Translations are in metres; check the units "
+                                  "and the calibration."))
 
 
 def check_transforms(value: ArrayLike, name: str = "poses", atol: float = ORTHONORMAL_ATOL) -> NDArray[np.float64]:
@@ -187,7 +203,12 @@ def check_transforms(value: ArrayLike, name: str = "poses", atol: float = ORTHON
     if len(transforms) and not np.allclose(last, [0.0, 0.0, 0.0, 1.0], atol=atol):
         raise InputError(describe(f"{name}[:, 3]", "[0, 0, 0, 1] in every pose", "another last row",
                                   "Pass homogeneous rigid transforms."))
+    _check_translation(transforms, name)
     return transforms
+
+
+#: Largest focal length or principal-point coordinate accepted in K, in pixels (a 4096-pixel camera's is ~3000).
+MAX_INTRINSIC_PX = 1e7
 
 
 def check_intrinsics(value: ArrayLike, name: str = "K") -> NDArray[np.float64]:
@@ -197,6 +218,8 @@ def check_intrinsics(value: ArrayLike, name: str = "K") -> NDArray[np.float64]:
     ``K[2] == [0, 0, 1]`` and a skew ``|K[0, 1]|`` of at most a tenth of ``fx``: the
     sensors of real cameras have (nearly) zero skew (Hartley and Zisserman, *Multiple View
     Geometry*, 2nd ed., section 6.2.4), so a large one is a wrong matrix, not a camera.
+    And pixel units: ``fx >= 1``, ``fy >= 1`` and no entry beyond :data:`MAX_INTRINSIC_PX`
+    (a sub-pixel focal length back-projects a depth image to astronomic distances).
     """
     intrinsics = check_finite(value, name, (3, 3))
     fx, fy = intrinsics[0, 0], intrinsics[1, 1]
@@ -214,6 +237,13 @@ def check_intrinsics(value: ArrayLike, name: str = "K") -> NDArray[np.float64]:
     if abs(intrinsics[0, 1]) > 0.1 * fx:
         raise InputError(describe(name, "a skew K[0, 1] of at most fx / 10", f"{intrinsics[0, 1]:g} with fx = {fx:g}",
                                   "Real cameras have (nearly) zero skew; check the calibration file."))
+    largest = float(np.abs(intrinsics[:2]).max())
+    if fx < 1.0 or fy < 1.0 or largest > MAX_INTRINSIC_PX:
+        # a sub-pixel focal length puts the points of a 100 m depth at astronomic (or infinite) distances
+        raise InputError(describe(name, f"pixel intrinsics: fx, fy >= 1 and every entry within {MAX_INTRINSIC_PX:g}",
+                                  f"fx = {fx:g}, fy = {fy:g}, largest |entry| {largest:g}",
+                                  "K is in pixels of this image; scale a normalised (unit-focal) or metric matrix "
+                                  "by the image size first."))
     return intrinsics
 
 

@@ -111,11 +111,21 @@ def fit_plane_ransac(
     -------
     Plane or None
         None when fewer than ``min_inliers`` points support any plane.
+
+    Raises
+    ------
+    InputError
+        If ``iterations`` is not an integer >= 1 or ``distance_m`` not a finite distance > 0.
     """
+    if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
+        raise InputError(describe("iterations", "an integer >= 1 (plane hypotheses)", repr(iterations),
+                                  "Set the RANSAC iterations of the component's config to a positive count."))
+    if isinstance(distance_m, bool) or not np.isfinite(distance_m) or distance_m <= 0:
+        raise InputError(describe("distance_m", "a finite inlier distance > 0 in metres", repr(distance_m)))
     pts = check_array(points, "points", (None, 3))
     if len(pts) < max(3, min_inliers):
         return None
-    picks = rng.integers(0, len(pts), size=(iterations, 3))
+    picks = rng.integers(0, len(pts), size=(int(iterations), 3))
     a, b, c = pts[picks[:, 0]], pts[picks[:, 1]], pts[picks[:, 2]]
     normals = np.cross(b - a, c - a)
     norms = np.linalg.norm(normals, axis=1)

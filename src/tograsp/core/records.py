@@ -27,6 +27,9 @@ __all__ = [
     "SceneGroundTruth",
 ]
 
+#: Largest candidate ID: IDs are small numbers drawn on an image (and must fit an int32).
+_MAX_ID = 2**31 - 1
+
 ArmAlignment = Literal["facing_outwards", "facing_inwards", "neutral"]
 HeightTag = Literal["upper", "middle", "lower"]
 _ARM_ALIGNMENTS = ("facing_outwards", "facing_inwards", "neutral")
@@ -161,8 +164,10 @@ class Candidates:
         if np.any((scores < 0) | (scores > 1)):
             raise InputError(describe("scores", "values in [0, 1]", scores.tolist()))
         set_field(self, "scores", frozen(scores))
-        if not isinstance(self.first_id, (int, np.integer)) or self.first_id < 0:
-            raise InputError(describe("first_id", "an integer >= 0", self.first_id))
+        if (isinstance(self.first_id, bool) or not isinstance(self.first_id, (int, np.integer))
+                or not 0 <= self.first_id <= _MAX_ID - n):
+            raise InputError(describe("first_id", f"an integer in [0, {_MAX_ID - n}] (IDs up to {_MAX_ID})",
+                                      self.first_id, "Number candidates from 1, as drawn on the overlay."))
         set_field(self, "first_id", int(self.first_id))
         if self.kind not in ("object", "part"):
             raise InputError(describe("kind", "'object' or 'part'", repr(self.kind)))

@@ -70,6 +70,16 @@ def overlay_crop_box(
     return u0, v0, int(round(u0 + width)), int(round(v0 + height))
 
 
+def _near_view(uv: NDArray[np.float64], size: tuple[int, int]) -> bool:
+    """Whether the (N, 2) view pixels lie within one view size of the view.
+
+    PIL rasterises a line pixel by pixel: a projection far outside the image (a huge focal
+    length, a gripper next to the camera's plane) would take minutes to draw, for nothing seen.
+    """
+    w, h = size
+    return bool(np.all(np.isfinite(uv)) and np.all((uv >= [-w, -h]) & (uv <= [2 * w, 2 * h])))
+
+
 def draw_candidate_overlay(
     observation: Observation,
     grasps_base: GraspSet,
@@ -131,7 +141,7 @@ def draw_candidate_overlay(
         skeleton = gripper_skeleton(gripper, float(grasps_base.widths_m[i]))
         pose_cam = T_cam_from_base @ grasps_base.poses[i]
         uv, in_front = project_points(skeleton @ pose_cam[:3, :3].T + pose_cam[:3, 3], observation.K)
-        if in_front.all():
+        if in_front.all() and _near_view(to_view(uv), image.size):
             uv = to_view(uv)
             line = 3 if d.id == highlight_id else 1
             draw.line([tuple(p) for p in uv[:4]], fill=colour, width=line)
@@ -139,7 +149,7 @@ def draw_candidate_overlay(
     placed: list[tuple[float, float, float]] = []
     for i in sorted(range(len(descriptors)), key=lambda i: (descriptors[i].id != highlight_id, descriptors[i].id)):
         d = descriptors[i]
-        if d.pixel_uv[0] < 0 or d.pixel_uv[1] < 0:
+        if d.pixel_uv[0] < 0 or d.pixel_uv[1] < 0 or not _near_view(to_view(d.pixel_uv)[None], image.size):
             continue
         u, v = to_view(d.pixel_uv)
         colour = _PALETTE[(d.id - 1) % len(_PALETTE)]

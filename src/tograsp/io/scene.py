@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import json
 import logging
+import lzma
 import zipfile
+import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -186,8 +188,17 @@ _MAX_META_BYTES = 4 * 1024 * 1024
 #: Element kinds a scene array may have: bool, unsigned and signed integers, real floats.
 _ARRAY_KINDS = "buif"
 
+#: The members that hold one small matrix, and the most values read for one.
+_MATRICES = {"K": "3 x 3", "T_base_from_cam": "4 x 4"}
+_MATRIX_VALUES = 64
+
+#: Largest decompressed size of an image-sized member per pixel of max_pixels: a float64 depth or int64 mask.
+_BYTES_PER_PIXEL = 8
+
+#: What reading a hostile archive can raise: zlib.error for corrupt deflate data, lzma.LZMAError for a corrupt LZMA
+#: member, RuntimeError for an encrypted one (NotImplementedError, a subclass, for an unsupported compression).
 _READ_ERRORS = (ValueError, OSError, EOFError, zipfile.BadZipFile, OverflowError, MemoryError, RecursionError,
-                KeyError, TypeError)
+                KeyError, TypeError, zlib.error, lzma.LZMAError, RuntimeError)
 
 
 def _member_header(archive: Any, name: str, path: Path) -> tuple[tuple[int, ...], np.dtype]:
@@ -224,6 +235,18 @@ def _check_member_size(archive: Any, name: str, path: Path, max_pixels: int) -> 
     if elements > limit:
         raise FileFormatError(describe(f"member '{name}' of scene file '{path}'",
                                        f"at most {max_pixels} pixels (max_pixels)", f"shape {shape}",
+                                       "Downsample the frame, or pass a larger max_pixels to load_scene."))
+    if name in _MATRICES and elements > _MATRIX_VALUES:
+        raise FileFormatError(describe(f"member '{name}' of scene file '{path}'",
+                                       f"a small matrix ({_MATRICES[name]}), at most {_MATRIX_VALUES} values",
+                                       f"shape {shape}", "Write scene files with tograsp.io.save_scene."))
+    nbytes = elements * dtype.itemsize
+    if nbytes > max_pixels * _BYTES_PER_PIXEL:
+        # a few kB of deflate can inflate to gigabytes: refused from the header, before anything is inflated
+        raise FileFormatError(describe(f"member '{name}' of scene file '{path}'",
+                                       f"at most {max_pixels * _BYTES_PER_PIXEL} bytes decompressed "
+                                       f"({_BYTES_PER_PIXEL} per pixel of max_pixels)",
+                                       f"shape {shape} of {dtype} ({nbytes} bytes)",
                                        "Downsample the frame, or pass a larger max_pixels to load_scene."))
 
 
@@ -262,8 +285,9 @@ def _read_meta(archive: Any, path: Path) -> dict[str, Any]:
 def load_scene(path: PathLike, *, max_pixels: int = MAX_PIXELS) -> SceneFile:
     """Read a scene file written by :func:`save_scene`.
 
-    Every member's header is checked before its data is read: numeric dtypes only, and
-    no array larger than ``max_pixels`` images' worth, so a small hostile file cannot
+    Every member's header is checked before its data is read: numeric dtypes only, ``K``
+    and ``T_base_from_cam`` small matrices, and no array larger than ``max_pixels``
+    images' worth (8 bytes per pixel decompressed), so a small hostile file cannot
     decompress into gigabytes.
 
     Parameters

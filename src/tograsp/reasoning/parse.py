@@ -74,12 +74,16 @@ from tograsp.reasoning.knowledge import (
     part_named,
 )
 
-__all__ = ["ParseConfig", "parse_instruction", "confident_enough", "offline_similarity", "UNKNOWN_OBJECT"]
+__all__ = ["ParseConfig", "parse_instruction", "confident_enough", "offline_similarity", "UNKNOWN_OBJECT",
+           "MAX_INSTRUCTION_CHARS"]
 
 logger = logging.getLogger(__name__)
 
 #: The name a caller puts in ``objects_on_table`` for an object it could not recognise.
 UNKNOWN_OBJECT = "unknown"
+
+#: Longest instruction read, in characters: a task sentence is far shorter, and reading grows with its length.
+MAX_INSTRUCTION_CHARS = 2000
 
 # ------------------------------------------------------------------------------------------ confidence
 # Each factor is an ordinal level with one meaning; a spec's confidence is their product. The
@@ -655,6 +659,7 @@ def _by_context(reading: _Reading, chunks: list[_Chunk]) -> list[_Chunk]:
     the knowledge calls a kettle). The modifier must not be inside an object's name itself; a note says so."""
     tokens = reading.tokens
     in_object = {i for c in chunks if c.obj is not None for i in range(c.start, c.end)}
+    clauses: dict[tuple[int, int], set[str]] = {}
     out = []
     for chunk in chunks:
         content = [w for w in tokens[chunk.start:chunk.end] if w not in _DET]
@@ -668,7 +673,9 @@ def _by_context(reading: _Reading, chunks: list[_Chunk]) -> list[_Chunk]:
             hi = chunk.end
             while hi < len(tokens) and tokens[hi] not in _CLAUSE_END:
                 hi += 1
-            clause = {form for i in range(lo, hi) if i not in in_object for form in _lemmas(tokens[i])}
+            if (lo, hi) not in clauses:  # once per clause: a long clause of many objects stays linear
+                clauses[(lo, hi)] = {form for i in range(lo, hi) if i not in in_object for form in _lemmas(tokens[i])}
+            clause = clauses[(lo, hi)]
             matches = {obj.name: (modifier, obj) for modifier, obj in rows if modifier in clause}
             if len(matches) == 1:
                 modifier, other = next(iter(matches.values()))
@@ -1029,15 +1036,20 @@ def parse_instruction(instruction: str, config: ParseConfig | None = None, *,
     Raises
     ------
     InputError
-        For an empty instruction, a bad ``objects_on_table``, and every sentence the
-        reasoner declines: an unknown verb, an unknown object where the grasped object
-        should be, no object named and none to infer, several objects on the table that
-        fit. The message says what was not understood (and lists the known objects or
-        actions).
+        For an empty instruction or one over :data:`MAX_INSTRUCTION_CHARS`, a bad
+        ``objects_on_table``, and every sentence the reasoner declines: an unknown verb,
+        an unknown object where the grasped object should be, no object named and none
+        to infer, several objects on the table that fit. The message says what was not
+        understood (and lists the known objects or actions).
     """
     if not isinstance(instruction, str) or not instruction.strip():
         raise InputError(describe("instruction", "a non-empty task sentence", repr(instruction),
                                   "Say what to do with which object, e.g. 'Pour water from the travel mug.'"))
+    if len(instruction) > MAX_INSTRUCTION_CHARS:
+        raise InputError(describe("instruction", f"a task sentence of at most {MAX_INSTRUCTION_CHARS} characters",
+                                  f"{len(instruction)} characters starting {instruction[:40]!r}",
+                                  "Say what to do with which object in one sentence, e.g. 'Pour water from the "
+                                  "travel mug.'"))
     if config is not None and not isinstance(config, ParseConfig):
         raise ConfigError(describe("config", "a ParseConfig or None", type(config).__name__))
     cfg = config or ParseConfig()

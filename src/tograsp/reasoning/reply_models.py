@@ -482,4 +482,8 @@ def load_json_reply(raw: str) -> tuple[bool, Any, list[str]]:
         return True, json.loads(text), problems
     except json.JSONDecodeError as exc:
         problems.append(f"reply is not JSON ({exc.msg} at line {exc.lineno} column {exc.colno})")
-        return False, None, problems
+    except RecursionError:
+        problems.append("reply is not usable JSON (nested too deeply to read); expected one flat JSON object")
+    except ValueError as exc:  # an integer literal longer than Python converts (4300 digits)
+        problems.append(f"reply is not usable JSON ({_show(str(exc))}); expected IDs as small integers")
+    return False, None, problems

@@ -964,7 +964,7 @@ class OpenAICompatibleClient:
         """The server's own error message (OpenAI, vLLM, Ollama, FastAPI shapes), else the body; excerpted."""
         try:
             document = json.loads(body.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError):
+        except (UnicodeDecodeError, ValueError, RecursionError):  # not JSON, too deep, an over-long integer
             return self._excerpt(body)
         message: object = None
         if isinstance(document, dict):
@@ -988,7 +988,7 @@ class OpenAICompatibleClient:
         where = f"reply of {self.config.endpoint} (HTTP {status})"
         try:
             document = json.loads(payload.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError):
+        except (UnicodeDecodeError, ValueError, RecursionError):  # not JSON, too deep, an over-long integer
             raise ModelReplyError(describe(where, "a chat.completion JSON object", self._excerpt(payload),
                                            "Check that the base URL is an OpenAI-compatible API root "
                                            "(it usually ends in /v1).")) from None
