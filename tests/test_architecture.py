@@ -66,7 +66,7 @@ TOP_LEVEL = {
     "__init__": {"core"},
     "__main__": {"cli"},
     "backends": {"core"},
-    "diagnostics": {"core", "backends", "reasoning"},
+    "diagnostics": {"core", "backends", "reasoning", "perception"},  # perception.learned: model folders
     "pipeline": {"core", "backends", "perception", "grasping", "reasoning", "execution", "memory"},
     "outputs": {"core", "grasping", "perception", "pipeline"},
     "replay": {"core", "io", "pipeline", "outputs", "reasoning", "memory"},

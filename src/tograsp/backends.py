@@ -75,6 +75,8 @@ _ANYGRASP_INSTALL = ("pip install graspnetAPI torch and install the AnyGrasp SDK
                      "so that its gsnet module is importable")
 
 _POSTGRES_INSTALL = "pip install 'tograsp[postgres]' (psycopg[binary]>=3.1)"
+# tograsp.perception.learned.loading.INSTALL_HINT; the weights come from a local folder (docs/learned_backends.md)
+_MODELS_INSTALL = "pip install 'tograsp[models]' (torch and transformers>=4.40)"
 
 #: Built-in backends: kind -> tuples (name, target, description, requires, extra, install hint or None).
 #: Only backends that exist in this version are listed.
@@ -103,11 +105,18 @@ BUILTIN_BACKENDS.update({
          "containers", (), None, None),
         ("ghs", "tograsp.perception.ghs:GHSPartProposer",
          "plain GHS: M equal PCA slices of the object mask, labelled 'slice k' (no functional cue)", (), None, None),
+        ("sam-parts", "tograsp.perception.learned.sam_parts:SamPartProposer",
+         "SAM masks from point prompts inside the object, de-duplicated, labelled with the geometric cues; "
+         "weights from a local folder (sam_dir)", ("torch", "transformers"), "models", _MODELS_INSTALL),
     ),
     "object_segmenter": (
         ("tabletop", "tograsp.perception.tabletop:TabletopSegmenter",
          "offline default: table plane + Euclidean clusters of the points standing on it (no recognition)",
          (), None, None),
+        ("grounded-sam", "tograsp.perception.learned.grounded_sam:GroundedSamSegmenter",
+         "OWLv2 or Grounding DINO boxes the parsed target object, SAM masks each box; weights from local folders "
+         "(detector_dir, sam_dir); the tabletop candidates, recorded, when nothing is found",
+         ("torch", "transformers"), "models", _MODELS_INSTALL),
     ),
     "grasp_proposer": (
         ("antipodal", "tograsp.grasping.antipodal:AntipodalProposer",

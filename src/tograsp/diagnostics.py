@@ -1,11 +1,13 @@
-"""What this installation can do: versions, extras, backends, headless rendering, VLM endpoint.
+"""What this installation can do: versions, extras, backends, headless rendering, VLM endpoint, model folders.
 
 :func:`collect_diagnostics` returns a JSON-compatible mapping; ``tograsp doctor``
 prints it. Backends added by installed packages (entry-point group
 ``tograsp.backends``) are listed with the built-ins, each with its ``origin``, and
 under ``"plugins"`` every such entry point, including the ones that were skipped and why.
 Nothing here imports a heavy module into this process: the MuJoCo render check runs in a
-subprocess per OpenGL platform.
+subprocess per OpenGL platform. The learned backends' model folders (``"learned_models"``, and
+``"weights"`` on the ``grounded-sam`` and ``sam-parts`` rows) are the default folders under
+``$TOGRASP_MODELS_DIR``, checked for a ``config.json`` of the right architecture without loading it.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from typing import Any
 
 from tograsp.backends import entry_point_backends, registries
 from tograsp.core.registry import module_available
+from tograsp.perception.learned import model_folder_status  # imports neither torch nor transformers
 from tograsp.reasoning.vlm_client import VLM_ENV  # re-exported: the variables live with the client
 
 __all__ = ["EXTRAS", "VLM_ENV", "collect_diagnostics", "check_mujoco_rendering", "vlm_endpoint_status"]
@@ -31,10 +34,18 @@ EXTRAS: dict[str, tuple[tuple[str, str], ...]] = {
     "cgn": (("torch", "torch"), ("cgn_pytorch", "cgn-pytorch")),
     "web": (),
     "postgres": (("psycopg", "psycopg"),),
+    "models": (("torch", "torch"), ("transformers", "transformers")),
     "dev": (("pytest", "pytest"), ("hypothesis", "hypothesis"), ("ruff", "ruff"), ("selenium", "selenium")),
 }
 
 _CORE_DISTRIBUTIONS = ("numpy", "scipy", "pyyaml", "pillow")
+
+#: Backends that read model folders -> the models they read, as (keys of which one is needed, ...):
+#: grounded-sam needs one detector (its ``detector`` setting) and SAM.
+_LEARNED_FOLDERS: dict[tuple[str, str], tuple[tuple[str, ...], ...]] = {
+    ("object_segmenter", "grounded-sam"): (("owlv2", "grounding-dino"), ("sam",)),
+    ("part_proposer", "sam-parts"): (("sam",),),
+}
 
 _RENDER_SCRIPT = """
 import mujoco
@@ -126,20 +137,26 @@ def collect_diagnostics(render_check: bool = True) -> dict[str, Any]:
             "versions": {dist: _distribution_version(dist) for _, dist in modules},
             "install": f"pip install 'tograsp[{extra}]'",
         }
+    learned = model_folder_status()
     backends: dict[str, Any] = {}
     for kind, reg in registries().items():
         rows = []
         for name in reg.names():
             entry = reg.entry(name)
             availability = entry.availability()
-            rows.append({
+            row = {
                 "name": name,
                 "description": entry.description,
                 "available": availability.available,
                 "missing": list(availability.missing),
                 "install": availability.hint,
                 "origin": entry.origin,
-            })
+            }
+            needs = _LEARNED_FOLDERS.get((kind, name)) if entry.origin == "builtin" else None
+            if needs is not None:  # the default folders; a configured *_dir is checked when the backend loads
+                row["weights"] = {key: learned["models"][key] for keys in needs for key in keys}
+                row["weights_ready"] = all(any(learned["models"][key]["ready"] for key in keys) for keys in needs)
+            rows.append(row)
         backends[kind] = {"description": reg.description, "backends": rows}
     return {
         "tograsp": tograsp.__version__,
@@ -151,4 +168,5 @@ def collect_diagnostics(render_check: bool = True) -> dict[str, Any]:
         "plugins": entry_point_backends(),
         "rendering": check_mujoco_rendering() if render_check else {"skipped": "--no-render-check"},
         "vlm": vlm_endpoint_status(),
+        "learned_models": learned,
     }

@@ -409,10 +409,14 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
         Any error of a stage; its ``record`` attribute is the decision record up to and
         including the failed stage, with an ``error`` entry (type, message, stage).
         ConfigError if the gate's base frame differs from the observation's or a VLM
-        backend has no client; InputError if a rule-based stage is on and the
-        instruction names no object the rule reasoner knows; StageError (with the
-        original as its cause) for an exception that is not a tograsp error.
+        backend has no client; InputError (without a record) if the instruction is not a
+        str, and if a rule-based stage is on and the instruction names no object the rule
+        reasoner knows; StageError (with the original as its cause) for an exception that
+        is not a tograsp error.
     """
+    if not isinstance(instruction, str):  # the record hashes the text: refuse before any stage runs
+        raise InputError(describe("instruction", "the task sentence as a str", type(instruction).__name__,
+                                  "Pass text, e.g. 'Pour water from the mug.' (decode bytes first)."))
     cfg = config or PipelineConfig()
     recorder = _Recorder(observation, instruction, cfg)
     try:
@@ -560,7 +564,11 @@ def _isolate_objects(slot: _Slot, observation: Observation, task: TaskSpec | Non
 
     segmenter = backend_instance("object_segmenter", cfg.object_segmenter,
                                  cfg.backend_config("object_segmenter", cfg.object_segmenter))
-    segmentation = segmenter.segment(observation)
+    if getattr(segmenter, "takes_query", False):  # a text-prompted segmenter (grounded-sam) looks for the target
+        segmentation = segmenter.segment(observation, query=task.target_object if task is not None else None)
+    else:
+        segmentation = segmenter.segment(observation)
+    slot.fall_back(getattr(segmentation, "fallback_reason", None))  # e.g. grounded-sam found nothing: tabletop's
     object_mask, objects = segmentation.objects_mask, segmentation.objects
     target_mask = objects.masks[0] if len(objects) else object_mask
     table_z = _table_z(observation, segmentation)
@@ -696,11 +704,13 @@ def _part_candidates(slot: _Slot, observation: Observation, scene: _SceneObjects
     proposer = backend_instance("part_proposer", cfg.part_proposer,
                                 cfg.backend_config("part_proposer", cfg.part_proposer))
     try:
-        return proposer.propose_parts(observation, scene.target_mask, scene.table_z_m)
+        found: GeometricParts = proposer.propose_parts(observation, scene.target_mask, scene.table_z_m)
     except InputError as exc:
         slot.result = PartsResult(task_region="whole object")
         slot.fall_back(f"no part candidates ({exc})")
         return None
+    slot.fall_back(getattr(found, "fallback_reason", None))  # e.g. sam-parts kept no mask: the geometric cues'
+    return found
 
 
 def _marks_image(observation: Observation, parts: Candidates, object_mask: NDArray[np.bool_]
