@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from tests.grasping.scenes import Box, Cylinder
-from tograsp.core.errors import InputError
+from tograsp.core.errors import ConfigError, InputError
 from tograsp.core.gripper import gripper_preset
 from tograsp.grasping.antipodal import AntipodalConfig, AntipodalProposer, propose_antipodal
 
@@ -164,3 +166,68 @@ def test_a_body_near_the_stroke_is_taken_with_the_hand_fully_open(overhead):
     assert len(wide) and np.allclose(wide.widths_m[_vertical(wide)], FRANKA.max_width_m)
     strict = propose_antipodal(obs, None, AntipodalConfig(min_jaw_margin_m=AntipodalConfig().jaw_margin_m))
     assert not _vertical(_world(strict, obs)).any()  # the old rule: never closed across the body from above
+
+
+# ------------------------------------------------------------------- settings (found by the fuzz suite, bench fuzz)
+
+_NAN, _INF = float("nan"), float("inf")
+
+
+def test_the_defaults_and_a_quarter_to_four_times_each_are_accepted():
+    AntipodalConfig()
+    for item in dataclasses.fields(AntipodalConfig):
+        default = item.default
+        if isinstance(default, bool) or not isinstance(default, (int, float)):
+            continue
+        for factor in (0.25, 4.0):  # as the fuzz suite's valid_scaled cases scale them
+            value = default * factor if default else factor
+            value = max(1, round(value)) if isinstance(default, int) else value
+            if item.name == "max_view_angle_deg":
+                value = min(value, 180.0)  # an angle between two directions
+            assert getattr(AntipodalConfig(**{item.name: value}), item.name) == value
+
+
+def test_every_setting_is_checked():
+    for item in dataclasses.fields(AntipodalConfig):
+        with pytest.raises(ConfigError, match=rf"^AntipodalConfig\.{item.name}: expected .* \(the default is"):
+            AntipodalConfig(**{item.name: "text" if item.name != "gripper" else 3})
+
+
+@pytest.mark.parametrize("name, value", [
+    ("seed", -1), ("seed", 2**63), ("seed", 1.0), ("num_seeds", -(2**63)), ("num_seeds", 0), ("num_seeds", 1_000_001),
+    ("max_seeds", 0), ("max_seeds", 10**9), ("min_candidates", -1), ("max_grasps", 0), ("max_grasps", 2**63 - 1),
+    ("table_ransac_iterations", 0), ("table_ransac_iterations", 10**20), ("normal_neighbours", 2),
+    ("min_cluster_points", 0), ("min_support_points", -3), ("num_seeds", True),
+    ("closing_angles_deg", ()), ("tilt_angles_deg", ()), ("insertion_depths_m", ()),
+    ("insertion_depths_m", (_NAN, _NAN, _NAN)), ("insertion_depths_m", (-1.0, -1.0, -1.0)),
+    ("tilt_angles_deg", (1e308, 1e308, 1e308)), ("closing_angles_deg", (0.0, _INF)), ("tilt_angles_deg", ("x",)),
+    ("voxel_size_m", 0.0), ("voxel_size_m", 1e-300), ("voxel_size_m", _NAN), ("voxel_size_m", 1e308),
+    ("max_range_m", _INF), ("max_range_m", -0.0), ("table_distance_m", -1e-9), ("table_noise_sigmas", -1.0),
+    ("cluster_tolerance_m", 0.5), ("local_radius_m", 0.0), ("jaw_margin_m", 3.0), ("table_clearance_m", -_INF),
+    ("max_view_angle_deg", 400.0), ("nms_angle_deg", 181.0), ("friction_coefficient", 3.0),
+    ("friction_coefficient", 3**0.5), ("max_contact_offset", -0.5), ("occlusion_tolerance_m", 1e308),
+    ("score_weights", (0.0,) * 6), ("score_weights", (-1.0,) * 6), ("score_weights", (_NAN,) * 6),
+    ("score_weights", (1.0,) * 5), ("score_weights", (1e308,) * 6),
+    ("gripper", "three_finger"), ("top_down", 1),
+])
+def test_an_out_of_range_setting_is_a_config_error(name, value):
+    with pytest.raises(ConfigError, match=rf"^AntipodalConfig\.{name}: expected .*, got .*the default is"):
+        AntipodalConfig(**{name: value})
+
+
+def test_too_many_hand_frames_per_seed_are_refused():
+    many = tuple(float(a) for a in range(0, 180, 10))  # 18 closing angles: (3 + 1) * 18 * (3 + 1) = 288 rows
+    assert AntipodalConfig(closing_angles_deg=many).closing_angles_deg == many
+    with pytest.raises(ConfigError, match="at most 4096 .* got 6156 rows"):
+        AntipodalConfig(tilt_angles_deg=tuple(float(a) for a in range(-85, 90, 10)), closing_angles_deg=many,
+                        insertion_depths_m=tuple(0.004 * k for k in range(1, 18)))
+
+
+def test_the_fuzz_reproducers_are_config_errors_through_a_mapping():
+    from tograsp.core.config import config_from_mapping
+    from tograsp.pipeline import PipelineConfig
+
+    for settings in ({"seed": -1}, {"closing_angles_deg": []}, {"insertion_depths_m": [_NAN, _NAN, _NAN]},
+                     {"num_seeds": -9223372036854775808}):
+        with pytest.raises(ConfigError, match=rf"AntipodalConfig\.{next(iter(settings))}: expected"):
+            config_from_mapping(PipelineConfig, {"antipodal": settings})

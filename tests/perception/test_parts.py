@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from tests.grasping.scenes import Box, Cylinder, look_at, render
-from tograsp.core.errors import InputError
+from tograsp.core.errors import ConfigError, InputError
 from tograsp.core.geometry import transform_points
 from tograsp.core.observation import Observation
 from tograsp.perception.parts import (
@@ -213,6 +213,27 @@ def test_config_rejects_bad_ratios():
         PartsConfig(protrusion_grow=0.2, protrusion_reach=0.1)
     with pytest.raises(InputError, match="slices"):
         PartsConfig(slices=1)
+
+
+@pytest.mark.parametrize("name, value", [
+    ("slices", 1000000000), ("slices", 1001), ("slices", 1), ("slices", 2**63 - 1), ("slices", 12.0),
+    ("height_bands", 10**9), ("height_bands", 3), ("min_end_slices", 0), ("min_end_slices", 7),
+    ("min_part_points", 0), ("min_part_points", 10**9), ("first_id", -1), ("first_id", 2**31), ("first_id", True),
+    ("tall_share", float("nan")), ("tall_share", float("inf")), ("tall_share", -0.0), ("tall_share", 10**400),
+    ("tall_share", "0.5"),
+], ids=lambda v: str(v)[:16])
+def test_config_refuses_counts_out_of_range_and_bad_ratios(name, value):
+    # slices = 10**9 allocated 7.5 GiB per object (fuzz case config:2639312409)
+    with pytest.raises(ConfigError, match=rf"^PartsConfig\.{name}: expected .*, got "):
+        PartsConfig(**{name: value})
+
+
+def test_config_accepts_the_defaults_and_generous_counts():
+    default = PartsConfig()
+    assert (default.slices, default.height_bands, default.min_end_slices) == (12, 24, 1)
+    wide = PartsConfig(slices=1000, height_bands=1000, min_end_slices=500, min_part_points=1_000_000, first_id=0)
+    assert (wide.slices, wide.min_end_slices) == (1000, 500)
+    assert PartsConfig(slices=2, min_end_slices=1, height_bands=4, min_part_points=1).slices == 2
 
 
 # ---------------------------------------------------------------------------------------- simulated objects

@@ -30,7 +30,7 @@ from __future__ import annotations
 import logging
 import time
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,7 +38,7 @@ from scipy.spatial import cKDTree
 
 from tograsp.core.errors import ConfigError, InputError, describe
 from tograsp.core.grasps import GraspSet
-from tograsp.core.gripper import GripperGeometry, gripper_preset
+from tograsp.core.gripper import GRIPPER_PRESETS, GripperGeometry, gripper_preset
 from tograsp.core.observation import Observation
 from tograsp.core.pointcloud import (
     Plane,
@@ -162,6 +162,18 @@ class AntipodalConfig:
         above a handle's widest section squeeze it out.
     seed : int
         Seed of the random generator (RANSAC, first farthest point).
+
+    Raises
+    ------
+    ConfigError
+        When a field is out of its range: counts are integers with generous upper bounds
+        (``num_seeds``, ``max_seeds``, ``max_grasps`` at most 1 000 000; ``seed`` in
+        [0, 2**63 - 1]); distances and angles are finite and physical (voxels of 1 mm to
+        1 m, margins and tolerances within 1 m, ``cluster_tolerance_m`` within 10 cm, angles
+        between directions in [0, 180] degrees, ``friction_coefficient`` in [0, 1.73] so its
+        cone stays inside the contact score's 60 degrees); the angle and depth lists are
+        non-empty and finite, with at most 4096 (frame, depth) rows per seed (64 times the
+        default); ``score_weights`` are >= 0 with a positive sum; ``gripper`` names a preset.
     """
 
     gripper: str = "franka"
@@ -200,6 +212,69 @@ class AntipodalConfig:
     max_grasps: int = 100
     score_weights: tuple[float, float, float, float, float, float] = (0.25, 0.1, 0.1, 0.1, 0.15, 0.3)
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        defaults = {f.name: f.default for f in fields(self)}
+
+        def refuse(name: str, expected: str, value: object, fix: str = "Set it within that range") -> ConfigError:
+            return ConfigError(describe(f"AntipodalConfig.{name}", expected, repr(value),
+                                        f"{fix} (the default is {defaults[name]!r})."))
+
+        def number(value: object) -> bool:
+            return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+        if not isinstance(self.gripper, str) or self.gripper not in GRIPPER_PRESETS:
+            raise refuse("gripper", f"a gripper preset, one of {sorted(GRIPPER_PRESETS)}", self.gripper,
+                         "Name one of the presets")
+        # Counts: the lower bound is what the step needs, the upper one far beyond any use (a bound on work).
+        for name, least, most in (("table_ransac_iterations", 1, 10_000), ("normal_neighbours", 3, 256),
+                                  ("min_cluster_points", 1, 2**31 - 1), ("num_seeds", 1, 1_000_000),
+                                  ("min_candidates", 0, 1_000_000), ("max_seeds", 1, 1_000_000),
+                                  ("min_support_points", 1, 1_000_000), ("max_grasps", 1, 1_000_000),
+                                  ("seed", 0, 2**63 - 1)):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and least <= value <= most):
+                raise refuse(name, f"an integer in [{least}, {most}]", value)
+        # Lengths in metres and angles in degrees; NaN and infinities fail the (finite) bounds.
+        for name, low, open_low, high, unit in (
+                ("voxel_size_m", 0.001, False, 1.0, "m"), ("max_range_m", 0.0, True, 100.0, "m"),
+                ("table_distance_m", 0.0, True, 1.0, "m"), ("table_noise_sigmas", 0.0, False, 100.0, "sigmas"),
+                ("min_object_height_m", 0.0, False, 1.0, "m"), ("cluster_tolerance_m", 0.0, True, 0.1, "m"),
+                ("jaw_margin_m", 0.0, False, 1.0, "m"), ("min_jaw_margin_m", 0.0, False, 1.0, "m"),
+                ("fingertip_margin_m", 0.0, False, 1.0, "m"), ("collision_margin_m", 0.0, False, 1.0, "m"),
+                ("approach_corridor_m", 0.0, False, 1.0, "m"), ("table_clearance_m", 0.0, False, 1.0, "m"),
+                ("max_view_angle_deg", 0.0, False, 180.0, "degrees"),
+                ("occlusion_tolerance_m", 0.0, False, 1.0, "m"), ("friction_coefficient", 0.0, False, 1.73, ""),
+                ("visible_contact_slack_deg", 0.0, False, 180.0, "degrees"),
+                ("max_contact_offset", 0.0, False, 2.0, "of half the pad width"),
+                ("local_radius_m", 0.0, True, 0.5, "m"), ("nms_distance_m", 0.0, False, 1.0, "m"),
+                ("nms_angle_deg", 0.0, False, 180.0, "degrees")):
+            value = getattr(self, name)
+            if not (number(value) and (low < value if open_low else low <= value) and value <= high):
+                interval = f"{'(' if open_low else '['}{low:g}, {high:g}]"
+                raise refuse(name, f"a finite number in {interval}{' ' + unit if unit else ''}", value)
+        for name in ("top_down", "table_limited_depth"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise refuse(name, "true or false", getattr(self, name), "Write true or false")
+        for name, first, last, unit in (("tilt_angles_deg", -180.0, 180.0, "degrees"),
+                                        ("closing_angles_deg", -360.0, 360.0, "degrees"),
+                                        ("insertion_depths_m", 0.0, 0.5, "m")):
+            value = getattr(self, name)
+            if not (isinstance(value, (tuple, list)) and value
+                    and all(number(v) and first <= v <= last for v in value)):
+                raise refuse(name, f"a non-empty array of finite numbers in [{first:g}, {last:g}] {unit}", value)
+        rows = ((len(self.tilt_angles_deg) + bool(self.top_down)) * len(self.closing_angles_deg)
+                * (len(self.insertion_depths_m) + bool(self.table_limited_depth)))
+        if rows > 4096:
+            raise ConfigError(describe(
+                "AntipodalConfig.tilt_angles_deg, closing_angles_deg, insertion_depths_m",
+                "at most 4096 (hand frame, insertion depth) rows per seed ((tilts + top_down) * closing angles * "
+                "(depths + table_limited_depth))", f"{rows} rows",
+                "Use fewer angles or depths (the defaults give 64)."))
+        weights = self.score_weights
+        if not (isinstance(weights, (tuple, list)) and len(weights) == 6
+                and all(number(v) and 0.0 <= v <= 1e6 for v in weights) and sum(weights) > 0):
+            raise refuse("score_weights", "6 finite weights in [0, 1e6] with a positive sum", weights)
 
 
 @dataclass(frozen=True, eq=False)

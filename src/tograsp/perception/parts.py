@@ -77,7 +77,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from tograsp.core.errors import InputError, describe
+from tograsp.core.errors import ConfigError, InputError, describe
 from tograsp.core.geometry import transform_points
 from tograsp.core.observation import Observation
 from tograsp.core.records import Candidates
@@ -277,6 +277,16 @@ class PartsConfig:
         Candidates with fewer valid points are dropped (protrusions: twice as many).
     first_id : int
         ID of the first candidate.
+
+    Raises
+    ------
+    ConfigError
+        When a ratio is not a finite number > 0, ``protrusion_grow`` is not below
+        ``protrusion_reach``, or a count is outside its range: ``slices`` in [2, 1000],
+        ``min_end_slices`` in [1, slices // 2], ``height_bands`` in [4, 1000],
+        ``min_part_points`` in [1, 1 000 000], ``first_id`` in [0, 2**31 - 1]. The upper
+        bounds are far beyond any use (1000 slices of a 30 cm tool are 0.3 mm, below the
+        depth camera's pixel pitch) and bound the work and memory per object.
     """
 
     standing_flatness: float = 0.45
@@ -321,17 +331,29 @@ class PartsConfig:
     first_id: int = 1
 
     def __post_init__(self) -> None:
+        defaults = {item.name: item.default for item in fields(self)}
+        float_max = 1.7976931348623157e308  # the largest float
         for item in fields(self):
             value = getattr(self, item.name)
-            if isinstance(value, float) and not (np.isfinite(value) and value > 0):
-                raise InputError(describe(f"PartsConfig.{item.name}", "a positive number", value))
+            if item.type not in (float, "float"):
+                continue
+            if (isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating))
+                    or not 0 < value <= float_max):  # NaN fails it too; exact for a huge int
+                raise ConfigError(describe(f"PartsConfig.{item.name}", "a finite number > 0", repr(value),
+                                           f"The default is {defaults[item.name]!r}."))
         if self.protrusion_grow >= self.protrusion_reach:
-            raise InputError(describe("PartsConfig.protrusion_grow", f"less than protrusion_reach = "
-                                      f"{self.protrusion_reach}", self.protrusion_grow))
-        if self.slices < 2 or self.height_bands < 4 or self.min_end_slices < 1 or self.min_part_points < 1:
-            raise InputError(describe("PartsConfig.slices/height_bands/min_end_slices/min_part_points",
-                                      "slices >= 2, height_bands >= 4, min_end_slices >= 1, min_part_points >= 1",
-                                      (self.slices, self.height_bands, self.min_end_slices, self.min_part_points)))
+            raise ConfigError(describe("PartsConfig.protrusion_grow", f"less than protrusion_reach = "
+                                       f"{self.protrusion_reach}", self.protrusion_grow))
+        # Counts: the upper bounds are far beyond any use and bound the work per object (slices = 10**9
+        # allocated 7.5 GiB); min_end_slices: both ends of the profile must fit in the slices.
+        for name, low, high in (("slices", 2, 1000), ("height_bands", 4, 1000), ("min_part_points", 1, 1_000_000),
+                                ("first_id", 0, 2**31 - 1), ("min_end_slices", 1, None)):
+            value = getattr(self, name)
+            high = self.slices // 2 if high is None else high  # slices is checked by then
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
+                bound = f"[{low}, {high}]" if name != "min_end_slices" else f"[1, slices // 2] = [1, {high}]"
+                raise ConfigError(describe(f"PartsConfig.{name}", f"an integer in {bound}", repr(value),
+                                           f"Set it within that range (the default is {defaults[name]!r})."))
 
 
 @dataclass(frozen=True)
