@@ -63,3 +63,127 @@ def test_objects_mask_drops_debris():
     result = segment_tabletop(noisy)
     assert result.above_table[11, 11] and not result.objects_mask[11, 11]
     np.testing.assert_array_equal(result.objects_mask, result.objects.masks[0])
+
+
+# ---------------------------------------------------------------------------- found by the fuzz suite (bench fuzz)
+
+
+def test_a_plane_through_the_camera_is_not_a_table():
+    from tograsp.core.observation import Observation
+
+    obs = render([Box((0.0, 0.0, 0.04), (0.03, 0.05, 0.04))], T, K)
+    noise = np.random.default_rng(3).uniform(0.0, 2.0, obs.depth_m.shape).astype(np.float32)
+    result = segment_tabletop(Observation(obs.rgb, noise, obs.K, obs.T_base_from_cam, base_frame=obs.base_frame))
+    # pixels along one image line fit a plane through the camera's centre at any depth: never a table
+    assert result.table is None or abs(result.table.offset) >= 0.05
+    assert len(result.objects) == 0 or result.table is not None
+    from tograsp.perception.tabletop import TabletopSegmenterConfig
+
+    edge_on = segment_tabletop(Observation(obs.rgb, noise, obs.K, obs.T_base_from_cam, base_frame=obs.base_frame),
+                               TabletopSegmenterConfig(min_table_distance_m=0.0)).table
+    assert edge_on is not None and abs(edge_on.offset) < 0.05  # what the check refuses
+
+
+def test_segmenter_settings_are_checked():
+    import pytest
+
+    from tograsp.core.errors import ConfigError
+    from tograsp.perception.tabletop import TabletopSegmenterConfig
+
+    for name, value in (("ransac_iterations", 10**20), ("fill_invalid_px", 10**20), ("max_objects", 0),
+                        ("voxel_size_m", 0.0), ("cluster_tolerance_m", float("nan")), ("seed", -1),
+                        ("min_height_m", True)):
+        with pytest.raises(ConfigError, match=f"TabletopSegmenterConfig.{name}"):
+            TabletopSegmenterConfig(**{name: value})
+    with pytest.raises(ConfigError, match="min < max"):
+        TabletopSegmenterConfig(min_height_m=0.2, max_height_m=0.1)
+
+
+# ---------------------------------------------------------------------------- thin parts below the depth threshold
+
+
+def _knife_scene(blade_colour, shadow: bool = False):
+    """A 12 mm handle with a 2 mm blade beside it (below ``min_height_m``), the blade painted ``blade_colour``."""
+    from tograsp.core.observation import Observation
+
+    handle = Box((-0.04, 0.0, 0.006), (0.04, 0.01, 0.006))
+    blade = Box((0.06, 0.0, 0.001), (0.06, 0.008, 0.001))
+    obs = render([handle, blade], T, K)
+    rgb = np.empty_like(obs.rgb)
+    rgb[...] = (150, 120, 160)  # the table
+    rgb += np.random.default_rng(0).integers(0, 4, rgb.shape, dtype=np.uint8)  # sensor noise
+    handle_px, blade_px = _true_mask([handle]), _true_mask([blade]) & ~_true_mask([handle])
+    rgb[handle_px] = (90, 50, 30)
+    rgb[blade_px] = blade_colour
+    if shadow:  # the handle's shadow: the table's colour, darker, on the far side from the blade
+        rows, cols = np.nonzero(handle_px)
+        rgb[rows.min() - 12: rows.min(), cols.min(): cols.max()] = (90, 72, 96)
+        rgb[handle_px] = (90, 50, 30)
+    return Observation(rgb, obs.depth_m, obs.K, obs.T_base_from_cam, base_frame=obs.base_frame), handle_px, blade_px
+
+
+def test_a_blade_of_another_colour_than_the_table_joins_its_handle():
+    from tograsp.perception.tabletop import TabletopSegmenterConfig
+
+    obs, handle_px, blade_px = _knife_scene((200, 200, 205))
+    without = segment_tabletop(obs, TabletopSegmenterConfig(thin_parts=False)).objects.masks[0]
+    mask = segment_tabletop(obs).objects.masks[0]
+    assert (without & blade_px).sum() < 0.05 * blade_px.sum()  # the depth threshold misses the 2 mm blade
+    truth = handle_px | blade_px
+    assert (mask & truth).sum() / (mask | truth).sum() > 0.85
+    assert (mask & blade_px).sum() > 0.8 * blade_px.sum()
+
+
+def test_the_table_colour_and_shadows_are_never_grown_over():
+    obs, handle_px, blade_px = _knife_scene((150, 120, 160), shadow=True)  # a blade the colour of the table
+    mask = segment_tabletop(obs).objects.masks[0]
+    assert (mask & blade_px).sum() < 0.05 * blade_px.sum()  # appearance only: a table-coloured part stays lost
+    assert (mask & ~handle_px).sum() < 0.05 * handle_px.sum()  # the darker shadow is not object
+
+
+def test_a_tall_object_does_not_grow_from_its_silhouette_edge():
+    from tograsp.core.observation import Observation
+
+    tall = Box((0.0, 0.0, 0.08), (0.03, 0.03, 0.08))
+    obs = render([tall], T, K)
+    truth = _true_mask([tall])
+    rgb = np.full_like(obs.rgb, 140)
+    rgb[binary_dilation_px(truth, 2)] = (30, 160, 40)  # colour bleeding 2 px past the silhouette (mixed pixels)
+    coloured = Observation(rgb, obs.depth_m, obs.K, obs.T_base_from_cam, base_frame=obs.base_frame)
+    grown = segment_tabletop(coloured).objects.masks[0]
+    plain = segment_tabletop(Observation(np.full_like(rgb, 140), obs.depth_m, obs.K, obs.T_base_from_cam,
+                                         base_frame=obs.base_frame)).objects.masks[0]
+    foot = binary_dilation_px(_true_mask([Box((0.0, 0.0, 0.01), (0.03, 0.03, 0.01))]), 4)  # its lowest 2 cm
+    assert (grown & ~plain).any()  # the bleed beside the foot may join: the foot's pixels seed the growth
+    assert not (grown & ~plain & ~foot).any()  # never beside the box's upper silhouette
+
+
+def binary_dilation_px(mask, px):
+    from scipy.ndimage import binary_dilation
+
+    return binary_dilation(mask, iterations=px)
+
+
+def test_thin_growth_settings_are_checked():
+    import pytest
+
+    from tograsp.core.errors import ConfigError
+    from tograsp.perception.tabletop import TabletopSegmenterConfig
+
+    for name, value in (("thin_chroma_k", -1.0), ("thin_grow_m", float("inf")), ("thin_seed_m", True),
+                        ("thin_ring_m", (0.04, 0.01)), ("thin_ring_m", (0.01,))):
+        with pytest.raises(ConfigError, match=f"TabletopSegmenterConfig.{name}"):
+            TabletopSegmenterConfig(**{name: value})
+
+
+def test_splitting_cuts_a_can_from_the_box_it_touches():
+    from tograsp.perception.tabletop import TabletopSegmenterConfig
+
+    box, can = Box((-0.035, 0.0, 0.02), (0.035, 0.035, 0.02)), Cylinder((0.03, -0.01), 0.03, 0.12)
+    obs = render([box, can], T, K)
+    assert len(segment_tabletop(obs).objects) == 1  # touching: one Euclidean cluster
+    split = segment_tabletop(obs, TabletopSegmenterConfig(split=True)).objects
+    assert len(split) == 2
+    for shape, other in ((box, can), (can, box)):
+        truth = _true_mask([shape]) & ~_true_mask([other])
+        assert max((m & truth).sum() / (m | truth).sum() for m in split.masks) > 0.7

@@ -9,17 +9,22 @@ distance and returns one numbered mask per cluster, largest first, labelled
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import binary_closing, binary_fill_holes
+from scipy.ndimage import binary_closing, binary_dilation, binary_fill_holes, grey_dilation, uniform_filter
+from scipy.ndimage import label as cc_label
+from scipy.spatial import cKDTree
 
+from tograsp.core.errors import ConfigError, describe
 from tograsp.core.observation import Observation
 from tograsp.core.pointcloud import Plane, euclidean_clusters, fit_plane_ransac
 from tograsp.core.records import Candidates
 
-__all__ = ["TabletopSegmenterConfig", "TabletopSegmentation", "segment_tabletop", "TabletopSegmenter"]
+__all__ = ["TabletopSegmenterConfig", "TabletopSegmentation", "segment_tabletop", "grow_thin_parts",
+           "TabletopSegmenter"]
 
 logger = logging.getLogger(__name__)
 
@@ -55,6 +60,53 @@ class TabletopSegmenterConfig:
         Most candidates returned (largest first).
     seed : int
         Random seed of the plane fit.
+    min_table_distance_m : float
+        The table plane must pass at least this far from the camera's centre. A plane
+        through the centre is seen edge-on, never as a surface; in a depth image of noise,
+        the pixels along one image line fit such a plane, whatever their depths.
+    split : bool
+        Split clusters of touching objects (see :func:`split_cluster`).
+    split_jump_m : float
+        Depth jump between neighbouring pixels that cuts the surface.
+    split_smooth_px : int
+        Half size of the box filter on inverse depth before the concavity is read.
+    split_scale_px : int
+        Pixel offset over which concavity is read.
+    split_concavity : float
+        Valley depth over half-chord above which a pixel is a concave fold.
+    split_min_piece_px : int
+        Pieces smaller than this are never objects of their own.
+    split_ground_m : float
+        A piece stands alone only if its lowest points are within this of the table.
+    split_min_convex_px : int
+        Adjacent pieces joined by at least this many continuous, non-concave pixel contacts merge...
+    split_convex_fraction : float
+        ... when these are at least this fraction of all their continuous contacts (chosen on
+        the tune split, ``tograsp bench clutter --split tune --instances-only``: 0.5 found
+        196/225 instances, 0.65 and 0.8 198/225).
+    split_part_fraction : float
+        A piece that does not reach the table (a handle, a spout) joins the neighbour it
+        touches most, unless it holds more than this fraction of that neighbour's pixels.
+    thin_parts : bool
+        Recover an object's parts too thin to stand above ``min_height_m`` (a steel blade, a
+        fork's tines, 1-3 mm): see :func:`grow_thin_parts`.
+    thin_ring_m : tuple of float
+        (inner, outer) distance from an object's mask of the ring of table pixels whose colour
+        is the table's, there (the local table model: median chromaticity and brightness).
+    thin_chroma_k : float
+        A pixel differs from the table when its chromaticity is farther than this many robust
+        deviations (MAD) of the ring's ...
+    thin_chroma_min : float
+        ... and at least this far (chromaticity units, r/(r+g+b), g/(r+g+b)), ...
+    thin_brighter : float
+        ... or it is brighter than the ring's median by this factor. Darker pixels of the
+        table's chromaticity are shadows, never object.
+    thin_grow_m : float
+        Farthest an object grows over differing table pixels (geodesic, metres at the table).
+    thin_seed_m : float
+        Growth starts only at an object's pixels this low above the table: a thin part rests
+        beside the object's low parts, never below a tall object's silhouette edge (pixels of
+        the object's colour and the table's depth there are mixed pixels).
     """
 
     voxel_size_m: float = 0.005
@@ -68,6 +120,56 @@ class TabletopSegmenterConfig:
     fill_invalid_px: int = 2
     max_objects: int = 12
     seed: int = 0
+    min_table_distance_m: float = 0.05
+    split: bool = False
+    split_jump_m: float = 0.008
+    split_smooth_px: int = 2
+    split_scale_px: int = 4
+    split_concavity: float = 0.3
+    split_min_piece_px: int = 250
+    split_ground_m: float = 0.012
+    split_min_convex_px: int = 6
+    split_part_fraction: float = 0.7
+    split_convex_fraction: float = 0.65
+    thin_parts: bool = True
+    thin_ring_m: tuple[float, float] = (0.01, 0.04)
+    thin_chroma_k: float = 4.0
+    thin_chroma_min: float = 0.02
+    thin_brighter: float = 1.3
+    thin_grow_m: float = 0.25
+    thin_seed_m: float = 0.02
+
+    def __post_init__(self) -> None:
+        for name, low, high in (("ransac_iterations", 1, 10_000), ("ransac_sample", 3, 10**8),
+                                ("min_object_pixels", 1, 2**31 - 1), ("fill_invalid_px", 0, 100),
+                                ("max_objects", 1, 10_000), ("seed", 0, 2**63 - 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+                raise ConfigError(describe(f"TabletopSegmenterConfig.{name}", f"an integer in [{low}, {high}]",
+                                           repr(value)))
+        for name, positive in (("voxel_size_m", True), ("table_distance_m", True), ("min_height_m", False),
+                               ("max_height_m", True), ("cluster_tolerance_m", True),
+                               ("min_table_distance_m", False)):
+            value = getattr(self, name)
+            if (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
+                    or value < 0 or (positive and value == 0)):
+                raise ConfigError(describe(f"TabletopSegmenterConfig.{name}",
+                                           f"a finite distance {'> 0' if positive else '>= 0'} in metres",
+                                           repr(value)))
+        for name in ("thin_chroma_k", "thin_chroma_min", "thin_brighter", "thin_grow_m", "thin_seed_m"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < 1e3:
+                raise ConfigError(describe(f"TabletopSegmenterConfig.{name}", "a finite number in [0, 1000)",
+                                           repr(value)))
+        ring = self.thin_ring_m
+        if (not isinstance(ring, (tuple, list)) or len(ring) != 2
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in ring)
+                or not 0 <= ring[0] < ring[1] <= 1.0):
+            raise ConfigError(describe("TabletopSegmenterConfig.thin_ring_m", "(inner, outer) metres, "
+                                       "0 <= inner < outer <= 1", repr(ring)))
+        if self.max_height_m <= self.min_height_m:
+            raise ConfigError(describe("TabletopSegmenterConfig.min_height_m, max_height_m", "min < max",
+                                       f"({self.min_height_m!r}, {self.max_height_m!r})"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,6 +211,10 @@ def segment_tabletop(observation: Observation, config: TabletopSegmenterConfig |
     sample = points if len(points) <= cfg.ransac_sample else points[rng.choice(len(points), cfg.ransac_sample,
                                                                                replace=False)]
     table = fit_plane_ransac(sample, cfg.table_distance_m, cfg.ransac_iterations, rng)
+    if table is not None and abs(table.offset) < cfg.min_table_distance_m:
+        logger.warning("tabletop segmenter: the dominant plane passes %.3f m from the camera, seen edge-on: not a "
+                       "table", abs(table.offset))
+        table = None
     if table is None:
         logger.warning("tabletop segmenter: no table plane found; no objects")
         return TabletopSegmentation(empty, None, np.zeros((h, w), bool))
@@ -124,6 +230,8 @@ def segment_tabletop(observation: Observation, config: TabletopSegmenterConfig |
     labels_voxel = euclidean_clusters(_voxel_means(obj_points, inverse.reshape(-1), len(first)),
                                       cfg.cluster_tolerance_m, 1)
     labels_pixel = labels_voxel[inverse.reshape(-1)]
+    if cfg.split:
+        labels_pixel = _split_clusters(observation, obj_pixels, obj_points, height[standing], labels_pixel, cfg)
     invalid = ~observation.valid_depth
     masks, scores = [], []
     for label in range(int(labels_pixel.max()) + 1):
@@ -141,10 +249,114 @@ def segment_tabletop(observation: Observation, config: TabletopSegmenterConfig |
     if not len(order):
         return TabletopSegmentation(empty, table, above)
     masks_arr = np.stack([masks[i] for i in order])
+    if cfg.thin_parts:
+        height_image = np.full((h, w), np.nan)
+        height_image[pixels[:, 0], pixels[:, 1]] = height
+        masks_arr = grow_thin_parts(observation, masks_arr, height_image, cfg)
     n = len(order)
     candidates = Candidates(masks_arr, tuple(f"object {i + 1}" for i in range(n)), np.ones(n),
                             ("tabletop-clusters",) * n, kind="object")
     return TabletopSegmentation(candidates, table, above)
+
+
+def _chromaticity(rgb: NDArray[np.uint8]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(H, W, 2) chromaticity r/(r+g+b), g/(r+g+b) and (H, W) brightness (mean of the channels, 1-256)."""
+    values = rgb.astype(np.float64) + 1.0
+    total = values.sum(axis=-1)
+    return values[..., :2] / total[..., None], total / 3.0
+
+
+def grow_thin_parts(observation: Observation, masks: NDArray[np.bool_], height_m: NDArray[np.float64],
+                    config: TabletopSegmenterConfig | None = None) -> NDArray[np.bool_]:
+    """Grow object masks over the table pixels of their own colour: parts too thin for the depth threshold.
+
+    A steel blade or a fork's tines (1-3 mm) lie within the table's height band, so the
+    depth threshold leaves them out and the object looks shorter than it is. Around each
+    object, a ring of table pixels (``thin_ring_m``) gives the local table colour (median
+    chromaticity and brightness, robust to the few object pixels in it). Table-height pixels
+    that differ from it (chromaticity beyond ``thin_chroma_k`` MADs and ``thin_chroma_min``,
+    or brighter by ``thin_brighter``) and are connected to the object's low pixels (within
+    ``thin_seed_m`` of the table) join it, out to ``thin_grow_m``; an object's shadow
+    (darker, the table's chromaticity) does not, nor do pixels within 2 px of its taller
+    pixels (its silhouette's mixed pixels). Objects
+    grow together, one pixel ring at a time, so a pixel joins the nearest object whose
+    table model it differs from. Appearance only: a part the colour of the table stays lost.
+
+    Parameters
+    ----------
+    observation : Observation
+        The frame (``rgb``, depth for the metric scale, ``K``).
+    masks : numpy.ndarray of bool, shape (N, H, W)
+        The objects, disjoint.
+    height_m : numpy.ndarray of float, shape (H, W)
+        Height of each pixel above the table plane, metres (NaN without valid depth). Pixels
+        from ``-table_distance_m`` to ``min_height_m`` are the table's.
+    config : TabletopSegmenterConfig, optional
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (N, H, W)
+        The grown masks (each a superset of its input), disjoint.
+    """
+    cfg = config or TabletopSegmenterConfig()
+    n, h, w = masks.shape
+    with np.errstate(invalid="ignore"):
+        near_table = (height_m >= -cfg.table_distance_m) & (height_m <= cfg.min_height_m)
+        low = height_m <= cfg.thin_seed_m
+    if n == 0 or not near_table.any():
+        return masks
+    chroma, brightness = _chromaticity(observation.rgb)
+    union = masks.any(axis=0)
+    # beside an object's taller pixels lies its silhouette edge (mixed pixels), never a thin part of it
+    free = near_table & ~union & ~binary_dilation(union & ~low, iterations=2)
+    fx = float(observation.K[0, 0])
+    depth = np.where(observation.valid_depth, observation.depth_m, np.nan)
+    differs = np.zeros((n, h, w), bool)
+    steps = 0
+    for k in range(n):
+        z = float(np.nanmedian(depth[masks[k]])) if np.isfinite(depth[masks[k]]).any() else np.nan
+        if not np.isfinite(z) or z <= 0:
+            continue
+        inner, outer = (max(int(round(r * fx / z)), 1) for r in cfg.thin_ring_m)
+        rows, cols = np.nonzero(masks[k])
+        r0, r1 = max(rows.min() - outer - 1, 0), min(rows.max() + outer + 2, h)
+        c0, c1 = max(cols.min() - outer - 1, 0), min(cols.max() + outer + 2, w)
+        window = masks[k, r0:r1, c0:c1]
+        ring = (binary_dilation(window, iterations=outer) & ~binary_dilation(window, iterations=inner)
+                & free[r0:r1, c0:c1])
+        if ring.sum() < 30:
+            continue
+        ring_chroma = chroma[r0:r1, c0:c1][ring]
+        centre = np.median(ring_chroma, axis=0)
+        spread = float(np.linalg.norm(1.4826 * np.median(np.abs(ring_chroma - centre), axis=0)))
+        threshold = max(cfg.thin_chroma_k * spread, cfg.thin_chroma_min)
+        table_brightness = float(np.median(brightness[r0:r1, c0:c1][ring]))
+        reach = int(math.ceil(cfg.thin_grow_m * fx / z))  # growth stays within the box grown by this
+        g0, g1 = max(rows.min() - reach, 0), min(rows.max() + reach + 1, h)
+        e0, e1 = max(cols.min() - reach, 0), min(cols.max() + reach + 1, w)
+        differs[k, g0:g1, e0:e1] = free[g0:g1, e0:e1] & (
+            (np.linalg.norm(chroma[g0:g1, e0:e1] - centre, axis=-1) > threshold)
+            | (brightness[g0:g1, e0:e1] > cfg.thin_brighter * table_brightness))
+        steps = max(steps, reach)
+    if not differs.any():
+        return masks
+    labels = np.zeros((h, w), np.int64)
+    for k in range(n):
+        labels[masks[k] & low] = k + 1
+    candidates: NDArray[np.bool_] = np.asarray(differs.any(axis=0), bool)
+    for _ in range(steps):
+        reach = grey_dilation(labels, size=(3, 3))
+        new = candidates & (labels == 0) & (reach > 0)
+        if not new.any():
+            break
+        rows, cols = np.nonzero(new)
+        accepted = differs[reach[rows, cols] - 1, rows, cols]
+        if not accepted.any():
+            break
+        labels[rows[accepted], cols[accepted]] = reach[rows[accepted], cols[accepted]]
+        candidates[rows[accepted], cols[accepted]] = False
+    grown: NDArray[np.bool_] = masks | ((labels[None] == np.arange(1, n + 1)[:, None, None]) & free)
+    return grown
 
 
 def _fill_invalid(mask: NDArray[np.bool_], invalid: NDArray[np.bool_], radius_px: int) -> NDArray[np.bool_]:
@@ -176,3 +388,179 @@ class TabletopSegmenter:
     def segment(self, observation: Observation) -> TabletopSegmentation:
         """Object candidates of one observation."""
         return segment_tabletop(observation, self.config)
+
+
+def _split_clusters(observation: Observation, pixels: NDArray[np.int64], points: NDArray[np.float64],
+                    heights: NDArray[np.float64], labels: NDArray[np.int64], cfg: TabletopSegmenterConfig
+                    ) -> NDArray[np.int64]:
+    out = labels.copy()
+    next_label = int(labels.max()) + 1
+    depth = np.where(observation.valid_depth, observation.depth_m, 0.0).astype(np.float64)
+    fx = float(observation.K[0, 0])
+    for label in range(int(labels.max()) + 1):
+        sel = np.flatnonzero(labels == label)
+        if len(sel) < 2 * cfg.split_min_piece_px:
+            continue
+        sub = split_cluster(depth, pixels[sel], points[sel], heights[sel], fx, cfg)
+        for k in range(1, int(sub.max()) + 1):
+            out[sel[sub == k]] = next_label
+            next_label += 1
+    return out
+
+
+def split_cluster(depth: NDArray[np.float64], pixels: NDArray[np.int64], points: NDArray[np.float64],
+                  heights: NDArray[np.float64], fx: float, cfg: TabletopSegmenterConfig) -> NDArray[np.int64]:
+    """Split one Euclidean cluster of touching objects into pieces, one per object.
+
+    The cluster's depth image is cut where neighbouring pixels jump by more than
+    ``split_jump_m`` (an occluding edge: the farther pixel is cut) and where the surface
+    folds concavely (the box-smoothed inverse depth lies more than ``split_concavity``
+    half-chords below the chord of its neighbours ``split_scale_px`` away, in four
+    directions); the connected pieces of at least ``split_min_piece_px`` pixels seed a
+    nearest-neighbour labelling of the rest. Pieces joined by enough continuous, convex
+    contacts merge again (the convex connections of LCCP, Stein et al. 2014), and pieces that
+    do not reach down to the table (a handle, a spout) join the neighbour they touch most.
+
+    Parameters
+    ----------
+    depth : numpy.ndarray of float, shape (H, W)
+        Depth image, metres, 0 where invalid.
+    pixels : numpy.ndarray of int, shape (N, 2)
+        (row, column) of the cluster's pixels.
+    points : numpy.ndarray of float, shape (N, 3)
+        Their points, metres (any one frame).
+    heights : numpy.ndarray of float, shape (N,)
+        Their heights above the table, metres.
+    fx : float
+        Focal length, pixels.
+    cfg : TabletopSegmenterConfig
+
+    Returns
+    -------
+    numpy.ndarray of int, shape (N,)
+        Piece label 0..P-1 of each pixel (all 0 when the cluster is one object).
+    """
+    n = len(pixels)
+    zero = np.zeros(n, np.int64)
+    margin = cfg.split_scale_px + cfg.split_smooth_px + 2
+    h, w = depth.shape
+    v0, u0 = max(int(pixels[:, 0].min()) - margin, 0), max(int(pixels[:, 1].min()) - margin, 0)
+    v1, u1 = min(int(pixels[:, 0].max()) + margin + 1, h), min(int(pixels[:, 1].max()) + margin + 1, w)
+    pv, pu = pixels[:, 0] - v0, pixels[:, 1] - u0
+    mask = np.zeros((v1 - v0, u1 - u0), bool)
+    mask[pv, pu] = True
+    z = np.where(mask, depth[v0:v1, u0:u1], 0.0)
+    cut = np.zeros_like(mask)
+    # depth jumps between 4-neighbours of the cluster
+    for axis in (0, 1):
+        a = np.diff(z, axis=axis)
+        both = mask[:-1, :] & mask[1:, :] if axis == 0 else mask[:, :-1] & mask[:, 1:]
+        far_second = both & (a > cfg.split_jump_m)  # the second pixel is the farther one: it is occluded
+        far_first = both & (-a > cfg.split_jump_m)
+        if axis == 0:
+            cut[:-1, :] |= far_first
+            cut[1:, :] |= far_second
+        else:
+            cut[:, :-1] |= far_first
+            cut[:, 1:] |= far_second
+    # concave folds: the smoothed inverse depth lies below the chord of its neighbours
+    inv = np.where(mask, 1.0 / np.where(mask, z, 1.0), 0.0)
+    size = 2 * cfg.split_smooth_px + 1
+    weight = uniform_filter(mask.astype(float), size)
+    smooth = np.where(mask, uniform_filter(inv, size) / np.maximum(weight, 1e-9), 0.0)
+    s = cfg.split_scale_px
+    concave = np.zeros(mask.shape)
+    hh, ww = mask.shape
+    for dv, du in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        ov, ou = dv * s, du * s
+        # centre c = [s: -s]; left = c - o, right = c + o
+        vs, us = slice(ov, hh - ov), slice(max(ou, -ou, 0), ww - max(ou, -ou, 0))
+        lv, lu = slice(0, hh - 2 * ov), slice(max(ou, -ou, 0) - ou, ww - max(ou, -ou, 0) - ou)
+        rv, ru = slice(2 * ov, hh), slice(max(ou, -ou, 0) + ou, ww - max(ou, -ou, 0) + ou)
+        ok = mask[vs, us] & mask[lv, lu] & mask[rv, ru]
+        c = smooth[vs, us]
+        valley = (smooth[lv, lu] + smooth[rv, ru] - 2 * c) / 2  # inverse-depth sagitta, > 0 in a valley
+        zc = np.where(ok, 1.0 / np.maximum(c, 1e-9), 0.0)
+        ratio = np.where(ok, valley * zc * zc / (s * np.maximum(zc, 1e-9) / fx), 0.0)
+        concave[vs, us] = np.maximum(concave[vs, us], ratio)
+    cut |= mask & (concave > cfg.split_concavity)
+    comp, count = cc_label(mask & ~cut)
+    if count < 2:
+        return zero
+    sizes = np.bincount(comp.ravel(), minlength=count + 1)
+    big = [k for k in range(1, count + 1) if sizes[k] >= cfg.split_min_piece_px]
+    if len(big) < 2:
+        return zero
+    piece_of_pixel = comp[pv, pu]
+    seeds = np.isin(piece_of_pixel, big)
+    seed_index = {k: i for i, k in enumerate(big)}
+    lab = np.full(n, -1, np.int64)
+    lab[seeds] = [seed_index[k] for k in piece_of_pixel[seeds]]
+    tree = cKDTree(points[seeds])
+    _, nearest = tree.query(points[~seeds])
+    lab[~seeds] = lab[seeds][nearest]
+    # merge pieces joined by continuous, non-concave surface (LCCP's convex connections)
+    img = np.full(mask.shape, -1, np.int64)
+    img[pv, pu] = lab
+    pts = np.zeros(mask.shape + (3,))
+    pts[pv, pu] = points
+    hmap = np.full(mask.shape, np.inf)
+    hmap[pv, pu] = heights
+    p = int(lab.max()) + 1
+    contacts = np.zeros((p, p))
+    convex = np.zeros((p, p))
+    for dv, du in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        sa = (slice(0, mask.shape[0] - dv), slice(max(-du, 0), mask.shape[1] - max(du, 0)))
+        sb = (slice(dv, mask.shape[0]), slice(max(du, 0), mask.shape[1] - max(-du, 0)))
+        la, lb = img[sa], img[sb]
+        pair = (la >= 0) & (lb >= 0) & (la != lb)
+        if not pair.any():
+            continue
+        dist = np.linalg.norm(pts[sa][pair] - pts[sb][pair], axis=1)
+        near = dist < cfg.split_jump_m
+        flat = near & (np.maximum(concave[sa][pair], concave[sb][pair]) < cfg.split_concavity)
+        ia, ib = la[pair], lb[pair]
+        np.add.at(contacts, (ia, ib), near)
+        np.add.at(convex, (ia, ib), flat)
+    contacts, convex = contacts + contacts.T, convex + convex.T
+    parent = list(range(p))
+
+    def find(x: int) -> int:
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for i in range(p):
+        for j in range(i + 1, p):
+            if convex[i, j] >= cfg.split_min_convex_px and convex[i, j] >= cfg.split_convex_fraction * contacts[i, j]:
+                parent[find(i)] = find(j)
+    roots = np.array([find(i) for i in range(p)])
+    _, lab = np.unique(roots[lab], return_inverse=True)
+    lab = lab.reshape(-1)
+    # pieces that do not reach down to the table are parts of their neighbours (handles, spouts)
+    valid = depth[v0:v1, u0:u1] > 0
+    done: set[int] = set()
+    while int(lab.max()) >= 1:
+        p = int(lab.max()) + 1
+        img[pv, pu] = lab
+        sizes = np.bincount(lab, minlength=p)
+        low = np.array([np.percentile(heights[lab == k], 2) for k in range(p)])
+        floating = [int(k) for k in np.argsort(-low) if low[k] > cfg.split_ground_m and int(k) not in done]
+        if not floating:
+            break
+        k = floating[0]
+        own = img == k
+        ring = binary_dilation(own, iterations=2) & ~own & valid
+        others = img[ring]
+        touching = np.bincount(others[others >= 0], minlength=p)
+        touching[k] = 0
+        target = int(np.argmax(touching))
+        if touching[target] == 0 or sizes[k] > cfg.split_part_fraction * sizes[target]:
+            done.add(k)
+            continue
+        lab[lab == k] = target
+        _, lab = np.unique(lab, return_inverse=True)
+        lab = lab.reshape(-1)
+        done = set()
+    return lab
