@@ -606,7 +606,7 @@ def _object_sizes(observation: Observation, objects: Candidates, table_z: float,
     for cid, mask in zip(objects.ids, objects.masks, strict=True):
         try:
             size = measure_object(observation, mask, table_z, parts)
-            sizes.append(ObjectSize(int(cid), size.shape, size.height_m, size.length_m))
+            sizes.append(ObjectSize(int(cid), size.shape, size.height_m, size.length_m, size.widest_m, size.taper))
         except InputError:
             sizes.append(ObjectSize(int(cid), "upright", 0.0, 0.0))
     return sizes

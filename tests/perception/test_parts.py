@@ -643,3 +643,26 @@ def test_a_tapered_body_reports_its_narrow_band_where_a_side_grasp_fits(built):
     assert width["lower body"] < width["upper body"] - 0.004
     top_d, base_d = dims["diameter_m"], dims["diameter_m"] * dims["base_fraction"]
     assert base_d - 0.006 < width["lower body"] < (top_d + base_d) / 2
+
+
+@pytest.mark.parametrize("head_across", [0.08, 0.12])
+def test_the_widest_cross_section_is_the_hammer_head(built, head_across):
+    obs, mask, _, _, table_z = built(f"hammer head {head_across}", lying_hammer(head_across=head_across), yaw=0.7)
+    geometry = measure_object(obs, mask, table_z)
+    # one view sees the head's near side and top: its width across the handle, within a few millimetres
+    assert geometry.widest_m == pytest.approx(head_across, abs=0.012)
+    assert geometry.widest_m > 2.5 * 0.026  # far wider than the handle
+    assert geometry.width_m <= geometry.widest_m
+    assert geometry.taper > 2.5  # the head over the median section, which is the handle's
+
+
+def test_a_uniform_strip_has_no_taper(built):
+    from tograsp.sim.objects import GeomSpec, ObjectSpec, PartSpec
+
+    strip = GeomSpec("box", (0.09, 0.017, 0.006), (0.0, 0.0, 0.006), rgba=(0.2, 0.2, 0.25, 1.0), name="strip")
+    obs, mask, _, _, table_z = built("comb-like strip", ObjectSpec("comb", "comb", (PartSpec("grip", "grasp",
+                                                                                             (strip,)),),
+                                                                   mass_kg=0.03), yaw=0.7)
+    geometry = measure_object(obs, mask, table_z)
+    assert 1.0 <= geometry.taper < 1.2
+    assert geometry.widest_m == pytest.approx(0.034, abs=0.006)

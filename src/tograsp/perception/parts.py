@@ -512,6 +512,12 @@ class ObjectGeometry:
         Valid depth points.
     reading : ShapeReading, optional
         The measurements behind ``shape``.
+    widest_m : float, optional
+        Width of the footprint's widest cross-section: the largest 5th-95th percentile extent
+        across the principal axis among ``PartsConfig.slices`` equal slices along it that hold
+        at least ``min_part_points`` points (a hammer's head, a spoon's bowl).
+    taper : float, optional
+        ``widest_m`` over the median of those slices' widths (1 for a uniform strip).
     """
 
     shape: Shape
@@ -520,6 +526,8 @@ class ObjectGeometry:
     width_m: float
     points: int
     reading: ShapeReading | None = None
+    widest_m: float | None = None
+    taper: float | None = None
 
     @property
     def elongation(self) -> float:
@@ -671,7 +679,20 @@ def measure_object(observation: Observation, object_mask: NDArray[np.bool_], tab
     cloud = _lift(observation, object_mask, table_z_m, cfg)
     reading, _ = _reading(cloud, cfg)
     g = cloud.geometry
-    return ObjectGeometry(reading.shape, g.height_m, g.length_m, g.width_m, g.points, reading)
+    widest, taper = _sections(cloud, cfg)
+    return ObjectGeometry(reading.shape, g.height_m, g.length_m, g.width_m, g.points, reading, widest, taper)
+
+
+def _sections(cloud: _Cloud, cfg: PartsConfig) -> tuple[float, float]:
+    """The widest cross-section across the principal axis and the taper (see :class:`ObjectGeometry`)."""
+    low, high = np.percentile(cloud.along, [5, 95])
+    index = np.clip(((cloud.along - low) / max(high - low, 1e-9) * cfg.slices).astype(np.int64), 0, cfg.slices - 1)
+    widths = [_robust_range(cloud.across[index == k]) for k in range(cfg.slices)
+              if np.count_nonzero(index == k) >= cfg.min_part_points]
+    if high <= low or not widths:
+        return cloud.geometry.width_m, 1.0
+    widest = max(widths)
+    return widest, widest / max(float(np.median(widths)), 1e-3)
 
 
 def geometric_parts(observation: Observation, object_mask: NDArray[np.bool_], table_z_m: float,

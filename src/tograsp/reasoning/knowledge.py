@@ -56,6 +56,14 @@ class ObjectKnowledge:
     part_words : Mapping[str, str]
         Words a person uses for a part of this object in particular -> the part
         (``{"head": "bowl"}`` for a spoon); general words are in :data:`PART_WORDS`.
+    width_m : tuple of float
+        Typical (low, high) width of the widest cross-section of its footprint, across its
+        length, metres (a hammer's head, a spoon's bowl, a brush's bristles); (0, 1) where it
+        says nothing (upright objects).
+    taper : tuple of float
+        Typical (low, high) ratio of the footprint's widest cross-section to its median one
+        (1 for a uniform strip: a comb, a table knife; a spoon's bowl on its handle, a
+        hammer's head on its shaft much more); (1, 11) where it says nothing.
     """
 
     name: str
@@ -66,6 +74,8 @@ class ObjectKnowledge:
     height_m: tuple[float, float] = (0.0, 1.0)
     length_m: tuple[float, float] = (0.0, 1.0)
     part_words: Mapping[str, str] = field(default_factory=dict)
+    width_m: tuple[float, float] = (0.0, 1.0)
+    taper: tuple[float, float] = (1.0, 11.0)
 
 
 @dataclass(frozen=True)
@@ -189,8 +199,11 @@ def _objects() -> dict[str, ObjectKnowledge]:
         # 16 oz claw hammer ~330 mm); lying flat it is as high as its face (22-35 mm) or handle (25-35 mm).
         # The length range starts at 200 mm so that a handle seen without its head (a metal head split off
         # as a separate depth cluster leaves 220-310 mm of handle) still reads as the hammer.
+        # Lying on its side, the head spans 75-150 mm across the handle (8 oz heads ~75 mm, mallets to 150 mm).
         ObjectKnowledge("hammer", ("mallet", "claw hammer"), "elongated", {"handle": "narrow end", "head": "wide end"},
-                        ("handle",), (0.015, 0.05), (0.20, 0.40)),
+                        ("handle",), (0.015, 0.05), (0.20, 0.40), width_m=(0.07, 0.16),
+                        # head 75-150 mm across a 25-35 mm handle, which is most of the length: 2.2-6.5
+                        taper=(2.2, 6.5)),
         # table knives 210-245 mm, steak knives 220-250 mm, paring knives 170-210 mm, chef's knives 300-360 mm
         # (flatware and cutlery catalogues). Lying flat: blade 1-2.5 mm thick, 15-25 mm wide (chef's 40-50 mm);
         # handle 2-5 mm for stamped steel, 6-10 mm forged, 15-25 mm wood or plastic, 12-25 mm wide.
@@ -202,7 +215,10 @@ def _objects() -> dict[str, ObjectKnowledge]:
         ObjectKnowledge("knife", ("blade", "cleaver", "table knife", "kitchen knife", "steak knife"), "elongated",
                         {"handle": "thick end", "blade": "thin end"},
                         ("handle",), (0.002, 0.03), (0.16, 0.37),
-                        {"edge": "blade", "tip": "blade", "point": "blade", "head": "blade"}),
+                        {"edge": "blade", "tip": "blade", "point": "blade", "head": "blade"}, width_m=(0.012, 0.055),
+                        # a table knife's 15-25 mm blade on a 12-25 mm handle (about 1-1.6); a chef's 40-50 mm
+                        # heel on a 20-25 mm handle to about 2.2
+                        taper=(1.0, 2.2)),
         # dinner forks 180-210 mm, dessert and salad forks 150-180 mm (flatware catalogues). Lying flat the
         # tines curve up 8-15 mm while a stamped-steel handle is 2-5 mm thick: the tines are the *thick* end of a
         # real fork, and its handle is the narrow end (head 20-28 mm across, handle 8-20 mm). On the generator's
@@ -211,21 +227,34 @@ def _objects() -> dict[str, ObjectKnowledge]:
         # tines). Part cues, tune split (parts.py, 45 visible handles): "narrow end" mIoU 0.67, "thick end" 0.60.
         ObjectKnowledge("fork", ("dinner fork", "table fork"), "elongated",
                         {"handle": "narrow end", "tines": "wide end"}, ("handle",),
-                        (0.002, 0.03), (0.13, 0.23), {"head": "tines", "tip": "tines", "point": "tines"}),
+                        (0.002, 0.03), (0.13, 0.23), {"head": "tines", "tip": "tines", "point": "tines"},
+                        width_m=(0.015, 0.03),
+                        # a 20-28 mm head on an 8-20 mm handle, which is about 60% of the length: 1.2-3
+                        taper=(1.2, 3.0)),
         # dinner spoons 180-210 mm, teaspoons 120-150 mm, serving spoons to 230 mm (flatware catalogues); the
         # bowl (25-45 mm across, 6-14 mm deep) is the wide end whatever the handle's thickness (2-5 mm steel,
         # 7-16 mm plastic or wood). Generator check (20 seeds): handle "narrow" 20 of 20.
         ObjectKnowledge("spoon", ("scoop", "teaspoon", "tablespoon", "dessert spoon"), "elongated",
                         {"handle": "narrow end", "bowl": "wide end"},
-                        ("handle",), (0.002, 0.03), (0.11, 0.24), {"head": "bowl", "tip": "bowl"}),
-        # pocket combs 120-130 mm, handle combs 180-220 mm, 2-8 mm thick (hairdressing supply catalogues)
+                        ("handle",), (0.002, 0.03), (0.11, 0.24), {"head": "bowl", "tip": "bowl"},
+                        width_m=(0.02, 0.05),
+                        # a 25-45 mm bowl on an 8-20 mm handle, which is about 70% of the length: 1.5-4.5
+                        taper=(1.5, 4.5)),
+        # pocket combs 120-130 mm, handle combs 180-220 mm, 2-8 mm thick (hairdressing supply catalogues); 20-45 mm
+        # across the teeth and spine (teeth 15-35 mm long)
         ObjectKnowledge("comb", (), "elongated", {"grip": "narrow end", "handle": "narrow end", "teeth": "wide end"},
-                        ("grip",), (0.002, 0.025), (0.10, 0.23), {"handle": "grip", "spine": "grip"}),
-        # pastry brushes 160-230 mm, 1-2 in paint brushes 180-250 mm, 3 in brushes to 280 mm; handles
-        # 10-25 mm thick (kitchenware and decorating catalogues)
+                        ("grip",), (0.002, 0.025), (0.10, 0.23), {"handle": "grip", "spine": "grip"},
+                        width_m=(0.018, 0.05),
+                        # pocket combs are uniform strips; a handle comb's 10-15 mm grip is under half its
+                        # length, so the median section is the teeth's: 1-1.6
+                        taper=(1.0, 1.6)),
+        # pastry brushes 160-230 mm, 1-2 in paint brushes 180-250 mm, 3 in brushes to 280 mm; heads 25-80 mm
+        # wide; handles 10-25 mm thick (kitchenware and decorating catalogues)
         ObjectKnowledge("brush", ("paintbrush", "pastry brush", "basting brush"), "elongated",
                         {"handle": "narrow end", "bristles": "wide end"}, ("handle",), (0.008, 0.035), (0.14, 0.29),
-                        {"head": "bristles", "tip": "bristles", "hairs": "bristles"}),
+                        {"head": "bristles", "tip": "bristles", "hairs": "bristles"}, width_m=(0.02, 0.085),
+                        # a 25-80 mm head on a 10-25 mm handle, which is 60-70% of the length: 1.2-4.5
+                        taper=(1.2, 4.5)),
         # cooking pots: stockpots and casseroles 180-280 mm across, 100-200 mm tall, 250-360 mm with their two
         # side handles; saucepans 140-200 mm across, 70-110 mm tall, 300-420 mm with a long handle
         # (cookware catalogues). Wider than any parallel-jaw stroke: a pot is held by a handle.
@@ -246,17 +275,24 @@ def _objects() -> dict[str, ObjectKnowledge]:
         # handle and the narrower neck; tune split (parts.py, 30 handles): "thick end" mIoU 0.91, "narrow end" 0.79.
         ObjectKnowledge("spatula", ("turner", "fish slice", "flipper", "egg turner"), "elongated",
                         {"handle": "thick end", "blade": "thin end"}, ("handle",), (0.008, 0.04), (0.24, 0.38),
-                        {"head": "blade", "edge": "blade", "tip": "blade", "face": "blade"}),
+                        {"head": "blade", "edge": "blade", "tip": "blade", "face": "blade"}, width_m=(0.045, 0.11),
+                        # a 50-100 mm blade on a 15-25 mm handle and neck, about 60% of the length: 2-5
+                        taper=(2.0, 5.0)),
         # soup ladles 280-380 mm: handle 200-300 mm, bowl 60-100 mm across, 30-50 mm deep (kitchen-utensil
         # catalogues); lying on its back it is as high as the bowl's rim
         ObjectKnowledge("ladle", ("soup ladle", "dipper"), "elongated", {"handle": "narrow end", "bowl": "wide end"},
-                        ("handle",), (0.02, 0.08), (0.22, 0.40), {"head": "bowl", "cup": "bowl", "tip": "bowl"}),
+                        ("handle",), (0.02, 0.08), (0.22, 0.40), {"head": "bowl", "cup": "bowl", "tip": "bowl"},
+                        width_m=(0.05, 0.11),
+                        # a 60-100 mm bowl on a 15-25 mm handle, about 75% of the length: 2.5-6
+                        taper=(2.5, 6.0)),
         # screwdrivers: standard 150-330 mm (handle 90-120 mm long, 25-40 mm across; blade 75-200 mm, 4-8 mm
         # across); stubby 70-100 mm; precision 100-180 mm with a 10-16 mm handle (hand-tool catalogues)
         ObjectKnowledge("screwdriver", ("screw driver", "flathead", "phillips screwdriver"), "elongated",
                         {"handle": "thick end", "shaft": "narrow end", "tip": "narrow end"}, ("handle",),
                         (0.008, 0.045), (0.07, 0.34), {"grip": "handle", "blade": "shaft", "bit": "tip",
-                                                       "point": "tip", "head": "tip"}),
+                                                       "point": "tip", "head": "tip"}, width_m=(0.008, 0.045),
+                        # a 25-40 mm handle on a 4-8 mm shaft; either may be the median section: 1-8
+                        taper=(1.0, 8.0)),
         # gable-top cartons: 0.25 l 65 x 65 x 95-120 mm, 0.5 l 70 x 70 x 160-190 mm, 1 l 70 x 70 x 230-250 mm
         # (liquid-carton formats); the gable top is where it opens and pours
         # Named "carton": "milk" is what is poured, and the parser reads it as pouring wherever it stands.
