@@ -4,7 +4,9 @@ A table is checked when a marker ``<!-- results: docs/results/NAME.json -->`` st
 the three lines above it. Each row whose first cell names a task of that file (or "overall")
 must carry, in order, the file's ``k/n`` counts for that row: per group for the protocol
 benchmark (``task_valid_counts``), task-valid then held for an object-set benchmark
-(``per_task``). Other rows are free text.
+(``per_task``); for the clutter benchmark, the rows "before" and "after" (instances found,
+then chose, correct and ceiling of the target choice) and one row per task (correct before,
+then after). Other rows are free text.
 """
 
 from __future__ import annotations
@@ -31,6 +33,12 @@ def expected_rows(data: dict) -> dict[str, list[str]]:
     if "per_task" in data:
         rows = {task: [row["task_valid"], row["held"]] for task, row in data["per_task"].items()}
         rows["overall"] = [data["overall"]["task_valid"], data["overall"]["held"]]
+        return rows
+    if "instances" in data and data.get("target_choice"):
+        choice = data["target_choice"]
+        rows = {v: [data["instances"][v]["found"], choice[v]["chose"], choice[v]["correct"], choice[v]["ceiling"]]
+                for v in data["instances"]}
+        rows.update({task: [row[v]["correct"] for v in data["instances"]] for task, row in data["by_task"].items()})
         return rows
     raise AssertionError(f"unknown results file kind: {sorted(data)}")
 

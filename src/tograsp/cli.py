@@ -521,6 +521,21 @@ def _cmd_bench_objects(args: argparse.Namespace) -> int:
     return _bench_report(args, result, args.per_trial, lines)
 
 
+def _cmd_bench_clutter(args: argparse.Namespace) -> int:
+    from tograsp.bench.clutter import ClutterBenchConfig, run_clutter_benchmark
+
+    result = run_clutter_benchmark(ClutterBenchConfig(split=args.split, scenes=args.scenes,
+                                                      min_categories=args.min_categories,
+                                                      target_choice=not args.instances_only))
+    lines = [f"instances {variant:<6} IoU > 0.5 {row['found']} (mIoU {row['mean_iou']}), under-segmented "
+             f"{row['under_segmentations']}, over-segmented {row['over_segmentations']}, "
+             f"{row['segment_s_mean']:.2f} s a scene" for variant, row in result["instances"].items()]
+    if result["target_choice"] is not None:
+        lines += [f"target {variant:<6} chose {row['chose']}, correct {row['correct']} (ceiling {row['ceiling']})"
+                  for variant, row in result["target_choice"].items()]
+    return _bench_report(args, result, args.per_trial, lines)
+
+
 def _cmd_bench_segmentation(args: argparse.Namespace) -> int:
     from tograsp.bench.segmentation import SegmentationBenchConfig, run_segmentation_benchmark
 
@@ -794,6 +809,18 @@ def build_parser() -> argparse.ArgumentParser:
     objects_bench.add_argument("--per-trial", action="store_true", help="include every trial in the output")
     objects_bench.add_argument("--json", action="store_true")
     objects_bench.set_defaults(handler=_cmd_bench_objects)
+
+    clutter = bench.add_parser("clutter", help="instances and target choice in 4-6-object scenes, without and with "
+                                               "instance splitting")
+    clutter.add_argument("--split", choices=("tune", "test"), default="test",
+                         help="generator split of the objects and seeds (default test)")
+    clutter.add_argument("--scenes", type=_positive, default=45, help="number of scenes (default 45: 9 tasks x 5)")
+    clutter.add_argument("--min-categories", type=_positive, default=3, help="least object families a scene holds")
+    clutter.add_argument("--instances-only", action="store_true",
+                         help="score the segmenter's instances only, not the pipeline's target choice")
+    clutter.add_argument("--per-trial", action="store_true", help="include every scene in the output")
+    clutter.add_argument("--json", action="store_true")
+    clutter.set_defaults(handler=_cmd_bench_clutter)
 
     segmentation = bench.add_parser("segmentation", help="object-mask IoU of the tabletop segmenter (simulated)")
     segmentation.add_argument("--scenes", type=_positive, default=22)

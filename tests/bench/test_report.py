@@ -32,6 +32,7 @@ from tograsp.core.errors import BackendUnavailableError, ConfigError, FileFormat
 RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results"
 PROTOCOL = RESULTS / "protocol_test_split.json"
 OBJECT_SET = RESULTS / "object_set_own_test.json"
+CLUTTER = RESULTS / "clutter_test.json"
 HOSTILE = "<script>alert(1)</script>"
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -180,12 +181,31 @@ def test_every_committed_results_file_gets_its_section_and_kind():
     assert kinds["protocol_test_split.json"] == "protocol"
     assert kinds["object_set_own_test.json"] == kinds["object_set_robosuite.json"] == "object_set"
     assert kinds["proposers_widened_generator.json"] == "generic"
+    assert kinds["clutter_test.json"] == kinds["clutter_tune.json"] == "clutter"
     assert [s["data-kind"] for s in page.sections] == [kinds[p.name] for p in paths]
     assert set(kinds.values()) <= set(KINDS)
     assert page.title == "tograsp benchmark report"
     assert len([t for t in page.tables if t["class"] == "config"]) == len(paths)
     # per-trial rows: one cell each
     assert len(page.trials) == sum(len(r.get("trials", [])) for r in results)
+
+
+def test_clutter_tables_equal_the_json():
+    data = _load(CLUTTER)
+    page = Page(build_report([data], ["clutter test"], ReportConfig(charts="never")))
+    header, *rows = page.table("clutter-readings")
+    assert header[:2] == ["reading", "instances found"] and [r[0] for r in rows] == list(data["instances"])
+    for row in rows:
+        found = data["instances"][row[0]]
+        chosen = data["target_choice"][row[0]]
+        assert row[1:4] == [found["found"], str(found["mean_iou"]), str(found["under_segmentations"])]
+        assert row[5:8] == [chosen["chose"], chosen["correct"], chosen["ceiling"]]
+    header, *rows = page.table("clutter-tasks")
+    assert [r[0] for r in rows] == list(data["by_task"])
+    assert all(r[1] == data["by_task"][r[0]]["before"]["correct"] for r in rows)
+    assert len(page.trials) == len(data["trials"])
+    valid = {(t["data-task"], t["data-seed"]) for t in page.trials if t["data-outcome"] == "valid"}
+    assert valid == {(r["task"], str(r["seed"])) for r in data["trials"] if r["before"]["correct"]}
 
 
 def test_object_set_table_equals_the_json():

@@ -53,7 +53,7 @@ logger = logging.getLogger(__name__)
 CHARTS_INSTALL = "pip install 'tograsp[sim]'"
 
 #: The benchmark kinds the report recognises; any other file is shown as ``"generic"``.
-KINDS = ("protocol", "object_set", "generic")
+KINDS = ("protocol", "object_set", "clutter", "generic")
 
 _CHART_MODES = ("auto", "always", "never")
 
@@ -208,7 +208,8 @@ def detect_kind(result: Mapping[str, Any]) -> str:
     """The benchmark that wrote ``result``: one of :data:`KINDS`.
 
     ``"protocol"``: it has ``task_valid_counts`` or ``rates`` with ``config.groups``;
-    ``"object_set"``: ``per_task`` with ``config.object_set``; else ``"generic"``.
+    ``"object_set"``: ``per_task`` with ``config.object_set``; ``"clutter"``: ``instances`` and
+    ``by_task`` (``tograsp bench clutter``); else ``"generic"``.
     """
     config = result.get("config")
     config = config if isinstance(config, Mapping) else {}
@@ -216,6 +217,8 @@ def detect_kind(result: Mapping[str, Any]) -> str:
         return "protocol"
     if "per_task" in result and "object_set" in config:
         return "object_set"
+    if "instances" in result and "by_task" in result:
+        return "clutter"
     return "generic"
 
 
@@ -640,6 +643,52 @@ def _flatten(value: object, prefix: str, out: list[list[object]], depth: int = 0
         out.append([prefix, _plain(value)])
 
 
+def _clutter(result: Mapping[str, Any], ctx: _Context) -> str:
+    """The clutter benchmark: instances and target choice per reading, per task, and a cell per scene.
+
+    A scene's cell is "task-valid" when the first reading's choice was correct, "failed" otherwise.
+    """
+    where = ctx.where
+    instances = _mapping(_get(result, "instances", where), f"{where}: instances")
+    choice = result.get("target_choice")
+    choice = _mapping(choice, f"{where}: target_choice") if choice is not None else {}
+    variants = list(instances)
+    rows: list[list[object]] = []
+    for variant in variants:
+        row = _mapping(instances[variant], f"{where}: instances.{variant}")
+        chosen = _mapping(choice.get(variant, {}), f"{where}: target_choice.{variant}")
+        rows.append([variant, row.get("found", ""), row.get("mean_iou", ""), row.get("under_segmentations", ""),
+                     row.get("over_segmentations", ""), chosen.get("chose", ""), chosen.get("correct", ""),
+                     chosen.get("ceiling", ""), row.get("segment_s_mean", "")])
+    parts = [_config_table(result, ctx), "<h3>Instances and target choice</h3>",
+             _table("clutter-readings", "Per reading: instances with IoU > 0.5, then the target choice",
+                    ["reading", "instances found", "mIoU", "under-segmented", "over-segmented", "chose", "correct",
+                     "ceiling", "segment s (mean)"], rows, numeric=range(1, 9))]
+    by_task = _mapping(_get(result, "by_task", where), f"{where}: by_task")
+    task_rows = []
+    for task, row_json in by_task.items():
+        row = _mapping(row_json, f"{where}: by_task.{task}")
+        task_rows.append([task, *(_mapping(row.get(v, {}), f"{where}: by_task.{task}.{v}").get(key, "")
+                                  for key in ("correct", "ceiling") for v in variants)])
+    parts.append(_table("clutter-tasks", "Per task", ["task", *(f"{key} ({v})" for key in ("correct", "ceiling")
+                                                                 for v in variants)], task_rows,
+                        numeric=range(1, 1 + 2 * len(variants))))
+    trials = result.get("trials")
+    if isinstance(trials, list):
+        cells = []
+        for i, row_json in enumerate(trials):
+            row = _mapping(row_json, f"{where}: trials[{i}]")
+            first = _mapping(row.get(variants[0], {}), f"{where}: trials[{i}].{variants[0]}") if variants else {}
+            said = [f"{v}: " + (f"chose {reading.get('chosen_family')} (IoU {float(reading.get('iou', 0.0)):.2f})"
+                                if reading.get("chose") else "declined")
+                    for v in variants for reading in [_mapping(row.get(v, {}), f"{where}: trials[{i}].{v}")]
+                    if "chose" in reading]
+            cells.append({"task": row.get("task", "?"), "seed": row.get("seed", "?"),
+                          "correct": bool(first.get("correct", False)), "error": first.get("error"), "reasons": said})
+        parts.append(_trials_grid({"trials": cells}, ctx))
+    return "".join(parts)
+
+
 def _generic(result: Mapping[str, Any], ctx: _Context) -> str:
     rows: list[list[object]] = []
     for key, value in result.items():
@@ -788,6 +837,8 @@ def _heading(result: Mapping[str, Any], kind: str) -> str:
         return f"Evaluation protocol: task-valid executions, tasks × ablation groups{suffix}"
     if kind == "object_set":
         return f"Object-set benchmark: {config.get('object_set', '?')} set{suffix}"
+    if kind == "clutter":
+        return f"Clutter benchmark: instances and target choice{suffix}"
     return "Benchmark results (kind not recognised)"
 
 
@@ -844,12 +895,14 @@ def build_report(results: Sequence[Mapping[str, Any]], titles: Sequence[str] | N
         result = _mapping(result, f"{label}: top level")
         kind = detect_kind(result)
         ctx = _Context(cfg, charts, str(label), folder, page_dir)
-        body = {"protocol": _protocol, "object_set": _object_set, "generic": _generic}[kind](result, ctx)
+        body = {"protocol": _protocol, "object_set": _object_set, "clutter": _clutter,
+                "generic": _generic}[kind](result, ctx)
         heading = _heading(result, kind)
         anchor = f"result-{i + 1}"
         nav.append(f'<li><a href="#{anchor}">{_e(heading)}</a> <span class="source">{_e(label)}</span></li>')
         sections.append(f'<section id="{anchor}" data-kind="{kind}"><h2>{_e(heading)}</h2>'
-                        f'<p class="source">{_e(label)}</p>{body}{_trials_grid(result, ctx)}</section>')
+                        f'<p class="source">{_e(label)}</p>{body}'
+                        f'{"" if kind == "clutter" else _trials_grid(result, ctx)}</section>')
         logger.info("report section %d: %s (%s)", i + 1, label, kind)
     from tograsp import __version__
 

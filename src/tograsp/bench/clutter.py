@@ -1,0 +1,277 @@
+"""Benchmark of instance splitting in clutter: the segmenter's instances and the target choice, without and with it.
+
+Scenes are Hi-RAGrasp's setting: 4-6 objects (``SceneConfig(clutter=True)``) of at least
+``min_categories`` object families, drawn from one split of the generators with that split's
+seeds (:func:`tograsp.sim.objects.split_seeds`: tune 0-999, test 1000-1999). The k-th
+scene is posed for task ``tasks[k % len(tasks)]`` (its family is the target, object 1) on
+the next seed of the split whose objects span enough families. Each scene is rendered once
+(``camera``) and read twice: by the tabletop segmenter as configured without splitting
+(``"before"``) and with it (``"after"``, :attr:`TabletopSegmenterConfig.split`).
+
+(a) Instances. Every ground-truth instance with at least ``min_instance_px`` visible pixels
+is matched to the candidate of highest IoU; reported are the share with IoU >
+``success_iou`` and the mean IoU. An *under-segmentation* is a candidate holding at least
+half of the visible pixels of two or more instances; an *over-segmentation* is an instance
+of which two or more candidates, each lying mostly (over half its pixels) on it, hold at
+least a fifth of its pixels.
+
+(b) Target choice. The pipeline runs on the scene with the task's instruction (semantic
+isolation on, offline reasoners), as in :mod:`tograsp.bench.objects`, with either
+segmenter; its objects stage's chosen region (``Selection.object_mask``, the chosen
+candidate with the fragments the pipeline merges into it) is compared with the target's
+ground truth: correct when the reasoner chose and the IoU exceeds ``success_iou``. The
+ceiling counts scenes where some candidate has IoU > ``success_iou`` with the target.
+
+The segmenter's own time per scene (process time, one core) is reported for both.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tograsp.bench.objects import ObjectBenchConfig
+from tograsp.bench.segmentation import mask_iou
+from tograsp.bench.tasks import TaskDefinition, task_definition
+from tograsp.core.errors import InputError, ToGraspError, describe
+from tograsp.core.observation import Observation
+from tograsp.core.stage_results import ObjectsResult
+from tograsp.perception.tabletop import TabletopSegmenterConfig, segment_tabletop
+from tograsp.pipeline import PipelineConfig, select_grasp
+
+__all__ = ["ClutterBenchConfig", "instance_scores", "object_stage_trial", "run_clutter_benchmark"]
+
+logger = logging.getLogger(__name__)
+
+#: The two readings of every scene: the segmenter without and with instance splitting.
+VARIANTS = ("before", "after")
+
+
+@dataclass(frozen=True)
+class ClutterBenchConfig:
+    """Settings of the clutter benchmark.
+
+    Attributes
+    ----------
+    split : {"tune", "test"}
+        Generator split of the objects and the seeds the scenes are drawn from.
+    scenes : int
+        Number of scenes.
+    tasks : tuple of str
+        Tasks of the evaluation's table, in turn (default: those of :mod:`tograsp.bench.objects`).
+    min_categories : int
+        Least number of object families in a scene.
+    camera : str
+        Simulated camera.
+    success_iou : float
+        IoU above which an instance or a target counts as found (0.5 in Hi-RAGrasp).
+    min_instance_px : int
+        Ground-truth instances with fewer visible pixels are not scored (the segmenter's
+        smallest candidate by default).
+    target_choice : bool
+        Also run the pipeline's objects stage (b); off, only the instances (a) are scored.
+    segmenter : TabletopSegmenterConfig
+        The segmenter; ``"before"`` reads the scene with ``split=False``, ``"after"`` with ``split=True``.
+    pipeline : PipelineConfig
+        Base settings of the target choice (its segmenter is replaced by the one under test).
+    """
+
+    split: str = "tune"
+    scenes: int = 45
+    tasks: tuple[str, ...] = ObjectBenchConfig().tasks
+    min_categories: int = 3
+    camera: str = "angled"
+    success_iou: float = 0.5
+    min_instance_px: int = 150
+    target_choice: bool = True
+    segmenter: TabletopSegmenterConfig = field(default_factory=TabletopSegmenterConfig)
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+
+    def __post_init__(self) -> None:
+        if self.split not in ("tune", "test"):
+            raise InputError(describe("ClutterBenchConfig.split", "'tune' or 'test'", repr(self.split)))
+        if self.scenes < 1 or not self.tasks:
+            raise InputError(describe("ClutterBenchConfig.scenes/tasks", "at least one scene and one task",
+                                      (self.scenes, list(self.tasks))))
+        if not 1 <= self.min_categories <= 6:
+            raise InputError(describe("ClutterBenchConfig.min_categories", "1 to 6 (scenes hold 4-6 objects)",
+                                      self.min_categories))
+        for task in self.tasks:
+            task_definition(task)
+
+
+def instance_scores(masks: NDArray[np.bool_], instance_mask: NDArray[np.integer], min_instance_px: int = 150,
+                    success_iou: float = 0.5) -> dict[str, Any]:
+    """Score object candidates against ground-truth instances; see the module docstring, (a).
+
+    Parameters
+    ----------
+    masks : numpy.ndarray of bool, shape (N, H, W)
+        The candidates.
+    instance_mask : numpy.ndarray of int, shape (H, W)
+        Ground-truth object id per pixel, 0 for none.
+    min_instance_px : int
+        Instances with fewer visible pixels are left out.
+    success_iou : float
+
+    Returns
+    -------
+    dict
+        ``ious`` (best IoU per scored instance id), ``found`` (how many exceed ``success_iou``),
+        ``instances``, ``under`` and ``over`` (counts).
+    """
+    masks = np.asarray(masks, bool).reshape(-1, *instance_mask.shape)
+    ids, counts = np.unique(instance_mask[instance_mask > 0], return_counts=True)
+    scored = [int(i) for i, c in zip(ids, counts, strict=True) if c >= min_instance_px]
+    truth = {i: instance_mask == i for i in scored}
+    flat = masks.reshape(len(masks), instance_mask.size)
+    cand_px = flat.sum(axis=1)
+    overlap = {i: (flat & t.reshape(1, -1)).sum(axis=1) for i, t in truth.items()}  # (N,) per instance
+    ious: dict[int, float] = {}
+    for i, t in truth.items():
+        union = cand_px + t.sum() - overlap[i]
+        ious[i] = float(np.max(overlap[i] / np.maximum(union, 1))) if len(masks) else 0.0
+    holds_half = np.array([overlap[i] >= 0.5 * truth[i].sum() for i in scored]).reshape(len(scored), len(masks))
+    under = int((holds_half.sum(axis=0) >= 2).sum()) if scored else 0
+    over = sum(int(((overlap[i] >= 0.2 * truth[i].sum()) & (overlap[i] > 0.5 * cand_px)).sum() >= 2) for i in scored)
+    return {"ious": ious, "found": sum(v > success_iou for v in ious.values()), "instances": len(scored),
+            "under": under, "over": over}
+
+
+def object_stage_trial(observation: Observation, target: NDArray[np.bool_], task: TaskDefinition,
+                       pipeline: PipelineConfig, success_iou: float = 0.5,
+                       instance_mask: NDArray[np.integer] | None = None,
+                       families: list[str] | None = None) -> dict[str, Any]:
+    """The pipeline's objects stage on one scene, scored against the target's ground-truth mask.
+
+    Runs :func:`~tograsp.pipeline.select_grasp` as :mod:`tograsp.bench.objects` does (semantic
+    isolation on, the gate in the observation's base frame) and reads the objects stage.
+
+    Returns
+    -------
+    dict
+        ``chose`` (the reasoner picked a candidate), ``target_id``, ``iou`` (of the chosen
+        region with ``target``, 0 without a choice), ``correct`` (chose and IoU >
+        ``success_iou``), ``chosen_family`` (with ``instance_mask`` and ``families``, one per
+        instance id from 1: the family of the instance the chosen region covers most, None
+        without a choice) and ``error`` (the pipeline's error, None when it ran).
+    """
+    pipeline = replace(pipeline, semantic_isolation=True,
+                       reachability=replace(pipeline.reachability, base_frame=observation.base_frame))
+    try:
+        selection = select_grasp(observation, task.instruction, pipeline)
+    except ToGraspError as exc:  # counted as no choice, with the reason in the row
+        logger.warning("clutter benchmark: the pipeline failed on task %s: %s", task.name, exc)
+        return {"chose": False, "target_id": None, "iou": 0.0, "correct": False, "chosen_family": None,
+                "error": f"{type(exc).__name__}: {exc}"}
+    objects_result: ObjectsResult = selection.record.result("objects")
+    chose = objects_result.target_id is not None
+    iou = mask_iou(selection.object_mask, target) if chose else 0.0
+    chosen_family = None
+    if chose and instance_mask is not None and families is not None:
+        covered = instance_mask[selection.object_mask & (instance_mask > 0)]
+        if covered.size:
+            instance = int(np.bincount(covered).argmax())
+            chosen_family = families[instance - 1] if 1 <= instance <= len(families) else None
+    return {"chose": chose, "target_id": objects_result.target_id, "iou": iou, "correct": chose and iou > success_iou,
+            "chosen_family": chosen_family, "error": None}
+
+
+def _scene_seeds(cfg: ClutterBenchConfig) -> Iterator[tuple[int, TaskDefinition, Any]]:
+    """(seed, task, SceneConfig) of every scene, in order; see the module docstring."""
+    from tograsp.sim.objects import split_seeds
+    from tograsp.sim.world import SceneConfig, scene_objects
+
+    seeds = iter(split_seeds(cfg.split))
+    for k in range(cfg.scenes):
+        task = task_definition(cfg.tasks[k % len(cfg.tasks)])
+        scene = SceneConfig(family=task.family, clutter=True, split=cfg.split)
+        for seed in seeds:
+            objects, _ = scene_objects(seed, scene)
+            if len({o.family for o in objects}) >= cfg.min_categories:
+                yield seed, task, scene
+                break
+        else:
+            raise InputError(describe(f"seeds of the {cfg.split} split", f"{cfg.scenes} scenes of "
+                                      f">= {cfg.min_categories} families", f"only {k} found"))
+
+
+def run_clutter_benchmark(config: ClutterBenchConfig | None = None) -> dict[str, Any]:
+    """Render every scene and score the segmenter and the target choice without and with splitting.
+
+    See the module docstring. Returns a JSON-ready dict: ``config``, ``instances`` and
+    ``target_choice`` per variant (``"before"``, ``"after"``), ``by_task`` and ``trials``.
+    """
+    from tograsp.sim.world import SimWorld
+
+    cfg = config or ClutterBenchConfig()
+    segmenters = {"before": replace(cfg.segmenter, split=False), "after": replace(cfg.segmenter, split=True)}
+    rows: list[dict[str, Any]] = []
+    for seed, task, scene in _scene_seeds(cfg):
+        with SimWorld.from_seed(seed, task.family, scene=scene) as world:
+            families = [o.family for o in world.objects]
+            rendered = world.render(cfg.camera)
+        observation, truth = rendered.observation, rendered.ground_truth
+        target = truth.instance_mask == 1
+        row: dict[str, Any] = {"task": task.name, "seed": seed, "families": families}
+        for variant, segmenter in segmenters.items():
+            start = time.process_time()
+            candidates = segment_tabletop(observation, segmenter).objects
+            seconds = time.process_time() - start
+            scores = instance_scores(candidates.masks, truth.instance_mask, cfg.min_instance_px, cfg.success_iou)
+            entry: dict[str, Any] = {
+                "candidates": len(candidates), "segment_s": round(seconds, 4),
+                "instance_ious": {str(i): round(v, 4) for i, v in scores["ious"].items()},
+                "found": scores["found"], "instances": scores["instances"], "under": scores["under"],
+                "over": scores["over"],
+                "ceiling": max((mask_iou(m, target) for m in candidates.masks), default=0.0)}
+            if cfg.target_choice:
+                entry.update(object_stage_trial(observation, target, task, replace(cfg.pipeline, segmenter=segmenter),
+                                                 cfg.success_iou, truth.instance_mask, families))
+            row[variant] = entry
+        rows.append(row)
+    return {"config": {"split": cfg.split, "scenes": cfg.scenes, "tasks": list(cfg.tasks),
+                       "min_categories": cfg.min_categories, "camera": cfg.camera, "success_iou": cfg.success_iou,
+                       "min_instance_px": cfg.min_instance_px, "seeds": [r["seed"] for r in rows],
+                       "segmenter": {k: _jsonable(asdict(v)) for k, v in segmenters.items()}},
+            "instances": {v: _instance_summary(rows, v, cfg.success_iou) for v in VARIANTS},
+            "target_choice": ({v: _choice_summary(rows, v, cfg.success_iou) for v in VARIANTS}
+                              if cfg.target_choice else None),
+            "by_task": {t: {v: _choice_summary([r for r in rows if r["task"] == t], v, cfg.success_iou)
+                            for v in VARIANTS} for t in dict.fromkeys(r["task"] for r in rows)},
+            "trials": rows}
+
+
+def _instance_summary(rows: list[dict[str, Any]], variant: str, success_iou: float) -> dict[str, Any]:
+    ious = [v for r in rows for v in r[variant]["instance_ious"].values()]
+    found = sum(r[variant]["found"] for r in rows)
+    times = [r[variant]["segment_s"] for r in rows]
+    return {"found": f"{found}/{len(ious)}", "found_rate": round(found / max(len(ious), 1), 4),
+            "mean_iou": round(float(np.mean(ious)), 4) if ious else None,
+            "under_segmentations": sum(r[variant]["under"] for r in rows),
+            "over_segmentations": sum(r[variant]["over"] for r in rows),
+            "candidates": sum(r[variant]["candidates"] for r in rows),
+            "segment_s_mean": round(float(np.mean(times)), 4), "segment_s_max": round(float(np.max(times)), 4)}
+
+
+def _choice_summary(rows: list[dict[str, Any]], variant: str, success_iou: float) -> dict[str, str]:
+    n = len(rows)
+    summary = {"ceiling": f"{sum(r[variant]['ceiling'] > success_iou for r in rows)}/{n}"}
+    if rows and "chose" in rows[0][variant]:
+        summary.update(chose=f"{sum(r[variant]['chose'] for r in rows)}/{n}",
+                       correct=f"{sum(r[variant]['correct'] for r in rows)}/{n}")
+    return summary
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, tuple | list):
+        return [_jsonable(v) for v in value]
+    return value

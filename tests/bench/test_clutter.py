@@ -1,0 +1,83 @@
+"""The clutter benchmark: instance scores, the scene draw and the target choice."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from tograsp.bench.clutter import ClutterBenchConfig, instance_scores
+from tograsp.core.errors import InputError
+
+
+def _instances() -> np.ndarray:
+    truth = np.zeros((20, 30), np.int32)
+    truth[2:10, 2:12] = 1  # 80 px
+    truth[2:10, 14:24] = 2  # 80 px
+    truth[12:14, 2:4] = 3  # 4 px: below min_instance_px, not scored
+    return truth
+
+
+def test_a_perfect_segmentation_finds_every_scored_instance():
+    truth = _instances()
+    masks = np.stack([truth == 1, truth == 2])
+    scores = instance_scores(masks, truth, min_instance_px=10)
+    assert scores["instances"] == 2 and scores["found"] == 2
+    assert scores["ious"] == {1: 1.0, 2: 1.0} and scores["under"] == 0 and scores["over"] == 0
+
+
+def test_one_candidate_over_two_instances_is_an_under_segmentation():
+    truth = _instances()
+    merged = (truth == 1) | (truth == 2)
+    scores = instance_scores(merged[None], truth, min_instance_px=10)
+    assert scores["under"] == 1 and scores["found"] == 1 - 1  # IoU 0.5 each: not above the threshold
+    assert scores["ious"][1] == pytest.approx(0.5)
+
+
+def test_an_instance_cut_in_two_is_an_over_segmentation():
+    truth = _instances()
+    left, right = truth == 1, truth == 1
+    left = left.copy()
+    right = right.copy()
+    left[:, 7:] = False
+    right[:, :7] = False
+    scores = instance_scores(np.stack([left, right, truth == 2]), truth, min_instance_px=10)
+    assert scores["over"] == 1 and scores["under"] == 0
+    assert scores["found"] == 1  # instance 2 only; the halves are 0.5 each at best
+
+
+def test_no_candidates_find_nothing():
+    truth = _instances()
+    scores = instance_scores(np.zeros((0, *truth.shape), bool), truth, min_instance_px=10)
+    assert scores["found"] == 0 and scores["ious"] == {1: 0.0, 2: 0.0}
+
+
+@pytest.mark.parametrize("changes", [{"split": "train"}, {"scenes": 0}, {"min_categories": 7},
+                                     {"tasks": ("no_such_task",)}])
+def test_bad_settings_are_refused(changes):
+    with pytest.raises(InputError):
+        ClutterBenchConfig(**changes)
+
+
+def test_the_benchmark_scores_both_readings_of_each_scene():
+    pytest.importorskip("mujoco")
+    from tograsp.bench.clutter import run_clutter_benchmark
+
+    result = run_clutter_benchmark(ClutterBenchConfig(split="test", scenes=2, tasks=("pour_kettle", "cut")))
+    rows = result["trials"]
+    assert [r["task"] for r in rows] == ["pour_kettle", "cut"]
+    assert all(len(set(r["families"])) >= 3 and 4 <= len(r["families"]) <= 6 for r in rows)
+    assert all(r["seed"] >= 1000 for r in rows)  # the test split's seeds
+    for variant in ("before", "after"):
+        entries = [r[variant] for r in rows]
+        found = sum(e["found"] for e in entries)
+        scored = sum(len(e["instance_ious"]) for e in entries)
+        assert result["instances"][variant]["found"] == f"{found}/{scored}"
+        assert result["target_choice"][variant]["correct"] == f"{sum(e['correct'] for e in entries)}/2"
+        for e in entries:
+            assert e["correct"] == (e["chose"] and e["iou"] > 0.5)
+            assert (e["chosen_family"] is None) == (not e["chose"])
+    assert result["config"]["segmenter"]["after"]["split"] is True
+    assert result["config"]["segmenter"]["before"]["split"] is False
+    json.dumps(result)  # JSON-ready
