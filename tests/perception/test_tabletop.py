@@ -158,6 +158,28 @@ def test_a_tall_object_does_not_grow_from_its_silhouette_edge():
     assert not (grown & ~plain & ~foot).any()  # never beside the box's upper silhouette
 
 
+def test_the_table_seen_through_a_ring_is_not_grown_over():
+    from scipy.ndimage import binary_fill_holes
+
+    from tograsp.core.observation import Observation
+
+    # a nut-like square ring, 15 mm tall, 8 cm across with a 4 cm hole, and a 2 mm tab lying beside it
+    sides = [Box((0.0, 0.03, 0.0075), (0.04, 0.01, 0.0075)), Box((0.0, -0.03, 0.0075), (0.04, 0.01, 0.0075)),
+             Box((0.03, 0.0, 0.0075), (0.01, 0.02, 0.0075)), Box((-0.03, 0.0, 0.0075), (0.01, 0.02, 0.0075))]
+    tab = Box((0.07, 0.0, 0.001), (0.03, 0.006, 0.001))
+    obs = render([*sides, tab], T, K)
+    ring = _true_mask(sides)
+    hole = binary_fill_holes(ring) & ~ring
+    tab_px = _true_mask([tab]) & ~ring
+    rgb = np.full_like(obs.rgb, (150, 120, 160))
+    rgb[ring], rgb[tab_px] = (60, 60, 60), (200, 200, 205)
+    rgb[hole] = (60, 60, 60)  # dark inner faces and reflections: unlike the table, like the object
+    painted = Observation(rgb, obs.depth_m, obs.K, obs.T_base_from_cam, base_frame=obs.base_frame)
+    mask = segment_tabletop(painted).objects.masks[0]
+    assert hole.sum() > 200 and (mask & hole).sum() < 0.05 * hole.sum()
+    assert (mask & tab_px).sum() > 0.8 * tab_px.sum()  # the growth itself works beside the ring
+
+
 def binary_dilation_px(mask, px):
     from scipy.ndimage import binary_dilation
 

@@ -278,7 +278,9 @@ def grow_thin_parts(observation: Observation, masks: NDArray[np.bool_], height_m
     or brighter by ``thin_brighter``) and are connected to the object's low pixels (within
     ``thin_seed_m`` of the table) join it, out to ``thin_grow_m``; an object's shadow
     (darker, the table's chromaticity) does not, nor do pixels within 2 px of its taller
-    pixels (its silhouette's mixed pixels). Objects
+    pixels (its silhouette's mixed pixels), nor the holes an object's mask encloses (the
+    table seen through a nut's hole or a handle's loop would read as an open container's
+    floor). Objects
     grow together, one pixel ring at a time, so a pixel joins the nearest object whose
     table model it differs from. Appearance only: a part the colour of the table stays lost.
 
@@ -307,8 +309,12 @@ def grow_thin_parts(observation: Observation, masks: NDArray[np.bool_], height_m
         return masks
     chroma, brightness = _chromaticity(observation.rgb)
     union = masks.any(axis=0)
-    # beside an object's taller pixels lies its silhouette edge (mixed pixels), never a thin part of it
-    free = near_table & ~union & ~binary_dilation(union & ~low, iterations=2)
+    # beside an object's taller pixels lies its silhouette edge (mixed pixels), never a thin part of it; what
+    # an object encloses (a nut's hole, a handle's loop) is the table seen through it, never a part lying out
+    holes = np.zeros((h, w), bool)
+    for k in range(n):
+        holes |= binary_fill_holes(masks[k]) & ~masks[k]
+    free = near_table & ~union & ~binary_dilation(union & ~low, iterations=2) & ~holes
     fx = float(observation.K[0, 0])
     depth = np.where(observation.valid_depth, observation.depth_m, np.nan)
     differs = np.zeros((n, h, w), bool)
