@@ -19,10 +19,11 @@ The two ablation switches of the structured-critic paper are options, not forks:
 Offline defaults: the rule parser and rule critic of :mod:`tograsp.reasoning` and the
 geometric part cues of :mod:`tograsp.perception.parts`; ``critic_backend="vlm"`` asks
 an OpenAI-compatible VLM instead (the client is passed in, never configured here).
-With several object candidates, the rule reasoner picks the target by its coarse shape
-and size against its knowledge of the named object (a cue, not recognition; it declines
-when no candidate clearly fits, and the record says so), or the VLM reasoner picks it
-among the numbered object candidates.
+With several object candidates, the rule reasoner picks the target by its coarse shape,
+size, widest section and taper, weighed against its knowledge of every object it knows
+(:mod:`tograsp.reasoning.objects`; a cue, not recognition: it declines when no candidate
+is probably the target, and the record gives each candidate's probability), or the VLM
+reasoner picks it among the numbered object candidates.
 
 The segmenter, the part proposer and the grasp proposer are registry backends
 (:func:`tograsp.backends.backend_instance`), chosen by name in the config and built

@@ -104,3 +104,27 @@ def test_zoomed_overlay_keeps_labels_on_their_grasps(observation):
         assert changed[int(v) - 25:int(v) + 25, int(u) - 25:int(u) + 25].sum() > 50
     with pytest.raises(InputError, match="inside the 640x480 image"):
         draw_candidate_overlay(observation, grasps, d, gripper_preset("franka"), crop=(0, 0, 700, 480))
+
+
+def test_the_part_label_is_the_part_the_pads_touch_not_the_one_behind_the_centre(observation):
+    from tograsp.core.errors import ConfigError
+    from tograsp.grasping.descriptors import DescriptorConfig
+
+    # a body surface 3.5 cm above the table all round, and a raised top (10 cm) straight below the camera
+    # where a grasp's centre projects: the centre's pixel says "top", the pads touch the body
+    rows, cols = np.mgrid[0:480, 0:640]
+    top = (rows - 239.5) ** 2 + (cols - 319.5) ** 2 < 10 ** 2
+    depth = np.where(top, 0.70, 0.765).astype(np.float32)
+    seen = Observation(observation.rgb, depth, observation.K, observation.T_base_from_cam, base_frame="base_link")
+    parts = Candidates(np.stack([top, ~top]), ("top", "lower body"), np.array([1.0, 1.0]), ("test", "test"))
+    across = _pose([0, 0, -1], [0, 1, 0], [0.5, 0.0, 0.03])  # top-down, pads 3 cm to each side, 4 cm high
+    above = _pose([0, 0, -1], [0, 1, 0], [0.5, 0.0, 0.08])   # its pads 4.5 cm above the body: touch nothing seen
+    grasps = GraspSet(np.stack([across, above]), [0.06, 0.06], frame="base_link")
+    by_contacts = describe_grasps(grasps, seen, 0.0, 0.12, parts)
+    by_centre = describe_grasps(grasps, seen, 0.0, 0.12, parts, DescriptorConfig(label_by="centre"))
+    assert [d.part_label for d in by_contacts] == ["lower body", "top"]  # the second falls back to its centre
+    assert [d.part_label for d in by_centre] == ["top", "top"]
+    with pytest.raises(ConfigError, match="label_by"):
+        DescriptorConfig(label_by="pads")
+    with pytest.raises(ConfigError, match="contact_distance_m"):
+        DescriptorConfig(contact_distance_m=-0.01)

@@ -12,8 +12,15 @@ For each reachable grasp, in the robot base frame (z up):
   ``min_horizontal``, is ``"neutral"``;
 * ``z_m``: height of the fingertip centre above the table;
 * ``z_tag``: the third of the object's height the centre lies in (lower, middle, upper);
-* ``pixel_uv`` and ``part_label``: where the centre projects in the image and which
-  part candidate it falls in.
+* ``pixel_uv``: where the centre projects in the image;
+* ``part_label``: the part the jaws hold. With ``label_by="contacts"`` (the default) it is
+  the part of the visible point nearest to either pad's contact (each pad's centre:
+  ``contact_offset_m`` behind the fingertips, half the grasp width to each side of the
+  centre), if one lies within ``contact_distance_m``; otherwise, and with
+  ``label_by="centre"``, the part candidate the centre projects into. A centre's pixel
+  is biased: a side grasp's centre, on a round body's axis, projects onto the surface
+  higher up (about 4 cm on a travel mug seen at an angle), and a grasp across a hollow
+  object from above projects into its opening, while the pads touch the body.
 
 Candidates are re-indexed with consecutive IDs from ``first_id`` in the given order.
 """
@@ -21,11 +28,12 @@ Candidates are re-indexed with consecutive IDs from ``first_id`` in the given or
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
-from tograsp.core.errors import InputError, describe
-from tograsp.core.geometry import invert_transform, project_points, transform_points
+from tograsp.core.errors import ConfigError, InputError, describe
+from tograsp.core.geometry import depth_to_points, invert_transform, project_points, transform_points
 from tograsp.core.grasps import GraspSet
 from tograsp.core.observation import Observation
 from tograsp.core.records import ArmAlignment, Candidates, Descriptor, HeightTag
@@ -47,11 +55,30 @@ class DescriptorConfig:
         alignment is ``"neutral"``; 0.1 is about 6 degrees of tilt.
     first_id : int
         ID of the first candidate.
+    label_by : {"contacts", "centre"}
+        How ``part_label`` is read (see the module docstring).
+    contact_offset_m : float
+        Distance of a pad's contact centre behind the fingertips along the approach: half
+        the 20 mm a Franka pad touches with (its fingertip pads are 18-20 mm long).
+    contact_distance_m : float
+        Farthest a visible part point may lie from a pad's contact to name its part: a
+        pad's half width (about 1 cm) plus the depth noise.
     """
 
     alignment_cos: float = 0.5
     min_horizontal: float = 0.1
     first_id: int = 1
+    label_by: Literal["contacts", "centre"] = "contacts"
+    contact_offset_m: float = 0.01
+    contact_distance_m: float = 0.012
+
+    def __post_init__(self) -> None:
+        if self.label_by not in ("contacts", "centre"):
+            raise ConfigError(describe("DescriptorConfig.label_by", "'contacts' or 'centre'", repr(self.label_by)))
+        for name in ("contact_offset_m", "contact_distance_m"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < 1:
+                raise ConfigError(describe(f"DescriptorConfig.{name}", "a distance in [0, 1) metres", repr(value)))
 
 
 def describe_grasps(
@@ -75,8 +102,8 @@ def describe_grasps(
     object_top_z_m : float
         Height of the object's top in the base frame, metres (> ``table_z_m``).
     parts : Candidates, optional
-        Part masks; a grasp's ``part_label`` is the label of the part its centre
-        projects into (the first one, if parts overlap).
+        Part masks; a grasp's ``part_label`` is the part its pads touch, or the part its
+        centre projects into (the first one, if parts overlap; see the module docstring).
     config : DescriptorConfig, optional
 
     Returns
@@ -102,6 +129,8 @@ def describe_grasps(
     centers_cam = transform_points(invert_transform(observation.T_base_from_cam), centers)
     uv, _ = project_points(centers_cam, observation.K) if len(centers) else (np.zeros((0, 2)), None)
     fraction = (centers[:, 2] - table_z_m) / height
+    contact_labels = (_contact_parts(grasps_base, observation, parts, cfg)
+                      if parts is not None and cfg.label_by == "contacts" and len(grasps_base) else None)
 
     descriptors = []
     for i in range(len(grasps_base)):
@@ -124,9 +153,41 @@ def describe_grasps(
             arm_alignment=alignment,
             z_m=float(centers[i, 2] - table_z_m),
             z_tag=tag,
-            part_label=_part_at(parts, u, v),
+            part_label=(contact_labels[i] if contact_labels is not None and contact_labels[i] is not None
+                        else _part_at(parts, u, v)),
         ))
     return tuple(descriptors)
+
+
+def _contact_parts(grasps_base: GraspSet, observation: Observation, parts: Candidates, cfg: DescriptorConfig
+                   ) -> list[str | None]:
+    """Per grasp, the part of the visible point nearest to either pad's contact (None: none near)."""
+    from scipy.spatial import cKDTree
+
+    valid = observation.valid_depth
+    clouds, owners = [], []
+    for k, mask in enumerate(parts.masks):
+        points_cam = depth_to_points(observation.depth_m, observation.K, mask & valid)
+        clouds.append(transform_points(observation.T_base_from_cam, points_cam))
+        owners.append(np.full(len(points_cam), k))
+    points = np.concatenate(clouds) if clouds else np.zeros((0, 3))
+    if len(points) == 0:
+        return [None] * len(grasps_base)
+    owner = np.concatenate(owners)
+    rotations = grasps_base.poses[:, :3, :3]
+    contact = grasps_base.centers - cfg.contact_offset_m * rotations[:, :, 0]
+    half = 0.5 * grasps_base.widths_m[:, None] * rotations[:, :, 1]
+    tree = cKDTree(points)
+    near = [tree.query(contact + sign * half, distance_upper_bound=cfg.contact_distance_m) for sign in (1.0, -1.0)]
+    labels: list[str | None] = []
+    for i in range(len(grasps_base)):
+        (d_a, j_a), (d_b, j_b) = (near[0][0][i], near[0][1][i]), (near[1][0][i], near[1][1][i])
+        if not (np.isfinite(d_a) or np.isfinite(d_b)):
+            labels.append(None)
+            continue
+        j = j_a if d_a <= d_b else j_b
+        labels.append(parts.labels[int(owner[int(j)])])
+    return labels
 
 
 def _part_at(parts: Candidates | None, u: float, v: float) -> str | None:
