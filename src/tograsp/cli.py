@@ -522,11 +522,21 @@ def _cmd_bench_objects(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench_clutter(args: argparse.Namespace) -> int:
-    from tograsp.bench.clutter import ClutterBenchConfig, run_clutter_benchmark
+    from dataclasses import replace
 
-    result = run_clutter_benchmark(ClutterBenchConfig(split=args.split, scenes=args.scenes,
-                                                      min_categories=args.min_categories,
-                                                      target_choice=not args.instances_only))
+    from tograsp.bench.clutter import ClutterBenchConfig, run_clutter_benchmark
+    from tograsp.core.config import load_toml_config
+    from tograsp.pipeline import PipelineConfig
+
+    pipeline = PipelineConfig() if args.config is None else load_toml_config(PipelineConfig, args.config,
+                                                                               args.section)
+    if args.segmenter is not None:
+        pipeline = replace(pipeline, object_segmenter=args.segmenter)
+    bench_config = ClutterBenchConfig(split=args.split, scenes=args.scenes, min_categories=args.min_categories,
+                                      target_choice=not args.instances_only, pipeline=pipeline)
+    if args.config is not None:  # the file's tabletop settings are the ones under test
+        bench_config = replace(bench_config, segmenter=pipeline.segmenter)
+    result = run_clutter_benchmark(bench_config)
     lines = [f"instances {variant:<6} IoU > 0.5 {row['found']} (mIoU {row['mean_iou']}), under-segmented "
              f"{row['under_segmentations']}, over-segmented {row['over_segmentations']}, "
              f"{row['segment_s_mean']:.2f} s a scene" for variant, row in result["instances"].items()]
@@ -818,6 +828,12 @@ def build_parser() -> argparse.ArgumentParser:
     clutter.add_argument("--min-categories", type=_positive, default=3, help="least object families a scene holds")
     clutter.add_argument("--instances-only", action="store_true",
                          help="score the segmenter's instances only, not the pipeline's target choice")
+    clutter.add_argument("--config", default=None, help="TOML file with PipelineConfig settings (the segmenter's "
+                                                        "section, [backend_options.NAME], the reasoners)")
+    clutter.add_argument("--section", default=None, help="table of the TOML file to read (default: the whole file)")
+    clutter.add_argument("--segmenter", default=None,
+                         help="object_segmenter backend under test (default tabletop, read before and after "
+                              "splitting; grounded-sam or a plug-in is read once, settings from --config)")
     clutter.add_argument("--per-trial", action="store_true", help="include every scene in the output")
     clutter.add_argument("--json", action="store_true")
     clutter.set_defaults(handler=_cmd_bench_clutter)

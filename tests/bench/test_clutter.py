@@ -81,3 +81,47 @@ def test_the_benchmark_scores_both_readings_of_each_scene():
     assert result["config"]["segmenter"]["after"]["split"] is True
     assert result["config"]["segmenter"]["before"]["split"] is False
     json.dumps(result)  # JSON-ready
+
+
+@pytest.fixture
+def fresh_backends():
+    from tograsp.backends import reset_registries
+
+    reset_registries()
+    yield
+    reset_registries()
+
+
+def test_another_segmenter_is_read_once_and_named_after_itself(fresh_backends):
+    pytest.importorskip("mujoco")
+    from tograsp.backends import registry
+    from tograsp.bench.clutter import run_clutter_benchmark
+    from tograsp.perception.tabletop import TabletopSegmenter
+    from tograsp.pipeline import PipelineConfig
+
+    calls = []
+
+    class LargestOnly(TabletopSegmenter):  # a plug-in: the tabletop's largest candidate only
+        def segment(self, observation):
+            calls.append(1)
+            found = super().segment(observation)
+            objects = found.objects
+            kept = type(objects)(objects.masks[:1], objects.labels[:1], objects.scores[:1], objects.methods[:1],
+                                 kind="object")
+            return type(found)(kept, found.table, found.above_table)
+
+    registry("object_segmenter").register("test-largest", LargestOnly)
+    from tograsp.cli import main
+
+    assert main(["bench", "clutter", "--split", "test", "--scenes", "1", "--segmenter", "test-largest",
+                 "--instances-only", "--json"]) == 0
+    assert len(calls) == 1  # instances only: no objects stage
+    calls.clear()
+    result = run_clutter_benchmark(ClutterBenchConfig(split="test", scenes=1, tasks=("pour_kettle",),
+                                                      pipeline=PipelineConfig(object_segmenter="test-largest")))
+    assert list(result["instances"]) == list(result["target_choice"]) == ["test-largest"]
+    row = result["trials"][0]
+    assert set(row) == {"task", "seed", "families", "test-largest"} and row["test-largest"]["candidates"] == 1
+    assert len(calls) == 2  # the instances, then the pipeline's objects stage
+    assert result["config"]["object_segmenter"] == "test-largest"
+    json.dumps(result)

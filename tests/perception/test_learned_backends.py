@@ -709,3 +709,16 @@ def test_doctor_reports_the_model_folders(tiny_models, monkeypatch, tmp_path):
             ["backends"]}
     assert rows["sam-parts"]["weights_ready"] is False
     assert rows["sam-parts"]["weights"]["sam"]["hub_id"] == "facebook/sam-vit-base"
+
+
+@needs_models
+def test_the_clutter_benchmark_runs_with_the_tiny_grounded_sam(tiny_models, fresh_backends):
+    pytest.importorskip("mujoco")
+    from tograsp.bench.clutter import ClutterBenchConfig, run_clutter_benchmark
+
+    result = run_clutter_benchmark(ClutterBenchConfig(split="test", scenes=1, tasks=("pour_kettle",),
+                                                      pipeline=_pipeline_config(tiny_models)))
+    entry = result["trials"][0]["grounded-sam"]  # meaningless masks: the code path, scored like any reading
+    assert list(result["instances"]) == ["grounded-sam"] and len(entry["instance_ious"]) == entry["instances"] >= 1
+    assert entry["error"] is None and isinstance(entry["chose"], bool)
+    assert result["config"]["segmenter"]["grounded-sam"]["sam_dir"] == tiny_models["sam-whole"]

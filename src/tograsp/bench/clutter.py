@@ -6,7 +6,10 @@ seeds (:func:`tograsp.sim.objects.split_seeds`: tune 0-999, test 1000-1999). The
 scene is posed for task ``tasks[k % len(tasks)]`` (its family is the target, object 1) on
 the next seed of the split whose objects span enough families. Each scene is rendered once
 (``camera``) and read twice: by the tabletop segmenter as configured without splitting
-(``"before"``) and with it (``"after"``, :attr:`TabletopSegmenterConfig.split`).
+(``"before"``) and with it (``"after"``, :attr:`TabletopSegmenterConfig.split`). With another
+object segmenter in ``pipeline.object_segmenter`` (a registry backend such as
+``"grounded-sam"``, its settings from ``pipeline.backend_options``), the scene is read once,
+by that backend, and the reading is named after it.
 
 (a) Instances. Every ground-truth instance with at least ``min_instance_px`` visible pixels
 is matched to the candidate of highest IoU; reported are the share with IoU >
@@ -41,6 +44,7 @@ from tograsp.bench.segmentation import mask_iou
 from tograsp.bench.tasks import TaskDefinition, task_definition
 from tograsp.core.errors import InputError, ToGraspError, describe
 from tograsp.core.observation import Observation
+from tograsp.core.records import Candidates
 from tograsp.core.stage_results import ObjectsResult
 from tograsp.perception.tabletop import TabletopSegmenterConfig, segment_tabletop
 from tograsp.pipeline import PipelineConfig, select_grasp
@@ -49,7 +53,7 @@ __all__ = ["ClutterBenchConfig", "instance_scores", "object_stage_trial", "run_c
 
 logger = logging.getLogger(__name__)
 
-#: The two readings of every scene: the segmenter without and with instance splitting.
+#: The two readings of every scene by the tabletop segmenter: without and with instance splitting.
 VARIANTS = ("before", "after")
 
 
@@ -77,9 +81,11 @@ class ClutterBenchConfig:
     target_choice : bool
         Also run the pipeline's objects stage (b); off, only the instances (a) are scored.
     segmenter : TabletopSegmenterConfig
-        The segmenter; ``"before"`` reads the scene with ``split=False``, ``"after"`` with ``split=True``.
+        The tabletop segmenter; ``"before"`` reads the scene with ``split=False``, ``"after"`` with
+        ``split=True``.
     pipeline : PipelineConfig
-        Base settings of the target choice (its segmenter is replaced by the one under test).
+        Base settings of the target choice (with the tabletop segmenter, its settings are replaced by
+        the reading's). Its ``object_segmenter`` names the segmenter under test.
     """
 
     split: str = "tune"
@@ -211,7 +217,7 @@ def run_clutter_benchmark(config: ClutterBenchConfig | None = None) -> dict[str,
     from tograsp.sim.world import SimWorld
 
     cfg = config or ClutterBenchConfig()
-    segmenters = {"before": replace(cfg.segmenter, split=False), "after": replace(cfg.segmenter, split=True)}
+    readings = _readings(cfg)
     rows: list[dict[str, Any]] = []
     for seed, task, scene in _scene_seeds(cfg):
         with SimWorld.from_seed(seed, task.family, scene=scene) as world:
@@ -220,9 +226,9 @@ def run_clutter_benchmark(config: ClutterBenchConfig | None = None) -> dict[str,
         observation, truth = rendered.observation, rendered.ground_truth
         target = truth.instance_mask == 1
         row: dict[str, Any] = {"task": task.name, "seed": seed, "families": families}
-        for variant, segmenter in segmenters.items():
+        for variant, pipeline in readings.items():
             start = time.process_time()
-            candidates = segment_tabletop(observation, segmenter).objects
+            candidates = _segment(observation, pipeline)
             seconds = time.process_time() - start
             scores = instance_scores(candidates.masks, truth.instance_mask, cfg.min_instance_px, cfg.success_iou)
             entry: dict[str, Any] = {
@@ -232,20 +238,48 @@ def run_clutter_benchmark(config: ClutterBenchConfig | None = None) -> dict[str,
                 "over": scores["over"],
                 "ceiling": max((mask_iou(m, target) for m in candidates.masks), default=0.0)}
             if cfg.target_choice:
-                entry.update(object_stage_trial(observation, target, task, replace(cfg.pipeline, segmenter=segmenter),
-                                                 cfg.success_iou, truth.instance_mask, families))
+                entry.update(object_stage_trial(observation, target, task, pipeline, cfg.success_iou,
+                                                truth.instance_mask, families))
             row[variant] = entry
         rows.append(row)
+    names = tuple(readings)
     return {"config": {"split": cfg.split, "scenes": cfg.scenes, "tasks": list(cfg.tasks),
                        "min_categories": cfg.min_categories, "camera": cfg.camera, "success_iou": cfg.success_iou,
                        "min_instance_px": cfg.min_instance_px, "seeds": [r["seed"] for r in rows],
-                       "segmenter": {k: _jsonable(asdict(v)) for k, v in segmenters.items()}},
-            "instances": {v: _instance_summary(rows, v, cfg.success_iou) for v in VARIANTS},
-            "target_choice": ({v: _choice_summary(rows, v, cfg.success_iou) for v in VARIANTS}
+                       "object_segmenter": cfg.pipeline.object_segmenter,
+                       "segmenter": {k: _jsonable(_segmenter_settings(v)) for k, v in readings.items()}},
+            "instances": {v: _instance_summary(rows, v, cfg.success_iou) for v in names},
+            "target_choice": ({v: _choice_summary(rows, v, cfg.success_iou) for v in names}
                               if cfg.target_choice else None),
             "by_task": {t: {v: _choice_summary([r for r in rows if r["task"] == t], v, cfg.success_iou)
-                            for v in VARIANTS} for t in dict.fromkeys(r["task"] for r in rows)},
+                            for v in names} for t in dict.fromkeys(r["task"] for r in rows)},
             "trials": rows}
+
+
+def _readings(cfg: ClutterBenchConfig) -> dict[str, PipelineConfig]:
+    """The pipeline of each reading of a scene (see the module docstring)."""
+    name = cfg.pipeline.object_segmenter
+    if name != "tabletop":
+        return {name: cfg.pipeline}
+    return {variant: replace(cfg.pipeline, segmenter=replace(cfg.segmenter, split=variant == "after"))
+            for variant in VARIANTS}
+
+
+def _segment(observation: Observation, pipeline: PipelineConfig) -> Candidates:
+    """The object candidates of the reading's segmenter (every object: no query for a text-prompted one)."""
+    if pipeline.object_segmenter == "tabletop":
+        return segment_tabletop(observation, pipeline.segmenter).objects
+    from tograsp.backends import backend_instance
+
+    segmenter = backend_instance("object_segmenter", pipeline.object_segmenter,
+                                 pipeline.backend_config("object_segmenter", pipeline.object_segmenter))
+    objects: Candidates = segmenter.segment(observation).objects
+    return objects
+
+
+def _segmenter_settings(pipeline: PipelineConfig) -> Any:
+    settings = pipeline.backend_config("object_segmenter", pipeline.object_segmenter)
+    return asdict(settings) if settings is not None and hasattr(settings, "__dataclass_fields__") else settings
 
 
 def _instance_summary(rows: list[dict[str, Any]], variant: str, success_iou: float) -> dict[str, Any]:
