@@ -666,3 +666,13 @@ def test_a_uniform_strip_has_no_taper(built):
     geometry = measure_object(obs, mask, table_z)
     assert 1.0 <= geometry.taper < 1.2
     assert geometry.widest_m == pytest.approx(0.034, abs=0.006)
+
+
+def test_a_percentile_setting_beyond_100_is_refused():
+    # fuzz case config:2780317176: numpy's percentile raised ValueError deep in the parts stage
+    from tograsp.core.errors import ConfigError
+    from tograsp.perception.parts import PartsConfig
+
+    with pytest.raises(ConfigError, match="spout_roots_below: expected a percentile"):
+        PartsConfig(spout_roots_below=100.5)
+    assert PartsConfig(spout_roots_below=100.0).spout_roots_below == 100.0

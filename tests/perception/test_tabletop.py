@@ -209,3 +209,17 @@ def test_splitting_cuts_a_can_from_the_box_it_touches():
     for shape, other in ((box, can), (can, box)):
         truth = _true_mask([shape]) & ~_true_mask([other])
         assert max((m & truth).sum() / (m | truth).sum() for m in split.masks) > 0.7
+
+
+def test_a_near_zero_depth_does_not_blow_up_the_growth_radii():
+    # fuzz case scene:2771664734: subnormal depths made the ring's pixel radius overflow a C long
+    from tograsp.core.observation import Observation
+    from tograsp.perception.tabletop import grow_thin_parts
+
+    obs, handle_px, blade_px = _knife_scene((200, 200, 205))
+    for small in (1e-38, 1e-44):  # float32 subnormals: radii of 10**40 pixels and more
+        depth = np.where(handle_px, small, obs.depth_m)
+        tiny = Observation(obs.rgb, depth, obs.K, obs.T_base_from_cam, base_frame=obs.base_frame)
+        height = np.where(handle_px, 0.012, 0.0)
+        grown = grow_thin_parts(tiny, handle_px[None], height)
+        assert grown.shape == (1, *handle_px.shape) and (grown[0] >= handle_px).all()

@@ -341,6 +341,10 @@ class PartsConfig:
                     or not 0 < value <= float_max):  # NaN fails it too; exact for a huge int
                 raise ConfigError(describe(f"PartsConfig.{item.name}", "a finite number > 0", repr(value),
                                            f"The default is {defaults[item.name]!r}."))
+        if self.spout_roots_below > 100:
+            raise ConfigError(describe("PartsConfig.spout_roots_below", "a percentile in (0, 100]",
+                                       repr(self.spout_roots_below),
+                                       f"The default is {defaults['spout_roots_below']!r}."))
         if self.protrusion_grow >= self.protrusion_reach:
             raise ConfigError(describe("PartsConfig.protrusion_grow", f"less than protrusion_reach = "
                                        f"{self.protrusion_reach}", self.protrusion_grow))

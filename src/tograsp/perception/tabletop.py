@@ -323,7 +323,8 @@ def grow_thin_parts(observation: Observation, masks: NDArray[np.bool_], height_m
         z = float(np.nanmedian(depth[masks[k]])) if np.isfinite(depth[masks[k]]).any() else np.nan
         if not np.isfinite(z) or z <= 0:
             continue
-        inner, outer = (max(int(round(r * fx / z)), 1) for r in cfg.thin_ring_m)
+        size = max(h, w)  # no ring or reach wider than the image (a near-zero depth would make them unbounded)
+        inner, outer = (max(int(round(min(r * fx / z, size))), 1) for r in cfg.thin_ring_m)
         rows, cols = np.nonzero(masks[k])
         r0, r1 = max(rows.min() - outer - 1, 0), min(rows.max() + outer + 2, h)
         c0, c1 = max(cols.min() - outer - 1, 0), min(cols.max() + outer + 2, w)
@@ -337,7 +338,7 @@ def grow_thin_parts(observation: Observation, masks: NDArray[np.bool_], height_m
         spread = float(np.linalg.norm(1.4826 * np.median(np.abs(ring_chroma - centre), axis=0)))
         threshold = max(cfg.thin_chroma_k * spread, cfg.thin_chroma_min)
         table_brightness = float(np.median(brightness[r0:r1, c0:c1][ring]))
-        reach = int(math.ceil(cfg.thin_grow_m * fx / z))  # growth stays within the box grown by this
+        reach = int(math.ceil(min(cfg.thin_grow_m * fx / z, size)))  # growth stays within the box grown by this
         g0, g1 = max(rows.min() - reach, 0), min(rows.max() + reach + 1, h)
         e0, e1 = max(cols.min() - reach, 0), min(cols.max() + reach + 1, w)
         differs[k, g0:g1, e0:e1] = free[g0:g1, e0:e1] & (
