@@ -54,6 +54,18 @@ def test_nothing_outside_the_workspace_leaves(box_observation):
     assert selection.record.stage("filter").output["reachable"] == 0
 
 
+def test_a_proposer_that_runs_out_of_time_says_so_in_the_record(box_observation):
+    from tograsp.grasping.antipodal import AntipodalConfig
+
+    hurried = replace(PipelineConfig(), antipodal=AntipodalConfig(time_budget_s=1e-9, min_candidates=1000))
+    selection = select_grasp(box_observation, "pick up the box", hurried)
+    assert "time budget ran out after 1 of" in selection.record.fallbacks["propose"]
+    assert selection.record.result("propose").limits == (selection.record.fallbacks["propose"],)
+    assert "propose" not in select_grasp(box_observation, "pick up the box").record.fallbacks
+    again = DecisionRecord.from_json(json.loads(json.dumps(selection.record.to_json())))
+    assert again.result("propose").limits == selection.record.result("propose").limits
+
+
 def test_arm_feasibility_stage_runs_and_is_recorded(box_observation):
     selection = select_grasp(box_observation, "pick up the box", replace(PipelineConfig(), arm="ur5e"))
     result = selection.record.result("arm_feasibility")

@@ -806,9 +806,17 @@ def _propose(slot: _Slot, observation: Observation, scene: _SceneObjects, ground
     proposer = backend_instance("grasp_proposer", cfg.proposer, cfg.backend_config("grasp_proposer", cfg.proposer))
     region = grounding.region_mask
     seeds = region if region.any() else (scene.object_mask if scene.object_mask.any() else None)
-    grasps: GraspSet = proposer.propose(observation, seeds)
+    notes: list[str] = []
+    if hasattr(proposer, "propose_with_stats"):  # the antipodal proposer says when it trimmed its work
+        proposal = proposer.propose_with_stats(observation, seeds)
+        grasps: GraspSet = proposal.grasps
+        notes = [str(proposal.stats[key]) for key in ("downsampled", "trimmed") if proposal.stats.get(key)]
+    else:
+        grasps = proposer.propose(observation, seeds)
     slot.result = ProposeResult(len(grasps), "task region" if cfg.semantic_isolation else "whole object",
-                                float(grasps.scores.max()) if len(grasps) else None)
+                                float(grasps.scores.max()) if len(grasps) else None, tuple(notes))
+    if notes:
+        slot.fall_back("; ".join(notes))
     return grasps
 
 

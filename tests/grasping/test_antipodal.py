@@ -173,6 +173,27 @@ def test_a_body_near_the_stroke_is_taken_with_the_hand_fully_open(overhead):
 _NAN, _INF = float("nan"), float("inf")
 
 
+def test_the_time_budget_stops_the_seeds_and_says_so(overhead):
+    obs = overhead([Box((0.0, 0.0, 0.03), (0.025, 0.06, 0.03)), Cylinder((0.12, 0.0), 0.03, 0.1)])
+    needy = AntipodalConfig(min_candidates=1000)  # would evaluate every seed
+    full = propose_antipodal(obs, config=needy)
+    hurried = propose_antipodal(obs, config=dataclasses.replace(needy, time_budget_s=1e-9))
+    assert "trimmed" not in full.stats and full.stats["seeds"] > 1
+    assert hurried.stats["seeds"] == 1  # the first seed always runs
+    assert hurried.stats["trimmed"] == f"the 1e-09 s time budget ran out after 1 of {full.stats['seeds']} seeds"
+    assert len(hurried.grasps) <= len(full.grasps)
+    assert "trimmed" not in propose_antipodal(obs, config=dataclasses.replace(needy, time_budget_s=0.0)).stats
+
+
+def test_a_cloud_with_too_many_voxels_is_averaged_in_larger_ones(overhead):
+    obs = overhead([Box((0.0, 0.0, 0.03), (0.025, 0.06, 0.03))])
+    plain = propose_antipodal(obs)
+    coarse = propose_antipodal(obs, config=AntipodalConfig(max_voxels=1000))
+    assert "downsampled" not in plain.stats and plain.stats["voxels"] > 1000
+    assert coarse.stats["voxels"] <= 1000 and "averaged in" in coarse.stats["downsampled"]
+    assert coarse.stats["points"] == plain.stats["points"]
+
+
 def test_the_defaults_and_a_quarter_to_four_times_each_are_accepted():
     AntipodalConfig()
     for item in dataclasses.fields(AntipodalConfig):
@@ -208,7 +229,8 @@ def test_every_setting_is_checked():
     ("friction_coefficient", 3**0.5), ("max_contact_offset", -0.5), ("occlusion_tolerance_m", 1e308),
     ("score_weights", (0.0,) * 6), ("score_weights", (-1.0,) * 6), ("score_weights", (_NAN,) * 6),
     ("score_weights", (1.0,) * 5), ("score_weights", (1e308,) * 6),
-    ("gripper", "three_finger"), ("top_down", 1),
+    ("gripper", "three_finger"), ("top_down", 1), ("time_budget_s", -1.0), ("time_budget_s", _INF),
+    ("max_voxels", 10), ("max_voxels", 10**9),
 ])
 def test_an_out_of_range_setting_is_a_config_error(name, value):
     with pytest.raises(ConfigError, match=rf"^AntipodalConfig\.{name}: expected .*, got .*the default is"):

@@ -274,11 +274,15 @@ class ProposeResult:
     seed_region : str
         ``"task region"`` or ``"whole object"``.
     best_score : float or None
+    limits : tuple of str
+        What the proposer cut to stay within its limits (a cloud averaged in coarser voxels,
+        seeds left when its time budget ran out); empty when it did all its work.
     """
 
     grasps: int = 0
     seed_region: str = ""
     best_score: float | None = None
+    limits: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

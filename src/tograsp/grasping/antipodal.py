@@ -162,6 +162,15 @@ class AntipodalConfig:
         above a handle's widest section squeeze it out.
     seed : int
         Seed of the random generator (RANSAC, first farthest point).
+    max_voxels : int
+        Most voxels the proposer works on: a larger cloud (a high-resolution or wide view) is
+        averaged again in voxels twice as large until it fits, and the stats say so
+        (``downsampled``). 200 000 voxels of 5 mm cover 5 m^2 of surface.
+    time_budget_s : float
+        Most wall-clock seconds the seed evaluation may take (0: no budget). When it runs
+        out, the seeds evaluated so far (at least one) give the grasps, and the stats say so
+        (``trimmed``, recorded by the pipeline as the propose stage's fallback). 10 s is about
+        50 times the time a tabletop scene takes on one core.
 
     Raises
     ------
@@ -212,6 +221,8 @@ class AntipodalConfig:
     max_grasps: int = 100
     score_weights: tuple[float, float, float, float, float, float] = (0.25, 0.1, 0.1, 0.1, 0.15, 0.3)
     seed: int = 0
+    max_voxels: int = 200_000
+    time_budget_s: float = 10.0
 
     def __post_init__(self) -> None:
         defaults = {f.name: f.default for f in fields(self)}
@@ -231,7 +242,7 @@ class AntipodalConfig:
                                   ("min_cluster_points", 1, 2**31 - 1), ("num_seeds", 1, 1_000_000),
                                   ("min_candidates", 0, 1_000_000), ("max_seeds", 1, 1_000_000),
                                   ("min_support_points", 1, 1_000_000), ("max_grasps", 1, 1_000_000),
-                                  ("seed", 0, 2**63 - 1)):
+                                  ("seed", 0, 2**63 - 1), ("max_voxels", 1_000, 10**8)):
             value = getattr(self, name)
             if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and least <= value <= most):
                 raise refuse(name, f"an integer in [{least}, {most}]", value)
@@ -248,7 +259,7 @@ class AntipodalConfig:
                 ("visible_contact_slack_deg", 0.0, False, 180.0, "degrees"),
                 ("max_contact_offset", 0.0, False, 2.0, "of half the pad width"),
                 ("local_radius_m", 0.0, True, 0.5, "m"), ("nms_distance_m", 0.0, False, 1.0, "m"),
-                ("nms_angle_deg", 0.0, False, 180.0, "degrees")):
+                ("nms_angle_deg", 0.0, False, 180.0, "degrees"), ("time_budget_s", 0.0, False, 86_400.0, "s")):
             value = getattr(self, name)
             if not (number(value) and (low < value if open_low else low <= value) and value <= high):
                 interval = f"{'(' if open_low else '['}{low:g}, {high:g}]"
@@ -385,7 +396,15 @@ def propose_antipodal(
     in_range = points[:, 2] < cfg.max_range_m
     pixels, points = pixels[in_range], points[in_range]
     in_region = np.ones(len(points), bool) if region is None else region[pixels[:, 0], pixels[:, 1]]
-    cloud, (cloud_region,), _ = voxel_downsample(points, cfg.voxel_size_m, in_region)
+    voxel = cfg.voxel_size_m
+    cloud, (cloud_region,), _ = voxel_downsample(points, voxel, in_region)
+    while len(cloud) > cfg.max_voxels:
+        voxel *= 2
+        cloud, (cloud_region,), _ = voxel_downsample(points, voxel, in_region)
+    if voxel != cfg.voxel_size_m:
+        stats["downsampled"] = (f"{len(points)} points in more than {cfg.max_voxels} voxels of "
+                                f"{cfg.voxel_size_m * 1000:g} mm: averaged in {voxel * 1000:g} mm voxels")
+        logger.info("antipodal proposer: %s", stats["downsampled"])
     stats["points"] = int(len(points))
     stats["voxels"] = int(len(cloud))
 
@@ -429,11 +448,18 @@ def propose_antipodal(
     scores: list[NDArray[np.float64]] = []
     objects: list[NDArray[np.int64]] = []
     used = 0
+    deadline = started + cfg.time_budget_s if cfg.time_budget_s > 0 else None
     while used < len(all_seeds) and (used == 0 or sum(len(x) for x in scores) < cfg.min_candidates):
         batch = all_seeds[used:used + cfg.num_seeds]
-        used += len(batch)
-        _evaluate_seeds(batch, obstacles, normals, labels, centroids, tree, reach, down, table, observation,
-                        gripper, cfg, stats["rejected"], (poses, widths, depths, scores, objects))
+        evaluated = _evaluate_seeds(batch, obstacles, normals, labels, centroids, tree, reach, down, table,
+                                    observation, gripper, cfg, stats["rejected"], (poses, widths, depths, scores,
+                                                                                   objects), deadline)
+        used += evaluated
+        more = used < len(all_seeds) and sum(len(x) for x in scores) < cfg.min_candidates
+        if evaluated < len(batch) or (more and deadline is not None and time.perf_counter() > deadline):
+            stats["trimmed"] = f"the {cfg.time_budget_s:g} s time budget ran out after {used} of {len(all_seeds)} seeds"
+            logger.warning("antipodal proposer: %s", stats["trimmed"])
+            break
     stats["seeds"] = used
     stats["candidates_valid"] = int(sum(len(s) for s in scores))
     if not scores:
@@ -450,12 +476,21 @@ def propose_antipodal(
 
 
 def _evaluate_seeds(seeds, obstacles, normals, labels, centroids, tree, reach, down, table, observation,
-                    gripper: GripperGeometry, cfg: AntipodalConfig, rejected: Counter, out: tuple) -> None:
-    """Evaluate the hand frames of a batch of seeds; append valid grasps to the lists in ``out``."""
+                    gripper: GripperGeometry, cfg: AntipodalConfig, rejected: Counter, out: tuple,
+                    deadline: float | None = None) -> int:
+    """Evaluate the hand frames of a batch of seeds; append valid grasps to the lists in ``out``.
+
+    Returns how many seeds were evaluated: all of them, or, past ``deadline`` (a
+    ``time.perf_counter`` value), those evaluated by then (at least one).
+    """
     poses, widths, depths, scores, objects = out
     neighbourhoods = tree.query_ball_point(obstacles[seeds], reach)
     local = tree.query_ball_point(obstacles[seeds], cfg.local_radius_m)
+    evaluated = 0
     for seed_index, nbr, loc in zip(seeds, neighbourhoods, local, strict=True):
+        if deadline is not None and evaluated and time.perf_counter() > deadline:
+            break
+        evaluated += 1
         if len(loc) < 5:
             rejected["sparse_surface"] += 1
             continue
@@ -470,6 +505,7 @@ def _evaluate_seeds(seeds, obstacles, normals, labels, centroids, tree, reach, d
                                    strict=True):
                 store.append(result[name])
             objects.append(np.full(len(result["scores"]), labels[seed_index]))
+    return evaluated
 
 
 def _finish_stats(stats: dict) -> dict:
