@@ -49,6 +49,7 @@ def _break(monkeypatch, stage: str, exc: Exception) -> None:
         monkeypatch.setattr("tograsp.perception.parts.GeometricPartProposer.propose_parts", boom)
     elif stage == "propose":
         monkeypatch.setattr("tograsp.grasping.antipodal.AntipodalProposer.propose", boom)
+        monkeypatch.setattr("tograsp.grasping.antipodal.AntipodalProposer.propose_with_stats", boom)  # what runs
     elif stage == "parse":
         monkeypatch.setattr("tograsp.reasoning.reasoners.RuleReasoner.parse", boom)
     elif stage == "critic":

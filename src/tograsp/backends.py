@@ -55,7 +55,8 @@ STAGE_KINDS: dict[str, str] = {
     "critic": "ranks the numbered grasp candidates (safety > task validity > geometry)",
     "object_segmenter": "proposes numbered object masks from an observation",
     "part_proposer": "proposes numbered part masks inside an object mask",
-    "grasp_proposer": "proposes 6-DoF grasps (GraspSet) in the camera frame",
+    "grasp_proposer": "proposes 6-DoF grasps (GraspSet) in the camera frame; a backend that also has "
+                      "propose_with_stats (a ProposalResult) is called through it, and its limits are recorded",
     "text_embedder": "embeds task text for experience retrieval",
     "image_embedder": "embeds object images for experience retrieval",
     "experience_store": "stores and retrieves human-corrected experiences",

@@ -807,7 +807,8 @@ def _propose(slot: _Slot, observation: Observation, scene: _SceneObjects, ground
     region = grounding.region_mask
     seeds = region if region.any() else (scene.object_mask if scene.object_mask.any() else None)
     notes: list[str] = []
-    if hasattr(proposer, "propose_with_stats"):  # the antipodal proposer says when it trimmed its work
+    if hasattr(proposer, "propose_with_stats"):  # the antipodal proposer says when it trimmed its work (it is
+        # called instead of propose(): a subclass that overrides propose() alone must override this too)
         proposal = proposer.propose_with_stats(observation, seeds)
         grasps: GraspSet = proposal.grasps
         notes = [str(proposal.stats[key]) for key in ("downsampled", "trimmed") if proposal.stats.get(key)]
