@@ -121,7 +121,15 @@ class GripperGeometry:
         return np.stack([np.asarray(b.center) + signs * np.asarray(b.half_extents) for b in self.boxes(width_m)])
 
 
-#: Built-in gripper presets. Dimensions are approximate public figures.
+#: Built-in gripper presets. Dimensions are approximate public figures; the figures a datasheet states:
+#:
+#: * ``franka``: the Franka Hand (Franka Emika Panda datasheet and manual): 80 mm travel (40 mm a finger),
+#:   70 N continuous grasp force (140 N maximum), flange to TCP 103.4 mm (libfranka's default
+#:   end-effector frame). The finger and palm boxes are approximations, not datasheet values.
+#: * ``robotiq_2f85``: the Robotiq 2F-85 (its datasheet): 85 mm stroke, grip force adjustable from 20 to
+#:   235 N (100 N here, a chosen setting); the 145 mm TCP offset is the one commonly configured for it.
+#: * ``graspnet``: the gripper model of the GraspNet-1Billion evaluation, up to 10 cm wide; a model, not a
+#:   product, so its force is nominal.
 GRIPPER_PRESETS: dict[str, GripperGeometry] = {
     "franka": GripperGeometry("franka", max_width_m=0.08, min_width_m=0.0, finger_length_m=0.054,
                               finger_thickness_m=0.012, finger_width_m=0.02, palm_depth_m=0.05,
