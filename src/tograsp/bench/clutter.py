@@ -33,7 +33,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, is_dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -279,7 +279,7 @@ def _segment(observation: Observation, pipeline: PipelineConfig) -> Candidates:
 
 def _segmenter_settings(pipeline: PipelineConfig) -> Any:
     settings = pipeline.backend_config("object_segmenter", pipeline.object_segmenter)
-    return asdict(settings) if settings is not None and hasattr(settings, "__dataclass_fields__") else settings
+    return asdict(settings) if is_dataclass(settings) and not isinstance(settings, type) else settings
 
 
 def _instance_summary(rows: list[dict[str, Any]], variant: str, success_iou: float) -> dict[str, Any]:

@@ -280,9 +280,8 @@ def grow_thin_parts(observation: Observation, masks: NDArray[np.bool_], height_m
     (darker, the table's chromaticity) does not, nor do pixels within 2 px of its taller
     pixels (its silhouette's mixed pixels), nor the holes an object's mask encloses (the
     table seen through a nut's hole or a handle's loop would read as an open container's
-    floor). Objects
-    grow together, one pixel ring at a time, so a pixel joins the nearest object whose
-    table model it differs from. Appearance only: a part the colour of the table stays lost.
+    floor). Objects grow together, one pixel ring at a time, so a pixel joins the nearest
+    object whose table model it differs from. Appearance only: a part the colour of the table stays lost.
 
     Parameters
     ----------
@@ -319,11 +318,11 @@ def grow_thin_parts(observation: Observation, masks: NDArray[np.bool_], height_m
     depth = np.where(observation.valid_depth, observation.depth_m, np.nan)
     differs = np.zeros((n, h, w), bool)
     steps = 0
+    size = max(h, w)  # no ring or reach wider than the image (a near-zero depth would make them unbounded)
     for k in range(n):
         z = float(np.nanmedian(depth[masks[k]])) if np.isfinite(depth[masks[k]]).any() else np.nan
         if not np.isfinite(z) or z <= 0:
             continue
-        size = max(h, w)  # no ring or reach wider than the image (a near-zero depth would make them unbounded)
         inner, outer = (max(int(round(min(r * fx / z, size))), 1) for r in cfg.thin_ring_m)
         rows, cols = np.nonzero(masks[k])
         r0, r1 = max(rows.min() - outer - 1, 0), min(rows.max() + outer + 2, h)

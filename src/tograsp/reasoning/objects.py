@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 from tograsp.core.errors import InputError, describe
 from tograsp.core.records import TaskSpec
-from tograsp.reasoning.knowledge import OBJECTS, ObjectKnowledge
+from tograsp.reasoning.knowledge import OBJECTS
 
 #: Shape match of a candidate of the other shape class (a lying tool read as standing, or back).
 _OTHER_SHAPE = 0.2
@@ -93,14 +93,21 @@ def _membership(value: float, low: float, high: float) -> float:
     return math.exp(-0.5 * (distance / scale) ** 2)
 
 
-def _memberships(knowledge: ObjectKnowledge, size: ObjectSize) -> list[tuple[float, float, float]]:
-    """(value, low, high) of every size the knowledge and the measurement both have."""
-    rows = [(size.height_m, *knowledge.height_m), (size.length_m, *knowledge.length_m)]
-    if size.width_m is not None:
-        rows.append((size.width_m, *knowledge.width_m))
-    if size.taper is not None:
-        rows.append((size.taper, *knowledge.taper))
-    return rows
+def _product(target_object: str, size: ObjectSize, per_range_width: bool) -> float:
+    """The shape match times each size's membership in its range, each over the range's width when asked.
+
+    The sizes are those the knowledge and the measurement both have; 0 for an object without knowledge.
+    """
+    knowledge = OBJECTS.get(target_object)
+    if knowledge is None:
+        return 0.0
+    rows = [(size.height_m, knowledge.height_m), (size.length_m, knowledge.length_m),
+            (size.width_m, knowledge.width_m), (size.taper, knowledge.taper)]
+    value = 1.0 if size.shape == knowledge.shape else _OTHER_SHAPE
+    for measured, (low, high) in rows:
+        if measured is not None:
+            value *= _membership(measured, low, high) / (max(high - low, 1e-6) if per_range_width else 1.0)
+    return value
 
 
 def plausibility(target_object: str, size: ObjectSize) -> float:
@@ -109,13 +116,7 @@ def plausibility(target_object: str, size: ObjectSize) -> float:
     The product of a shape match (1, or 0.2 for the other shape class) and the membership
     of each size in its range (1 inside, Gaussian tails outside, relative to the range).
     """
-    knowledge = OBJECTS.get(target_object)
-    if knowledge is None:
-        return 0.0
-    value = 1.0 if size.shape == knowledge.shape else _OTHER_SHAPE
-    for measured, low, high in _memberships(knowledge, size):
-        value *= _membership(measured, low, high)
-    return value
+    return _product(target_object, size, per_range_width=False)
 
 
 def likelihood(target_object: str, size: ObjectSize) -> float:
@@ -123,13 +124,7 @@ def likelihood(target_object: str, size: ObjectSize) -> float:
 
     Returns 0 for an object without knowledge.
     """
-    knowledge = OBJECTS.get(target_object)
-    if knowledge is None:
-        return 0.0
-    value = 1.0 if size.shape == knowledge.shape else _OTHER_SHAPE
-    for measured, low, high in _memberships(knowledge, size):
-        value *= _membership(measured, low, high) / max(high - low, 1e-6)
-    return value
+    return _product(target_object, size, per_range_width=True)
 
 
 def _evidence(target_object: str, size: ObjectSize) -> float:
