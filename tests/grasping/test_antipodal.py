@@ -158,6 +158,25 @@ def test_the_object_height_threshold_follows_the_measured_table_noise(overhead):
     assert measured.stats["object_points"] > 20 and fixed.stats["object_points"] == 0
 
 
+def test_a_region_lying_within_the_table_noise_keeps_its_points(overhead):
+    # a 2.5 mm stamped handle under 1 mm depth noise: the measured noise threshold (~4 mm) hides it
+    # from the whole-scene proposer, but a region the segmenter found by colour keeps its points
+    from tograsp.core.observation import Observation
+
+    flat = Box((0.0, 0.0, 0.00125), (0.06, 0.007, 0.00125))
+    clean = overhead([flat])
+    noisy_depth = clean.depth_m + np.random.default_rng(0).normal(0.0, 0.001, clean.depth_m.shape)
+    obs = Observation(clean.rgb, noisy_depth.astype(np.float32), clean.K, clean.T_base_from_cam,
+                      base_frame=clean.base_frame)
+    region = np.abs(clean.depth_m - overhead([]).depth_m) > 1e-4
+    whole = propose_antipodal(obs, None, AntipodalConfig())
+    assert whole.stats["object_height_threshold_m"] > 0.0025 and len(whole.grasps) == 0
+    kept = propose_antipodal(obs, region, AntipodalConfig())
+    assert kept.stats["region_height_threshold_m"] < 0.002 and len(kept.grasps) > 0
+    off = propose_antipodal(obs, region, AntipodalConfig(flat_region_fraction=0.0))
+    assert "region_height_threshold_m" not in off.stats and len(off.grasps) == 0
+
+
 def test_a_body_near_the_stroke_is_taken_with_the_hand_fully_open(overhead):
     # 7.6 cm across: with 4 mm a jaw it needs 8.4 cm, more than the 8 cm stroke; fully open leaves 2 mm a jaw
     cylinder = Cylinder((0.0, 0.0), 0.038, 0.12)

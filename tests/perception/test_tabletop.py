@@ -126,7 +126,7 @@ def test_a_blade_of_another_colour_than_the_table_joins_its_handle():
     from tograsp.perception.tabletop import TabletopSegmenterConfig
 
     obs, handle_px, blade_px = _knife_scene((200, 200, 205))
-    without = segment_tabletop(obs, TabletopSegmenterConfig(thin_parts=False)).objects.masks[0]
+    without = segment_tabletop(obs, TabletopSegmenterConfig(thin_parts=False, flat_objects=False)).objects.masks[0]
     mask = segment_tabletop(obs).objects.masks[0]
     assert (without & blade_px).sum() < 0.05 * blade_px.sum()  # the depth threshold misses the 2 mm blade
     truth = handle_px | blade_px
@@ -223,3 +223,58 @@ def test_a_near_zero_depth_does_not_blow_up_the_growth_radii():
         height = np.where(handle_px, 0.012, 0.0)
         grown = grow_thin_parts(tiny, handle_px[None], height)
         assert grown.shape == (1, *handle_px.shape) and (grown[0] >= handle_px).all()
+
+
+# ---------------------------------------------------------------------------- objects lying within the table band
+
+
+def _flat_scene(patch_colour, rise_m: float, half_xy=(0.06, 0.007), depth_noise_m: float = 0.001):
+    """A patch on the table, ``rise_m`` high (0: a printed label), painted ``patch_colour``; noisy depth."""
+    from tograsp.core.observation import Observation
+
+    patch = Box((0.0, 0.0, rise_m / 2), (half_xy[0], half_xy[1], rise_m / 2))
+    obs = render([patch] if rise_m > 0 else [], T, K)
+    patch_px = _true_mask([Box((0.0, 0.0, 0.0005), (half_xy[0], half_xy[1], 0.0005))])
+    rng = np.random.default_rng(1)
+    rgb = np.empty_like(obs.rgb)
+    rgb[...] = (150, 120, 160)
+    rgb += rng.integers(0, 4, rgb.shape, dtype=np.uint8)
+    rgb[patch_px] = patch_colour
+    depth = (obs.depth_m + rng.normal(0.0, depth_noise_m, obs.depth_m.shape)).astype(np.float32)
+    return Observation(rgb, depth, obs.K, obs.T_base_from_cam, base_frame=obs.base_frame), patch_px
+
+
+def test_a_stamped_steel_handle_lying_flat_is_found_by_colour_and_rise():
+    from tograsp.perception.tabletop import TabletopSegmenterConfig
+
+    obs, truth = _flat_scene((190, 190, 195), 0.0025)  # 2.5 mm: within the table band (min_height 4 mm)
+    assert len(segment_tabletop(obs, TabletopSegmenterConfig(flat_objects=False)).objects) == 0
+    found = segment_tabletop(obs).objects
+    assert len(found) == 1 and found.methods == ("tabletop-flat",)
+    mask = found.masks[0]
+    assert (mask & truth).sum() / (mask | truth).sum() > 0.8
+
+
+def test_a_printed_label_a_speck_and_a_tablecloth_are_not_flat_objects():
+    obs, _ = _flat_scene((190, 190, 195), 0.0)  # the same colour patch with no rise: a label
+    assert len(segment_tabletop(obs).objects) == 0
+    speck, _ = _flat_scene((190, 190, 195), 0.0025, half_xy=(0.008, 0.006))  # 16 mm: under flat_min_extent_m
+    assert len(segment_tabletop(speck).objects) == 0
+    cloth, _ = _flat_scene((190, 190, 195), 0.0025, half_xy=(0.3, 0.12))  # 60 cm: part of the support
+    assert len(segment_tabletop(cloth).objects) == 0
+
+
+def test_a_shadow_lying_on_the_table_is_not_a_flat_object():
+    obs, _ = _flat_scene((90, 72, 96), 0.0025)  # the table's chromaticity, darker: a shadow, even with a rise
+    assert len(segment_tabletop(obs).objects) == 0
+
+
+def test_flat_object_settings_are_checked():
+    import pytest
+
+    from tograsp.core.errors import ConfigError
+    from tograsp.perception.tabletop import TabletopSegmenterConfig
+
+    for name, value in (("flat_window_m", -0.1), ("flat_min_rise_m", float("nan")), ("flat_max_extent_m", True)):
+        with pytest.raises(ConfigError, match=f"TabletopSegmenterConfig.{name}"):
+            TabletopSegmenterConfig(**{name: value})

@@ -265,7 +265,8 @@ def test_no_descriptors(policy):
 
 
 def test_fallback_abstains_when_everything_failed_safety():
-    result = rule_critic(POUR, [desc(1, score=0.9, tilt=150), desc(2, score=0.5, z=0.001)],
+    too_low = RuleCriticConfig().min_height_m / 2
+    result = rule_critic(POUR, [desc(1, score=0.9, tilt=150), desc(2, score=0.5, z=too_low)],
                          RuleCriticConfig(when_none_valid="fallback"))
     assert [a.level for a in result.audits] == [1, 1]
     assert result.decision.ranked_ids == () and "safety" in result.decision.reasoning

@@ -79,6 +79,11 @@ class AntipodalConfig:
         on a clean table the measured spread lets it be seen. 0: ``table_distance_m`` alone.
     min_object_height_m : float
         The lowest height above the table plane an object point may have, whatever the noise.
+    flat_region_fraction : float
+        A region whose median height is below the noise threshold (an object lying flat, found
+        by its colour) has its voxels taken as object from this fraction of that median (at
+        least ``min_object_height_m / 2``; the noise threshold at most); 0 turns it off. Half:
+        a stated choice, midway between the table (0) and the object's top, not fitted.
     table_ransac_iterations : int
         RANSAC hypotheses for the table plane.
     normal_neighbours : int
@@ -124,13 +129,19 @@ class AntipodalConfig:
     approach_corridor_m : float
         Length of the straight approach (pre-grasp retreat) swept by fingers and palm.
     table_clearance_m : float
-        The closed hand and its approach must stay this far above the table plane. Chosen on the
-        tune split of the generated objects (``tograsp bench objects --set own --split tune``,
-        20 trials per task): 3 mm gave 107 of 180 task-valid trials, 1.5 mm 117 (cutlery with
-        3-5 mm handles is held only with the tips this low). On a robot this assumes the
-        table plane is known to about a millimetre (the plane fitted to ~10^5 depth points
-        is) and an arm repeatable to 0.1 mm (the Franka's datasheet); raise it for a table
-        known less well.
+        The closed hand and its approach must stay this far above the table plane.
+    table_tip_margin_m : float
+        The deepest insertion the table allows (``table_limited_depth``) leaves the lowest point
+        of the open hand this much above ``table_clearance_m``. Both were chosen on the tune split
+        of the generated objects (``tograsp bench objects --set own --split tune``, 20 trials per
+        task, with ``flat_region_fraction`` 0.5 and the critic's ``min_height_m`` at their sum):
+        1.5 + 1 mm (tips 2.5 mm up) gave 127 of 180 task-valid trials, 0.5 + 0.5 mm (1 mm) 146,
+        0.3 + 0.1 mm (0.4 mm) 148; the 1 mm pair was kept, within two trials of the best with
+        more room for error (cutlery 2-5 mm thick and combs are held only with the tips this low;
+        earlier, 3 mm clearance gave 107 and 1.5 mm 117). On a robot this assumes the table plane
+        is known to a fraction of a millimetre (the plane fitted to ~10^5 depth points is, for a
+        camera without depth bias) and an arm repeatable to 0.1 mm (the Franka's datasheet), or a
+        compliant descent that tolerates a light touch; raise both for a table known less well.
     max_view_angle_deg : float
         Largest angle between the approach and the camera's viewing ray at the seed
         (larger means approaching from the unseen back of the object).
@@ -191,6 +202,7 @@ class AntipodalConfig:
     table_distance_m: float = 0.006
     table_noise_sigmas: float = 4.0
     min_object_height_m: float = 0.002
+    flat_region_fraction: float = 0.5
     table_ransac_iterations: int = 200
     normal_neighbours: int = 12
     cluster_tolerance_m: float = 0.012
@@ -208,7 +220,8 @@ class AntipodalConfig:
     fingertip_margin_m: float = 0.01
     collision_margin_m: float = 0.003
     approach_corridor_m: float = 0.05
-    table_clearance_m: float = 0.0015
+    table_clearance_m: float = 0.0005
+    table_tip_margin_m: float = 0.0005
     max_view_angle_deg: float = 100.0
     occlusion_tolerance_m: float = 0.012
     min_support_points: int = 6
@@ -250,10 +263,13 @@ class AntipodalConfig:
         for name, low, open_low, high, unit in (
                 ("voxel_size_m", 0.001, False, 1.0, "m"), ("max_range_m", 0.0, True, 100.0, "m"),
                 ("table_distance_m", 0.0, True, 1.0, "m"), ("table_noise_sigmas", 0.0, False, 100.0, "sigmas"),
-                ("min_object_height_m", 0.0, False, 1.0, "m"), ("cluster_tolerance_m", 0.0, True, 0.1, "m"),
+                ("min_object_height_m", 0.0, False, 1.0, "m"),
+                ("flat_region_fraction", 0.0, False, 10.0, "times the median"),
+                ("cluster_tolerance_m", 0.0, True, 0.1, "m"),
                 ("jaw_margin_m", 0.0, False, 1.0, "m"), ("min_jaw_margin_m", 0.0, False, 1.0, "m"),
                 ("fingertip_margin_m", 0.0, False, 1.0, "m"), ("collision_margin_m", 0.0, False, 1.0, "m"),
                 ("approach_corridor_m", 0.0, False, 1.0, "m"), ("table_clearance_m", 0.0, False, 1.0, "m"),
+                ("table_tip_margin_m", 0.0, False, 1.0, "m"),
                 ("max_view_angle_deg", 0.0, False, 180.0, "degrees"),
                 ("occlusion_tolerance_m", 0.0, False, 1.0, "m"), ("friction_coefficient", 0.0, False, 1.73, ""),
                 ("visible_contact_slack_deg", 0.0, False, 180.0, "degrees"),
@@ -414,6 +430,10 @@ def propose_antipodal(
         threshold = _object_height_threshold(height, cfg)
         stats["object_height_threshold_m"] = round(threshold, 5)
         above = height > threshold
+        region_threshold = _region_height_threshold(height, cloud_region, threshold, cfg)
+        if region_threshold < threshold:
+            above |= cloud_region & (height > region_threshold)
+            stats["region_height_threshold_m"] = round(region_threshold, 5)
         down = -table.normal
     else:
         above = np.ones(len(cloud), bool)
@@ -676,6 +696,22 @@ def _object_height_threshold(height: NDArray[np.float64], cfg: AntipodalConfig) 
     return float(np.clip(cfg.table_noise_sigmas * sigma, cfg.min_object_height_m, cfg.table_distance_m))
 
 
+def _region_height_threshold(height: NDArray[np.float64], in_region: NDArray[np.bool_], threshold: float,
+                             cfg: AntipodalConfig) -> float:
+    """The object-point height within the region: lower than ``threshold`` for a region lying flat.
+
+    A region whose median height stays below the noise threshold is an object lying within the
+    table's noise band (stamped cutlery, found by its colour): its voxels count as object from
+    ``flat_region_fraction`` of that median (at least ``min_object_height_m / 2``).
+    """
+    if cfg.flat_region_fraction <= 0 or not in_region.any():
+        return threshold
+    median = float(np.median(height[in_region]))
+    if median >= threshold or median <= 0:
+        return threshold
+    return min(max(cfg.flat_region_fraction * median, cfg.min_object_height_m / 2), threshold)
+
+
 def _table_limited_depth(center, frames, x0, table: Plane, gripper: GripperGeometry,
                          cfg: AntipodalConfig) -> NDArray[np.float64]:
     """(O,) the deepest insertion that keeps the open hand above the table clearance (a per-frame depth)."""
@@ -686,7 +722,7 @@ def _table_limited_depth(center, frames, x0, table: Plane, gripper: GripperGeome
     rate = frames[:, :, 0] @ table.normal  # change of height per metre along the approach
     limit = gripper.finger_length_m * 0.9
     with np.errstate(divide="ignore", invalid="ignore"):
-        depth = np.where(rate < -1e-3, (height - cfg.table_clearance_m - 0.001) / -rate, limit)
+        depth = np.where(rate < -1e-3, (height - cfg.table_clearance_m - cfg.table_tip_margin_m) / -rate, limit)
     # No floor at the fixed insertion depths: a tool lying flat (a comb, a spoon's handle) may stand
     # lower than the shallowest of them above the table, and only a shallow insertion keeps the tips
     # clear of the table there. A depth that leaves less than a millimetre of pad on the part is

@@ -14,7 +14,14 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import binary_closing, binary_dilation, binary_fill_holes, grey_dilation, uniform_filter
+from scipy.ndimage import (
+    binary_closing,
+    binary_dilation,
+    binary_fill_holes,
+    find_objects,
+    grey_dilation,
+    uniform_filter,
+)
 from scipy.ndimage import label as cc_label
 from scipy.spatial import cKDTree
 
@@ -24,6 +31,7 @@ from tograsp.core.pointcloud import Plane, euclidean_clusters, fit_plane_ransac
 from tograsp.core.records import Candidates
 
 __all__ = ["TabletopSegmenterConfig", "TabletopSegmentation", "segment_tabletop", "grow_thin_parts",
+           "find_flat_objects",
            "TabletopSegmenter"]
 
 logger = logging.getLogger(__name__)
@@ -107,6 +115,17 @@ class TabletopSegmenterConfig:
         Growth starts only at an object's pixels this low above the table: a thin part rests
         beside the object's low parts, never below a tall object's silhouette edge (pixels of
         the object's colour and the table's depth there are mixed pixels).
+    flat_objects : bool
+        Also find objects lying wholly within the table's height band (stamped cutlery 2-3 mm
+        thick), by colour and a measured rise: see :func:`find_flat_objects`.
+    flat_window_m : float
+        Side of the window (metres at the table) whose table pixels give the local table colour.
+    flat_min_rise_m : float
+        A flat object's median height above the table must be at least this (a label, a
+        printed pattern or wood grain is the table's own colour change, with no rise).
+    flat_min_extent_m, flat_max_extent_m : float
+        Metres a flat object's longest side spans at least (smaller specks are debris) and at
+        most (a tablecloth or a tray is part of the support, not a thing to grasp).
     """
 
     voxel_size_m: float = 0.005
@@ -138,6 +157,11 @@ class TabletopSegmenterConfig:
     thin_brighter: float = 1.3
     thin_grow_m: float = 0.25
     thin_seed_m: float = 0.02
+    flat_objects: bool = True
+    flat_window_m: float = 0.08
+    flat_min_rise_m: float = 0.001
+    flat_min_extent_m: float = 0.03
+    flat_max_extent_m: float = 0.5
 
     def __post_init__(self) -> None:
         for name, low, high in (("ransac_iterations", 1, 10_000), ("ransac_sample", 3, 10**8),
@@ -156,7 +180,8 @@ class TabletopSegmenterConfig:
                 raise ConfigError(describe(f"TabletopSegmenterConfig.{name}",
                                            f"a finite distance {'> 0' if positive else '>= 0'} in metres",
                                            repr(value)))
-        for name in ("thin_chroma_k", "thin_chroma_min", "thin_brighter", "thin_grow_m", "thin_seed_m"):
+        for name in ("thin_chroma_k", "thin_chroma_min", "thin_brighter", "thin_grow_m", "thin_seed_m",
+                     "flat_window_m", "flat_min_rise_m", "flat_min_extent_m", "flat_max_extent_m"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < 1e3:
                 raise ConfigError(describe(f"TabletopSegmenterConfig.{name}", "a finite number in [0, 1000)",
@@ -222,16 +247,41 @@ def segment_tabletop(observation: Observation, config: TabletopSegmenterConfig |
     standing = (height > cfg.min_height_m) & (height < cfg.max_height_m)
     above = np.zeros((h, w), bool)
     above[pixels[standing, 0], pixels[standing, 1]] = True
-    obj_pixels, obj_points = pixels[standing], points[standing]
-    if len(obj_points) == 0:
+    height_image = np.full((h, w), np.nan)
+    height_image[pixels[:, 0], pixels[:, 1]] = height
+    masks_arr = _standing_objects(observation, pixels[standing], points[standing], height[standing], cfg)
+    if cfg.thin_parts and len(masks_arr):
+        masks_arr = grow_thin_parts(observation, masks_arr, height_image, cfg)
+    sources = ["tabletop-clusters"] * len(masks_arr)
+    if cfg.flat_objects:
+        flat = find_flat_objects(observation, masks_arr, height_image, cfg)
+        if len(flat):
+            above |= flat.any(axis=0)
+            masks_arr = np.concatenate([masks_arr, flat])
+            sources += ["tabletop-flat"] * len(flat)
+            order = np.argsort(-masks_arr.sum(axis=(1, 2)), kind="stable")[: cfg.max_objects]
+            masks_arr, sources = masks_arr[order], [sources[i] for i in order]
+    if not len(masks_arr):
         return TabletopSegmentation(empty, table, above)
+    n = len(masks_arr)
+    candidates = Candidates(masks_arr, tuple(f"object {i + 1}" for i in range(n)), np.ones(n),
+                            tuple(sources), kind="object")
+    return TabletopSegmentation(candidates, table, above)
+
+
+def _standing_objects(observation: Observation, obj_pixels: NDArray[np.int64], obj_points: NDArray[np.float64],
+                      obj_height: NDArray[np.float64], cfg: TabletopSegmenterConfig) -> NDArray[np.bool_]:
+    """(N, H, W) masks of the clusters of points standing above the table band, largest first."""
+    h, w = observation.height, observation.width
+    if len(obj_points) == 0:
+        return np.zeros((0, h, w), bool)
     cells = np.floor(obj_points / cfg.voxel_size_m).astype(np.int64)
     _, first, inverse = np.unique(cells, axis=0, return_index=True, return_inverse=True)
     labels_voxel = euclidean_clusters(_voxel_means(obj_points, inverse.reshape(-1), len(first)),
                                       cfg.cluster_tolerance_m, 1)
     labels_pixel = labels_voxel[inverse.reshape(-1)]
     if cfg.split:
-        labels_pixel = _split_clusters(observation, obj_pixels, obj_points, height[standing], labels_pixel, cfg)
+        labels_pixel = _split_clusters(observation, obj_pixels, obj_points, obj_height, labels_pixel, cfg)
     invalid = ~observation.valid_depth
     masks, scores = [], []
     for label in range(int(labels_pixel.max()) + 1):
@@ -247,16 +297,8 @@ def segment_tabletop(observation: Observation, config: TabletopSegmenterConfig |
         scores.append(count)
     order = np.argsort(-np.asarray(scores, dtype=float), kind="stable")[: cfg.max_objects]
     if not len(order):
-        return TabletopSegmentation(empty, table, above)
-    masks_arr = np.stack([masks[i] for i in order])
-    if cfg.thin_parts:
-        height_image = np.full((h, w), np.nan)
-        height_image[pixels[:, 0], pixels[:, 1]] = height
-        masks_arr = grow_thin_parts(observation, masks_arr, height_image, cfg)
-    n = len(order)
-    candidates = Candidates(masks_arr, tuple(f"object {i + 1}" for i in range(n)), np.ones(n),
-                            ("tabletop-clusters",) * n, kind="object")
-    return TabletopSegmentation(candidates, table, above)
+        return np.zeros((0, h, w), bool)
+    return np.stack([masks[i] for i in order])
 
 
 def _chromaticity(rgb: NDArray[np.uint8]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -363,6 +405,110 @@ def grow_thin_parts(observation: Observation, masks: NDArray[np.bool_], height_m
         candidates[rows[accepted], cols[accepted]] = False
     grown: NDArray[np.bool_] = masks | ((labels[None] == np.arange(1, n + 1)[:, None, None]) & free)
     return grown
+
+
+def find_flat_objects(observation: Observation, masks: NDArray[np.bool_], height_m: NDArray[np.float64],
+                      config: TabletopSegmenterConfig | None = None) -> NDArray[np.bool_]:
+    """Objects lying wholly within the table's height band, found by colour and confirmed by their rise.
+
+    Stamped cutlery 2-3 mm thick never stands above ``min_height_m``, so the depth clusters
+    miss it whole (:func:`grow_thin_parts` only extends an object that was found). Here each
+    table pixel is compared with the local table colour: the mean chromaticity and brightness
+    of the table pixels in a ``flat_window_m`` window around it (normalised box filters, a
+    second pass without the pixels the first found different). Pixels whose chromaticity
+    differs by more than ``thin_chroma_k`` robust deviations of the whole table's (and at
+    least ``thin_chroma_min``), or that are brighter by ``thin_brighter``, form connected
+    pieces. A piece is an object when it has ``min_object_pixels``, spans from
+    ``flat_min_extent_m`` to ``flat_max_extent_m`` and its median height stands at least
+    ``flat_min_rise_m`` above the table pixels around it: a printed pattern, a label or the
+    grain of a wooden top changes the colour with no rise; a shadow is darker, not another
+    colour. Pixels within 3 px of a found object are its silhouette edge, never a flat object.
+
+    Parameters
+    ----------
+    observation : Observation
+        The frame (``rgb``, depth, ``K``).
+    masks : numpy.ndarray of bool, shape (N, H, W)
+        The objects already found (never overlapped).
+    height_m : numpy.ndarray of float, shape (H, W)
+        Height of each pixel above the table plane, metres (NaN without valid depth).
+    config : TabletopSegmenterConfig, optional
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (M, H, W)
+        One mask per flat object, largest first (M may be 0).
+    """
+    cfg = config or TabletopSegmenterConfig()
+    h, w = observation.height, observation.width
+    none = np.zeros((0, h, w), bool)
+    with np.errstate(invalid="ignore"):
+        near_table = (height_m >= -cfg.table_distance_m) & (height_m <= cfg.min_height_m)
+    taken = masks.any(axis=0) if len(masks) else np.zeros((h, w), bool)
+    free = near_table & ~binary_dilation(taken, iterations=3) if taken.any() else near_table
+    if free.sum() < max(cfg.min_object_pixels, 100):
+        return none
+    depth = np.where(observation.valid_depth, observation.depth_m, np.nan)
+    z_table = float(np.nanmedian(depth[free]))
+    fx, fy = float(observation.K[0, 0]), float(observation.K[1, 1])
+    if not np.isfinite(z_table) or z_table <= 0:
+        return none
+    window = int(np.clip(np.nan_to_num(cfg.flat_window_m * fx / z_table, nan=3.0), 3, max(h, w)))
+    chroma, brightness = _chromaticity(observation.rgb)
+    channels = np.concatenate([chroma, brightness[..., None]], axis=-1)
+    weight = free.astype(np.float64)
+    differs = np.zeros((h, w), bool)
+    for _ in range(2):
+        total = uniform_filter(weight, window, mode="constant")
+        support = total > 0.2
+        local = np.stack([uniform_filter(channels[..., c] * weight, window, mode="constant")
+                          for c in range(3)], axis=-1) / np.maximum(total, 1e-9)[..., None]
+        distance = np.linalg.norm(chroma - local[..., :2], axis=-1)
+        spread = 1.4826 * float(np.median(distance[free & ~differs]))
+        threshold = max(cfg.thin_chroma_k * spread, cfg.thin_chroma_min)
+        differs = free & support & ((distance > threshold) | (brightness > cfg.thin_brighter * local[..., 2]))
+        weight = (free & ~differs).astype(np.float64)
+    if differs.sum() < cfg.min_object_pixels:
+        return none
+    pieces, count = cc_label(binary_dilation(differs, iterations=1))
+    pieces[~differs] = 0
+    sizes = np.bincount(pieces.ravel(), minlength=count + 1)
+    cx, cy = float(observation.K[0, 2]), float(observation.K[1, 2])
+    pad = 7  # the ring of table pixels around a piece (below) lies within 6 px of it
+    found: list[NDArray[np.bool_]] = []
+    for k, box in enumerate(find_objects(pieces), start=1):
+        if box is None or sizes[k] < cfg.min_object_pixels:
+            continue
+        r0, r1 = max(box[0].start - pad, 0), min(box[0].stop + pad, h)
+        c0, c1 = max(box[1].start - pad, 0), min(box[1].stop + pad, w)
+        piece = pieces[r0:r1, c0:c1] == k
+        rows, cols = np.nonzero(piece)
+        z = depth[r0:r1, c0:c1][piece]
+        xyz = np.stack([(cols + c0 - cx) * z / fx, (rows + r0 - cy) * z / fy, z], axis=1)[np.isfinite(z)]
+        if len(xyz) < cfg.min_object_pixels:
+            continue
+        centred = xyz - xyz.mean(axis=0)
+        axis = np.linalg.svd(centred, full_matrices=False)[2][0]
+        extent = float(np.ptp(centred @ axis))
+        if not cfg.flat_min_extent_m <= extent <= cfg.flat_max_extent_m:
+            continue
+        local_free = free[r0:r1, c0:c1] & ~differs[r0:r1, c0:c1]
+        around = binary_dilation(piece, iterations=6) & ~binary_dilation(piece, iterations=2) & local_free
+        if around.sum() < 20:
+            continue
+        local_height = height_m[r0:r1, c0:c1]
+        rise = float(np.nanmedian(local_height[piece]) - np.nanmedian(local_height[around]))
+        if rise < cfg.flat_min_rise_m:
+            continue
+        mask = np.zeros((h, w), bool)
+        mask[r0:r1, c0:c1] = piece
+        found.append(mask)
+    if not found:
+        return none
+    stacked = np.stack(found)
+    order = np.argsort(-stacked.sum(axis=(1, 2)), kind="stable")
+    result: NDArray[np.bool_] = stacked[order]
+    return result
 
 
 def _fill_invalid(mask: NDArray[np.bool_], invalid: NDArray[np.bool_], radius_px: int) -> NDArray[np.bool_]:

@@ -73,8 +73,8 @@ class RuleCriticConfig:
         grasp on a sloping wall (a kettle's belly, a tapered tumbler) tilts that far.
     min_height_m : float
         Grasp centres lower than this above the table risk table contact: the antipodal
-        proposer keeps the fingertips 1.5 mm above the table (``AntipodalConfig.table_clearance_m``)
-        and 1 mm more allows for the depth noise of the table plane (2.5 mm).
+        proposer's lowest fingertips, ``AntipodalConfig.table_clearance_m`` +
+        ``table_tip_margin_m`` (0.5 + 0.5 mm), chosen with them on the tune split (see there).
     top_down_tilt_deg : float
         Approaches steeper than this (tilt below it) in the upper third cover the top: below
         45 deg the hand body (the palm, ``finger_length_m`` behind the centre) lies more above the
@@ -104,7 +104,7 @@ class RuleCriticConfig:
     """
 
     max_tilt_deg: float = 110.0
-    min_height_m: float = 0.0025
+    min_height_m: float = 0.001
     top_down_tilt_deg: float = 45.0
     top_clearance_m: float = _top_clearance(gripper_preset("franka"))
     top_clearance_fraction: float = 0.5
