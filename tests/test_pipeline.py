@@ -134,6 +134,30 @@ def test_semantic_isolation_keeps_grasps_on_the_handle(hammer_scene):
     assert selection.record.stage("propose").output["seed_region"] == "task region"
 
 
+def test_the_hand_keeps_its_clearance_from_the_parts_to_keep_free(hammer_scene):
+    from tograsp.grasping.region import RegionFilterConfig
+
+    observation, _ = hammer_scene
+    sentence = "Hammer a nail with the hammer."
+    off = select_grasp(observation, sentence, _config(observation, semantic_isolation=True,
+                                                      region=RegionFilterConfig(avoid_clearance_m=0.0)))
+    assert off.record.stage("filter").output["avoid_too_close"] == 0 and off.ranked
+    # a clearance wider than the hammer: every grasp on the handle comes nearer the head than that
+    wide = select_grasp(observation, sentence, _config(observation, semantic_isolation=True,
+                                                       region=RegionFilterConfig(avoid_clearance_m=0.5)))
+    filtered = wide.record.stage("filter").output
+    assert filtered["avoid_too_close"] > 0 and filtered["reachable"] == 0 and not wide.ranked
+    assert "of a part to keep free" in filtered["region"]
+
+
+def test_hanging_keeps_the_rim_untouched_but_lets_the_hand_pass_near_it():
+    from tograsp.reasoning.knowledge import touch_only_cues
+
+    assert touch_only_cues("hang", "cup") == ("top",)  # the rim: never touched, but not kept 2 cm clear
+    assert touch_only_cues("pour", "travel mug") == ()  # pouring keeps the opening clear of the whole hand
+    assert touch_only_cues("no such action", "cup") == ()
+
+
 def test_rule_critic_rejects_top_grasps_of_a_travel_mug_for_pouring():
     # tune seed 1: a scene whose geometric top-1 is a grasp the critic must reject (on tune seed 0 the top-1
     # happens to be a valid side grasp already, which leaves the critic nothing to show)

@@ -71,11 +71,12 @@ from tograsp.grasping.descriptors import DescriptorConfig, describe_grasps, desc
 from tograsp.grasping.kinematics import ArmFeasibilityConfig, arm_preset, check_arm_feasibility
 from tograsp.grasping.overlay import draw_candidate_overlay, overlay_crop_box
 from tograsp.grasping.reachability import ReachabilityConfig, apply_gate, check_reachable
-from tograsp.grasping.region import RegionFilterConfig, filter_by_region
+from tograsp.grasping.region import RegionFilterConfig, filter_by_region, hand_clearance
 from tograsp.perception.marks import draw_marks, draw_marks_zoomed, whiten_background
 from tograsp.perception.parts import GeometricParts, PartsConfig, clear_of, measure_object
 from tograsp.perception.tabletop import TabletopSegmentation, TabletopSegmenterConfig
 from tograsp.reasoning.capacity import CapacityConfig, check_capacity
+from tograsp.reasoning.knowledge import touch_only_cues
 from tograsp.reasoning.objects import ObjectChoice, ObjectSize
 from tograsp.reasoning.reasoners import Critic, Reasoner
 from tograsp.reasoning.rule_critic import RuleCriticConfig
@@ -615,8 +616,9 @@ def _object_sizes(observation: Observation, objects: Candidates, table_z: float,
 
 @dataclass(frozen=True, eq=False)
 class _Grounding:
-    """The parts stage's masks (pipeline-internal); ``avoid_mask`` the parts to keep free, ``declined`` why no
-    part the task allows can be held (then no grasp is offered)."""
+    """The parts stage's masks (pipeline-internal); ``avoid_mask`` the parts to keep free, ``clear_mask`` those of
+    them the whole hand keeps its distance from (the touch-only ones left out), ``declined`` why no part the task
+    allows can be held (then no grasp is offered)."""
 
     parts: Candidates | None
     region_mask: NDArray[np.bool_]
@@ -624,6 +626,7 @@ class _Grounding:
     marks_image: NDArray[np.uint8] | None
     avoid_mask: NDArray[np.bool_] | None = None
     declined: str | None = None
+    clear_mask: NDArray[np.bool_] | None = None
 
 
 def _ground_task_region(slot: _Slot, recorder: _Recorder, observation: Observation, scene: _SceneObjects,
@@ -678,6 +681,9 @@ def _ground_task_region(slot: _Slot, recorder: _Recorder, observation: Observati
         object_width_m=footprint, elongation=found.elongation)
     choice = capacity.selection
     avoid = _union(parts, choice.avoid_ids) if choice.avoid_ids else None
+    touch_only = touch_only_cues(task.action, task.target_object) if task is not None else ()
+    kept_clear = tuple(i for i in choice.avoid_ids if parts.labels[parts.index_of(i)] not in touch_only)
+    clear = _union(parts, kept_clear) if kept_clear else None
     region = _union(parts, choice.region_ids) if choice.region_ids else scene.object_mask
     result = dataclasses.replace(result, selection=choice, task_region=f"part candidates {list(choice.region_ids)}",
                                  region_pixels=int(region.sum()), problems=problems, object_width_m=footprint,
@@ -689,13 +695,13 @@ def _ground_task_region(slot: _Slot, recorder: _Recorder, observation: Observati
     if capacity.declined:
         slot.result = dataclasses.replace(result, task_region="none: no part the task allows can be held")
         slot.fall_back(f"declined: {capacity.reason}")
-        return _Grounding(parts, region, region, marks, avoid, capacity.reason)
+        return _Grounding(parts, region, region, marks, avoid, capacity.reason, clear)
     if not region.any():
         slot.fall_back("the selected region is empty; region = whole object")
-        return dataclasses.replace(whole_object, avoid_mask=avoid)
+        return dataclasses.replace(whole_object, avoid_mask=avoid, clear_mask=clear)
     slot.fall_back(choice.fallback_reason)
     cleared = _keep_clear(slot, observation, region, parts, choice, found.shape, cfg, scene.table_z_m)
-    return _Grounding(parts, cleared, region, marks, avoid)
+    return _Grounding(parts, cleared, region, marks, avoid, clear_mask=clear)
 
 
 def _part_candidates(slot: _Slot, observation: Observation, scene: _SceneObjects, cfg: PipelineConfig
@@ -842,10 +848,21 @@ def _filter(slot: _Slot, observation: Observation, grasps_cam: GraspSet, scene: 
             slot.fall_back(region.note)
     else:
         region_note = "no task region; region filter skipped"
+    too_close = 0
+    avoid = grounding.clear_mask
+    if cfg.region.avoid_clearance_m > 0 and avoid is not None and avoid.any() and len(grasps_cam):
+        clearance = hand_clearance(grasps_cam, observation, avoid, gripper_preset(cfg.gripper))
+        clear = clearance >= cfg.region.avoid_clearance_m
+        too_close = int((~clear).sum())
+        grasps_cam = grasps_cam.subset(np.flatnonzero(clear))
+        if too_close:
+            region_note += (f"; {too_close} dropped: the hand comes within {cfg.region.avoid_clearance_m * 100:g} cm "
+                            f"of a part to keep free")
     grasps_base = grasps_cam.transformed(observation.T_base_from_cam, observation.base_frame)
     reachable, gate = apply_gate(grasps_base, _gate_config(cfg))
     rejected = [r for r in gate.reasons if r is not None]
-    slot.result = FilterResult(region_note, len(grasps_base), len(reachable), tuple(rejected[:20]), policy, excluded)
+    slot.result = FilterResult(region_note, len(grasps_base), len(reachable), tuple(rejected[:20]), policy, excluded,
+                               too_close)
     return reachable.sorted_by_score()
 
 

@@ -112,3 +112,39 @@ def test_the_avoid_mask_leaves_grasps_the_unwidened_test_keeps(scene):
     assert result.kept_indices.tolist() == [0] and result.policy_applied is None and result.excluded_by_avoid == 0
     with pytest.raises(InputError, match="avoid_mask"):
         filter_by_region(grasps, obs, region, avoid_mask=avoid[:5])
+
+
+# ---------------------------------------------------------------------------- the hand's clearance to kept-free parts
+
+
+def _top_down_grasps(obs, world_points, width=0.04):
+    """Top-down grasps (approach -z world, closing along world x) at ``world_points``, camera frame."""
+    T_cam_from_world = invert_transform(obs.T_base_from_cam)
+    R_world = np.column_stack([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # approach, closing, normal
+    poses = np.repeat(np.eye(4)[None], len(world_points), axis=0)
+    poses[:, :3, :3] = T_cam_from_world[:3, :3] @ R_world
+    poses[:, :3, 3] = transform_points(T_cam_from_world, np.asarray(world_points, float))
+    return GraspSet(poses, np.full(len(world_points), width), frame=obs.camera_frame)
+
+
+def test_hand_clearance_measures_the_open_and_closed_fingers_to_the_kept_free_points(overhead):
+    from tograsp.core.gripper import gripper_preset
+    from tograsp.grasping.region import hand_clearance
+
+    franka = gripper_preset("franka")
+    part = Box((0.0, 0.0, 0.01), (0.01, 0.01, 0.01))  # the part to keep free, 2 cm cube
+    obs = overhead([part])
+    avoid = np.abs(obs.depth_m - overhead([]).depth_m) > 1e-4
+    # fingertip centres beside the cube, at its height: the open fingers reach x = +-(stroke/2 + thickness)
+    reach = franka.max_width_m / 2 + franka.finger_thickness_m
+    far_x = reach + 0.01 + 0.05  # 5 cm beyond the open finger's outer face
+    grasps = _top_down_grasps(obs, [[far_x, 0.0, 0.01], [0.0, 0.05, 0.01], [0.0, 0.0, 0.03]])
+    distance = hand_clearance(grasps, obs, avoid, franka)
+    assert distance[0] == pytest.approx(0.05, abs=0.006)  # the open finger's face to the cube's near side
+    assert distance[1] == pytest.approx(0.05 - 0.01 - franka.finger_width_m / 2, abs=0.006)
+    # 1 cm above the cube, closed to 4 cm: the fingers' lower inner edges are 1 cm out and 1 cm up from its top edges
+    assert distance[2] == pytest.approx(np.hypot(0.01, 0.01), abs=0.004)
+    empty = hand_clearance(grasps, obs, np.zeros_like(avoid), franka)
+    assert np.isinf(empty).all()
+    with pytest.raises(InputError, match="grasps.frame"):
+        hand_clearance(replace(grasps, frame="world"), obs, avoid, franka)

@@ -306,6 +306,9 @@ class FilterResult:
     avoid_excluded : int
         Grasps that a widening policy would have kept but that lie within the region filter's
         near distance of a part to keep free (never kept).
+    avoid_too_close : int
+        Grasps in the region whose hand comes within ``RegionFilterConfig.avoid_clearance_m``
+        of a part to keep free (dropped).
     """
 
     region: str = ""
@@ -314,6 +317,7 @@ class FilterResult:
     gate_rejections: tuple[str, ...] = ()
     region_policy: str | None = None
     avoid_excluded: int = 0
+    avoid_too_close: int = 0
 
 
 @dataclass(frozen=True)

@@ -36,9 +36,10 @@ from scipy.ndimage import binary_dilation
 from tograsp.core.errors import InputError, describe
 from tograsp.core.geometry import depth_to_points, project_points
 from tograsp.core.grasps import GraspSet
+from tograsp.core.gripper import GripperGeometry
 from tograsp.core.observation import Observation
 
-__all__ = ["RegionFilterConfig", "RegionFilterResult", "filter_by_region"]
+__all__ = ["RegionFilterConfig", "RegionFilterResult", "filter_by_region", "hand_clearance"]
 
 logger = logging.getLogger(__name__)
 
@@ -68,6 +69,12 @@ class RegionFilterConfig:
         ``max_dilation_px``; fall back to the object mask; or keep the survivors.
     dilation_step_px, max_dilation_px : int
         Steps and limit of the ``"dilate"`` policy.
+    avoid_clearance_m : float
+        A grasp whose hand (both fingers, open to the full stroke as on the approach and closed
+        to the grasp width, and the palm, at the grasp pose) comes nearer than this to a seen
+        point of a part the task keeps free is dropped (:func:`hand_clearance`; the pipeline
+        applies it after the region test); 0 turns it off. 2 cm: the clearance the S1 protocol
+        asks of a kept-free opening, a task requirement rather than a fitted value.
     """
 
     mode: Literal["mask", "slice_bounds", "near_points"] = "near_points"
@@ -79,6 +86,7 @@ class RegionFilterConfig:
     policy: Literal["dilate", "widen_to_object", "keep"] = "dilate"
     dilation_step_px: int = 4
     max_dilation_px: int = 24
+    avoid_clearance_m: float = 0.02
 
 
 @dataclass(frozen=True, eq=False)
@@ -241,3 +249,58 @@ def filter_by_region(
     kept = np.flatnonzero(keep).astype(np.int64)
     return RegionFilterResult(grasps.subset(kept), kept, cfg.mode, dilation, policy_applied, note,
                               int(excluded.sum()))
+
+
+def _box_samples(center, half, spacing: float) -> NDArray[np.float64]:
+    """Points filling an axis-aligned box (hand frame) on a grid no coarser than ``spacing``."""
+    axes = [np.linspace(c - h, c + h, max(2, int(np.ceil(2 * h / spacing)) + 1)) for c, h in zip(center, half,
+                                                                                                 strict=True)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def hand_clearance(grasps: GraspSet, observation: Observation, avoid_mask: NDArray[np.bool_],
+                   gripper: GripperGeometry, spacing_m: float = 0.004) -> NDArray[np.float64]:
+    """Least distance from each grasp's hand to the seen points of the parts to keep free, metres.
+
+    The hand is the two fingers open to the full stroke (as they arrive) and closed to the
+    grasp's width, and the palm, at the grasp pose, sampled every ``spacing_m``. One view sees
+    the front of a part only, so a hand behind it may measure farther than it is.
+
+    Parameters
+    ----------
+    grasps : GraspSet
+        Grasps in the observation's camera frame.
+    observation : Observation
+    avoid_mask : numpy.ndarray of bool, shape (H, W)
+        The parts to keep free.
+    gripper : GripperGeometry
+    spacing_m : float
+
+    Returns
+    -------
+    numpy.ndarray of float, shape (N,)
+        ``inf`` for every grasp when the mask has no valid depth.
+
+    Raises
+    ------
+    InputError
+        If the grasps are not in the camera frame or the mask has the wrong shape.
+    """
+    from scipy.spatial import cKDTree
+
+    if grasps.frame != observation.camera_frame:
+        raise InputError(describe("grasps.frame", f"the camera frame {observation.camera_frame!r}",
+                                  repr(grasps.frame), "Measure before transforming grasps to the base frame."))
+    avoid = observation.check_mask(avoid_mask, "avoid_mask")
+    points = depth_to_points(observation.depth_m, observation.K, avoid)
+    result = np.full(len(grasps), np.inf)
+    if len(points) == 0 or len(grasps) == 0:
+        return result
+    tree = cKDTree(points)
+    open_fingers = gripper.boxes(gripper.max_width_m)[:2]
+    for i, (pose, width) in enumerate(zip(grasps.poses, grasps.widths_m, strict=True)):
+        boxes = (*open_fingers, *gripper.boxes(float(np.clip(width, 0.0, gripper.max_width_m))))
+        local = np.concatenate([_box_samples(b.center, b.half_extents, spacing_m) for b in boxes])
+        distance, _ = tree.query(local @ pose[:3, :3].T + pose[:3, 3])
+        result[i] = float(distance.min())
+    return result

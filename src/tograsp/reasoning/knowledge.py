@@ -26,7 +26,8 @@ from typing import Literal
 from tograsp.core.errors import InputError, describe
 
 __all__ = ["ObjectKnowledge", "ActionKnowledge", "OBJECTS", "ACTIONS", "find_object", "find_action",
-           "part_cue", "part_named", "Approach", "ActionRole", "PART_WORDS", "PLACES", "VERB_SYNONYMS"]
+           "part_cue", "part_named", "touch_only_cues", "Approach", "ActionRole", "PART_WORDS", "PLACES",
+           "VERB_SYNONYMS"]
 
 Approach = Literal["side", "top", "any"]
 ActionRole = Literal["task", "transfer", "generic"]
@@ -117,6 +118,10 @@ class ActionKnowledge:
     places : tuple of str
         Destinations that imply the action after a generic verb ("put the mug on the *hook*"
         is hanging).
+    touch_only : Mapping[str, tuple of str]
+        Object name -> avoid parts that must not be touched but may be approached (``"*"`` as
+        above): hanging keeps the rim untouched (a lip-contact surface) while the hand passes
+        beside it; the other avoid parts are kept clear of the whole hand.
     """
 
     action: str
@@ -131,14 +136,15 @@ class ActionKnowledge:
     implied_tool: str | None = None
     patients: tuple[str, ...] = ()
     places: tuple[str, ...] = ()
+    touch_only: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
 
     def fits(self, object_name: str) -> bool:
         """True when the action is done with ``object_name`` (every object fits an action without ``tools``)."""
         return not self.tools or object_name in self.tools
 
-    def parts_for(self, object_name: str, which: Literal["grasp", "avoid"]) -> tuple[str, ...]:
-        """The grasp or avoid parts for ``object_name`` (falling back to the ``"*"`` entry)."""
-        table = self.grasp_parts if which == "grasp" else self.avoid_parts
+    def parts_for(self, object_name: str, which: Literal["grasp", "avoid", "touch_only"]) -> tuple[str, ...]:
+        """The grasp, avoid or touch-only parts for ``object_name`` (falling back to the ``"*"`` entry)."""
+        table = {"grasp": self.grasp_parts, "avoid": self.avoid_parts, "touch_only": self.touch_only}[which]
         return tuple(table.get(object_name, table.get("*", ())))
 
     def approach_for(self, object_name: str) -> Approach:
@@ -400,7 +406,7 @@ def _actions() -> dict[str, ActionKnowledge]:
                         rationale="the handle goes on the hook and the rim is where one drinks, so the hand takes "
                                   "the body from the side, below the rim",
                         tools=("cup", "mug", "kettle", "pot", "frying pan"),
-                        places=("hook", "rack", "peg", "holder", "tree", "rail")),
+                        places=("hook", "rack", "peg", "holder", "tree", "rail"), touch_only={"*": ("opening",)}),
         ActionKnowledge("hand over", ("hand", "give", "pass", "handover", "bring"),
                         grasp_parts={"screwdriver": ("shaft",), "*": ("head", "body")},
                         avoid_parts={"kettle": ("handle", "spout", "lid"), "bottle": ("neck", "cap"),
@@ -594,6 +600,15 @@ def part_named(object_name: str, word: str) -> str | None:
         if form in obj.part_cues:
             return form
     return None
+
+
+def touch_only_cues(action: str, object_name: str) -> tuple[str, ...]:
+    """Cue labels of the parts ``action`` keeps untouched on ``object_name`` but lets the hand pass near."""
+    known = ACTIONS.get(action)
+    if known is None:
+        return ()
+    cues = (part_cue(object_name, part) for part in known.parts_for(object_name, "touch_only"))
+    return tuple(cue for cue in cues if cue is not None)
 
 
 def part_cue(object_name: str, part: str) -> str | None:
