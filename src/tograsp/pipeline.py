@@ -700,7 +700,7 @@ def _ground_task_region(slot: _Slot, recorder: _Recorder, observation: Observati
         slot.fall_back("the selected region is empty; region = whole object")
         return dataclasses.replace(whole_object, avoid_mask=avoid, clear_mask=clear)
     slot.fall_back(choice.fallback_reason)
-    cleared = _keep_clear(slot, observation, region, parts, choice, found.shape, cfg, scene.table_z_m)
+    cleared = _keep_clear(slot, observation, region, parts, choice, kept_clear, found.shape, cfg, scene.table_z_m)
     return _Grounding(parts, cleared, region, marks, avoid, clear_mask=clear)
 
 
@@ -754,18 +754,20 @@ def _recall(slot: _Slot, recaller: Recaller, observation: Observation, scene: _S
 
 
 def _keep_clear(slot: _Slot, observation: Observation, region: NDArray[np.bool_], parts: Candidates,
-                choice: PartSelection, shape: str, cfg: PipelineConfig, table_z_m: float) -> NDArray[np.bool_]:
-    """The task region kept ``region_clearance_m`` from the parts to avoid (and a tool's grip band).
+                choice: PartSelection, kept_clear: tuple[int, ...], shape: str, cfg: PipelineConfig,
+                table_z_m: float) -> NDArray[np.bool_]:
+    """The task region kept ``region_clearance_m`` from the parts to keep clear, ``kept_clear`` (the avoided
+    parts but the touch-only ones), and a tool's grip band.
 
     On a short upright object the clearance can leave only a band so low that a side grasp there
     would put the hand's palm (``palm_height_m / 2`` around the grasp centre) into the table, with no
     room for the finger pads above it (``finger_width_m / 2``): then the clearance shrinks to that
     half palm, the hand's own reach around its centre (recorded as a fallback).
     """
-    if not choice.avoid_ids or cfg.region_clearance_m <= 0:
+    if not kept_clear or cfg.region_clearance_m <= 0:
         return region
     result: PartsResult = slot.result
-    avoid = _union(parts, choice.avoid_ids)
+    avoid = _union(parts, kept_clear)
     cleared = clear_of(observation, region, avoid, cfg.region_clearance_m)
     gripper = gripper_preset(cfg.gripper)
     reach = gripper.palm_height_m / 2
@@ -796,7 +798,7 @@ def _keep_clear(slot: _Slot, observation: Observation, region: NDArray[np.bool_]
             cleared = band
     if cleared.sum() >= cfg.parts.min_part_points:
         slot.result = dataclasses.replace(result, task_region=result.task_region + (
-            f", farther than {clearance * 100:.0f} cm from {list(choice.avoid_ids)}"))
+            f", farther than {clearance * 100:.0f} cm from {list(kept_clear)}"))
         return cleared
     slot.result = result
     slot.fall_back(f"no region point is {cfg.region_clearance_m * 100:.0f} cm from the parts to keep free; "

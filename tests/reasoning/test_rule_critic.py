@@ -397,3 +397,16 @@ def test_the_fallback_never_executes_a_steep_body_grasp_past_a_top_to_keep_free(
     result = rule_critic(tin, [desc(1, tilt=5, tag="middle"), desc(2, tilt=10, tag="lower")],
                          RuleCriticConfig(when_none_valid="fallback"))
     assert result.decision.selected_id is None and result.decision.ranked_ids == ()
+
+
+def test_a_rim_kept_untouched_lets_a_side_grasp_rise_to_the_pads_reach_below_it():
+    hang = parse_instruction("Hang the cup on the rack by its handle.")
+    cfg = RuleCriticConfig()
+    assert cfg.touch_only_clearance_m == pytest.approx(0.02)  # 1 cm lip band + half the Franka finger
+    # a 6 cm espresso cup: a level side grasp 3.5 cm up keeps its pads 1.5 cm below the rim
+    high = [desc(1, tilt=90.0, z=0.035, tag="upper", part="upper body")]
+    assert rule_critic(hang, high, object_height_m=0.06).decision.ranked_ids == (1,)
+    too_high = [desc(1, tilt=90.0, z=0.045, tag="upper", part="upper body")]
+    assert rule_critic(hang, too_high, object_height_m=0.06).decision.ranked_ids == ()
+    # pouring keeps the opening clear of the whole hand: the same grasp is rejected there (half the height)
+    assert rule_critic(POUR, high, object_height_m=0.06).decision.ranked_ids == ()

@@ -118,6 +118,15 @@ def test_travel_mug_pour_falls_back_to_the_upper_body_when_it_is_the_only_body()
     assert sel.fallback_reason is None
 
 
+def test_hanging_takes_the_upper_body_too_its_rim_is_only_kept_untouched():
+    task = parse_instruction("Hang the cup on the rack by its handle.")
+    cands = parts(CONTAINER[:4])
+    sel = select_task_region(task, cands)
+    # the rim may not be touched, but the hand may pass beside it: the upper body stays in the region
+    assert sel.grasp_ids == ids_of(cands, "lower body", "upper body")
+    assert set(sel.avoid_ids) == set(ids_of(cands, "top", "handle-like protrusion"))
+
+
 def test_upper_body_is_kept_when_the_task_does_not_need_a_side_approach():
     task = parse_instruction("pick up the box")
     cands = parts(("lower body", "upper body", "top"))

@@ -26,8 +26,8 @@ from typing import Literal
 from tograsp.core.errors import InputError, describe
 
 __all__ = ["ObjectKnowledge", "ActionKnowledge", "OBJECTS", "ACTIONS", "find_object", "find_action",
-           "part_cue", "part_named", "touch_only_cues", "Approach", "ActionRole", "PART_WORDS", "PLACES",
-           "VERB_SYNONYMS"]
+           "part_cue", "part_named", "touch_only_cues", "touch_only_parts", "Approach", "ActionRole", "PART_WORDS",
+           "PLACES", "VERB_SYNONYMS"]
 
 Approach = Literal["side", "top", "any"]
 ActionRole = Literal["task", "transfer", "generic"]
@@ -602,12 +602,15 @@ def part_named(object_name: str, word: str) -> str | None:
     return None
 
 
-def touch_only_cues(action: str, object_name: str) -> tuple[str, ...]:
-    """Cue labels of the parts ``action`` keeps untouched on ``object_name`` but lets the hand pass near."""
+def touch_only_parts(action: str, object_name: str) -> tuple[str, ...]:
+    """The parts ``action`` keeps untouched on ``object_name`` but lets the hand pass near (empty if unknown)."""
     known = ACTIONS.get(action)
-    if known is None:
-        return ()
-    cues = (part_cue(object_name, part) for part in known.parts_for(object_name, "touch_only"))
+    return () if known is None else known.parts_for(object_name, "touch_only")
+
+
+def touch_only_cues(action: str, object_name: str) -> tuple[str, ...]:
+    """Cue labels of :func:`touch_only_parts` (the labels the geometric part candidates carry)."""
+    cues = (part_cue(object_name, part) for part in touch_only_parts(action, object_name))
     return tuple(cue for cue in cues if cue is not None)
 
 

@@ -41,10 +41,11 @@ from tograsp.core.errors import ConfigError, describe
 from tograsp.core.gripper import GripperGeometry, gripper_preset
 from tograsp.core.records import Decision, Descriptor, TaskSpec
 from tograsp.reasoning.critic_reply import best_score_decision
-from tograsp.reasoning.knowledge import ACTIONS, part_cue
+from tograsp.reasoning.knowledge import ACTIONS, part_cue, touch_only_parts
 from tograsp.reasoning.select import part_roles_by_label
 
-__all__ = ["RuleCriticConfig", "CandidateAudit", "RuleCriticResult", "rule_critic", "LID_BAND_M", "TOP_MARGIN_M"]
+__all__ = ["RuleCriticConfig", "CandidateAudit", "RuleCriticResult", "rule_critic", "LID_BAND_M", "TOP_MARGIN_M",
+           "LIP_BAND_M"]
 
 #: Height of the lid or rim band a hand must stay below to keep a container's top free: travel-mug and
 #: tumbler sip lids are 20-35 mm tall, a mug's or cup's rim band (where the lips go) 10-20 mm (drinkware
@@ -53,11 +54,19 @@ LID_BAND_M = 0.025
 #: Margin between the hand and the lid band: the region clearance the pipeline keeps from parts to avoid
 #: (``PipelineConfig.region_clearance_m``, 5 cm) less the Franka palm's half height (3 cm) it covers.
 TOP_MARGIN_M = 0.02
+#: The rim band a hand keeps off when it may pass beside a rim but not touch it (hanging): the narrow end of the
+#: 10-20 mm cup and mug rim bands above.
+LIP_BAND_M = 0.01
 
 
 def _top_clearance(gripper: GripperGeometry) -> float:
     """Lid band + the hand's reach above a side grasp's centre (half its palm height) + the margin."""
     return round(LID_BAND_M + gripper.palm_height_m / 2 + TOP_MARGIN_M, 4)
+
+
+def _touch_only_clearance(gripper: GripperGeometry) -> float:
+    """Lip band + the pad's reach above a side grasp's centre (half the finger's width)."""
+    return round(LIP_BAND_M + gripper.finger_width_m / 2, 4)
 
 
 @dataclass(frozen=True)
@@ -88,6 +97,11 @@ class RuleCriticConfig:
     top_clearance_fraction : float
         ... but never more than this fraction of the object's height: a short cup (6-8 cm) can only
         be held below its middle; a stated design choice (half), not fitted.
+    touch_only_clearance_m : float
+        ... and when the tops the task keeps free are only kept untouched (hanging's rim, see
+        ``ActionKnowledge.touch_only``), the hand may reach up beside them: the centre then lies
+        at least this far below the top, half the finger's width (the pad above a side grasp's
+        centre; 1 cm for the Franka) plus :data:`LIP_BAND_M` (1 cm). :meth:`for_gripper` derives it.
     height_bonus : float
         Added to the score for the task's most preferred height tag (half for the second): a
         tie-breaker smaller than the spread of proposal scores in [0, 1]; a design choice, not
@@ -108,6 +122,7 @@ class RuleCriticConfig:
     top_down_tilt_deg: float = 45.0
     top_clearance_m: float = _top_clearance(gripper_preset("franka"))
     top_clearance_fraction: float = 0.5
+    touch_only_clearance_m: float = _touch_only_clearance(gripper_preset("franka"))
     height_bonus: float = 0.1
     outward_bonus: float = 0.05
     when_none_valid: Literal["fallback", "abstain"] = "fallback"
@@ -123,7 +138,8 @@ class RuleCriticConfig:
             For an unknown preset name.
         """
         geometry = gripper_preset(gripper) if isinstance(gripper, str) else gripper
-        return dataclasses.replace(cls(), **{"top_clearance_m": _top_clearance(geometry), **overrides})
+        return dataclasses.replace(cls(), **{"top_clearance_m": _top_clearance(geometry),
+                                             "touch_only_clearance_m": _touch_only_clearance(geometry), **overrides})
 
     def __post_init__(self) -> None:
         if self.when_none_valid not in ("fallback", "abstain"):
@@ -132,7 +148,7 @@ class RuleCriticConfig:
         if not isinstance(self.fallback_on_avoided, bool):
             raise ConfigError(describe("RuleCriticConfig.fallback_on_avoided", "true or false",
                                        repr(self.fallback_on_avoided)))
-        for name in ("min_height_m", "top_clearance_m", "height_bonus", "outward_bonus"):
+        for name in ("min_height_m", "top_clearance_m", "touch_only_clearance_m", "height_bonus", "outward_bonus"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not value >= 0:
                 raise ConfigError(describe(f"RuleCriticConfig.{name}", "a number >= 0", value))
@@ -220,7 +236,12 @@ def _covers_top(d: Descriptor, task: TaskSpec, side_only: bool, object_height_m:
 
     if object_height_m is None:
         return None
-    clearance = min(cfg.top_clearance_m, cfg.top_clearance_fraction * object_height_m)
+    kept_tops = [p for p in task.avoid_parts if p in TOP_PARTS]
+    touch_only = touch_only_parts(task.action, task.target_object)
+    if kept_tops and all(p in touch_only for p in kept_tops):  # a rim kept untouched, not clear (hanging)
+        clearance = cfg.touch_only_clearance_m
+    else:
+        clearance = min(cfg.top_clearance_m, cfg.top_clearance_fraction * object_height_m)
     if object_height_m - d.z_m < clearance:
         return (f"{(object_height_m - d.z_m) * 100:.1f} cm below the top: the hand would reach the top, which the "
                 f"{task.action} task needs clear")

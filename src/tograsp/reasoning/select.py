@@ -7,13 +7,15 @@ and picks the candidates whose labels carry every word of the cue. When no
 candidate carries the grasp part's cue (it is hidden, or the cue failed), the region
 becomes the object minus the avoided parts, and the selection says so. For tasks that
 keep the top clear (pouring), candidates tagged ``upper`` are left out of the region
-when others carry the cue: the hand body would reach the lid from there.
+when others carry the cue: the hand body would reach the lid from there; not when the
+tops the task avoids are only kept untouched (hanging's rim,
+:func:`~tograsp.reasoning.knowledge.touch_only_parts`), which the hand may pass beside.
 """
 
 from __future__ import annotations
 
 from tograsp.core.records import Candidates, PartSelection, TaskSpec
-from tograsp.reasoning.knowledge import ACTIONS, part_cue
+from tograsp.reasoning.knowledge import ACTIONS, part_cue, touch_only_parts
 
 __all__ = ["PartSelection", "label_matches", "select_task_region", "select_with_exemplar", "part_roles_by_label"]
 
@@ -43,12 +45,15 @@ def select_task_region(task: TaskSpec, parts: Candidates) -> PartSelection:
     ids = [int(i) for i in parts.ids]
     roles = part_roles_by_label(task, parts.labels)
     grasp_ids: tuple[int, ...] = ()
+    touch_only = touch_only_parts(task.action, task.target_object)
+    top_kept_clear = not task.avoid_parts or not all(p in touch_only for p in task.avoid_parts
+                                                     if part_cue(task.target_object, p) == "top")
     for part in task.grasp_parts:  # most preferred part first; take the first one that is visible
         cue = part_cue(task.target_object, part)
         found = tuple(i for i, label in zip(ids, parts.labels, strict=True)
                       if cue is not None and label_matches(label, cue))
         action = ACTIONS.get(task.action)
-        if action is not None and action.approach_for(task.target_object) == "side":
+        if action is not None and action.approach_for(task.target_object) == "side" and top_kept_clear:
             lower = tuple(i for i in found if "upper" not in parts.labels[i - parts.first_id].split())
             found = lower or found
         if found:
