@@ -158,6 +158,21 @@ def test_hanging_keeps_the_rim_untouched_but_lets_the_hand_pass_near_it():
     assert touch_only_cues("no such action", "cup") == ()
 
 
+def test_hanging_a_cup_with_no_handle_in_sight_is_declined_with_the_reason():
+    from tograsp.sim.world import SceneConfig, SimWorld
+
+    # test seed 1000 draws a handleless cup (a held-out variant of the test split)
+    with SimWorld.from_seed(1000, "cup", scene=SceneConfig(family="cup", split="test")) as world:
+        assert world.objects[0].variant == "no_handle"
+        observation = world.render("angled").observation
+    selection = select_grasp(observation, "Hang the cup on the rack by its handle.",
+                             _config(observation, semantic_isolation=True, critic=True))
+    assert not selection.ranked
+    parts_stage = selection.record.stage("parts")
+    assert "needs the cup's handle" in parts_stage.fallback_reason
+    assert selection.record.stage("filter").output["region_policy"] == "declined"
+
+
 def test_rule_critic_rejects_top_grasps_of_a_travel_mug_for_pouring():
     # tune seed 1: a scene whose geometric top-1 is a grasp the critic must reject (on tune seed 0 the top-1
     # happens to be a valid side grasp already, which leaves the critic nothing to show)

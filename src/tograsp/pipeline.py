@@ -76,10 +76,11 @@ from tograsp.perception.marks import draw_marks, draw_marks_zoomed, whiten_backg
 from tograsp.perception.parts import GeometricParts, PartsConfig, clear_of, measure_object
 from tograsp.perception.tabletop import TabletopSegmentation, TabletopSegmenterConfig
 from tograsp.reasoning.capacity import CapacityConfig, check_capacity
-from tograsp.reasoning.knowledge import touch_only_cues
+from tograsp.reasoning.knowledge import ACTIONS, part_cue, touch_only_cues
 from tograsp.reasoning.objects import ObjectChoice, ObjectSize
 from tograsp.reasoning.reasoners import Critic, Reasoner
 from tograsp.reasoning.rule_critic import RuleCriticConfig
+from tograsp.reasoning.select import label_matches
 from tograsp.reasoning.vlm_client import ChatClient, start_decision
 
 if TYPE_CHECKING:
@@ -692,6 +693,11 @@ def _ground_task_region(slot: _Slot, recorder: _Recorder, observation: Observati
     slot.result = result
     if choice.source != "rule":
         slot.backend = f"{cfg.part_proposer}+{choice.source}"
+    missing = _missing_required_part(task, parts)
+    if missing is not None:
+        slot.result = dataclasses.replace(result, task_region=f"none: {missing}")
+        slot.fall_back(f"declined: {missing}")
+        return _Grounding(parts, region, region, marks, avoid, missing, clear)
     if capacity.declined:
         slot.result = dataclasses.replace(result, task_region="none: no part the task allows can be held")
         slot.fall_back(f"declined: {capacity.reason}")
@@ -751,6 +757,19 @@ def _recall(slot: _Slot, recaller: Recaller, observation: Observation, scene: _S
         slot.fall_back(f"{recall.reason}; the reasoner's own knowledge is used")
         return None
     return summary
+
+
+def _missing_required_part(task: TaskSpec | None, parts: Candidates) -> str | None:
+    """Why the task cannot be done with the object as seen (a part it needs carries no candidate's cue), or None."""
+    known = ACTIONS.get(task.action) if task is not None else None
+    if task is None or known is None:
+        return None
+    for part in known.parts_for(task.target_object, "required"):
+        cue = part_cue(task.target_object, part)
+        if cue is not None and not any(label_matches(label, cue) for label in parts.labels):
+            return (f"the {task.action} task needs the {task.target_object}'s {part} and no part candidate looks like "
+                    f"one (labels: {list(parts.labels)}): the object has none, or it is hidden from this view")
+    return None
 
 
 def _keep_clear(slot: _Slot, observation: Observation, region: NDArray[np.bool_], parts: Candidates,

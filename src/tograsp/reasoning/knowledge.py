@@ -122,6 +122,10 @@ class ActionKnowledge:
         Object name -> avoid parts that must not be touched but may be approached (``"*"`` as
         above): hanging keeps the rim untouched (a lip-contact surface) while the hand passes
         beside it; the other avoid parts are kept clear of the whole hand.
+    required_parts : Mapping[str, tuple of str]
+        Object name -> parts without which the action cannot be done at all (``"*"`` as above):
+        a cup is hung by its handle. When none of the part candidates carries such a part's
+        cue (the object has none, or it is hidden), the pipeline declines with that reason.
     """
 
     action: str
@@ -137,14 +141,17 @@ class ActionKnowledge:
     patients: tuple[str, ...] = ()
     places: tuple[str, ...] = ()
     touch_only: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    required_parts: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
 
     def fits(self, object_name: str) -> bool:
         """True when the action is done with ``object_name`` (every object fits an action without ``tools``)."""
         return not self.tools or object_name in self.tools
 
-    def parts_for(self, object_name: str, which: Literal["grasp", "avoid", "touch_only"]) -> tuple[str, ...]:
-        """The grasp, avoid or touch-only parts for ``object_name`` (falling back to the ``"*"`` entry)."""
-        table = {"grasp": self.grasp_parts, "avoid": self.avoid_parts, "touch_only": self.touch_only}[which]
+    def parts_for(self, object_name: str,
+                  which: Literal["grasp", "avoid", "touch_only", "required"]) -> tuple[str, ...]:
+        """The grasp, avoid, touch-only or required parts for ``object_name`` (falling back to ``"*"``)."""
+        table = {"grasp": self.grasp_parts, "avoid": self.avoid_parts, "touch_only": self.touch_only,
+                 "required": self.required_parts}[which]
         return tuple(table.get(object_name, table.get("*", ())))
 
     def approach_for(self, object_name: str) -> Approach:
@@ -406,7 +413,8 @@ def _actions() -> dict[str, ActionKnowledge]:
                         rationale="the handle goes on the hook and the rim is where one drinks, so the hand takes "
                                   "the body from the side, below the rim",
                         tools=("cup", "mug", "kettle", "pot", "frying pan"),
-                        places=("hook", "rack", "peg", "holder", "tree", "rail"), touch_only={"*": ("opening",)}),
+                        places=("hook", "rack", "peg", "holder", "tree", "rail"), touch_only={"*": ("opening",)},
+                        required_parts={"*": ("handle",)}),
         ActionKnowledge("hand over", ("hand", "give", "pass", "handover", "bring"),
                         grasp_parts={"screwdriver": ("shaft",), "*": ("head", "body")},
                         avoid_parts={"kettle": ("handle", "spout", "lid"), "bottle": ("neck", "cap"),
