@@ -73,8 +73,12 @@ class RegionFilterConfig:
         A grasp whose hand (both fingers, open to the full stroke as on the approach and closed
         to the grasp width, and the palm, at the grasp pose) comes nearer than this to a seen
         point of a part the task keeps free is dropped (:func:`hand_clearance`; the pipeline
-        applies it after the region test); 0 turns it off. 2 cm: the clearance the S1 protocol
-        asks of a kept-free opening, a task requirement rather than a fitted value.
+        applies it after the region test); 0 turns it off. 1 cm, chosen on the own tune split
+        (``tograsp bench objects --set own --split tune``: 146/180 task-valid at 0, 1 and 2 cm)
+        and the robosuite development set (the can handed over with its top clear: 12/20 at 0
+        and 1 cm, 5/20 at 2 cm): the parts to keep free are the part candidates' cue bands (a
+        "top" band), wider than the parts themselves, so 2 cm from them is more than the S1
+        protocol's 2 cm from the part.
     """
 
     mode: Literal["mask", "slice_bounds", "near_points"] = "near_points"
@@ -86,7 +90,7 @@ class RegionFilterConfig:
     policy: Literal["dilate", "widen_to_object", "keep"] = "dilate"
     dilation_step_px: int = 4
     max_dilation_px: int = 24
-    avoid_clearance_m: float = 0.02
+    avoid_clearance_m: float = 0.01
 
 
 @dataclass(frozen=True, eq=False)
