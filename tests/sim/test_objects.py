@@ -279,6 +279,24 @@ def test_scene_config_threads_split_and_variant():
     assert meta["scene"]["split"] == "test" and meta["objects"][0]["variant"] == "wide"
 
 
+def test_the_hang_judge_fails_a_gripper_over_the_handle_whatever_its_role():
+    from tograsp.sim.outcome import TrialOutcome
+
+    roles = {"body": "grasp", "handle": "grasp", "opening": "functional"}
+    clear = TrialOutcome(target_object="cup", object_family="cup", part_roles=roles, lifted=True, held=True,
+                         lift_height_m=0.15, link_contacts={"left_finger": ("body",)}, touched_parts=("body",),
+                         held_parts=("body",), part_min_distance_m={"opening": 0.05, "handle": 0.05},
+                         near_functional_parts=(), over_functional_parts=(), clearance_m=0.02,
+                         table_collision_during_approach=False, pregrasp_collision=False, over_parts=("body",))
+    hang = task_definition("hang_cup")
+    assert hang.judge(clear).valid
+    over_handle = replace(clear, over_parts=("body", "handle"))  # the handle is a grasp-role part, kept free
+    verdict = hang.judge(over_handle)
+    assert not verdict.valid and verdict.reasons == ("gripper over the handle",)
+    # an outcome recorded before over_parts existed is judged by its functional parts, as then
+    assert hang.judge(replace(over_handle, over_parts=None)).valid
+
+
 def test_the_judge_refuses_a_hang_task_on_a_cup_without_a_handle():
     from tograsp.sim.outcome import TrialOutcome
 

@@ -113,6 +113,8 @@ def test_top_down_grasp_over_travel_mug_opening_is_blocking():
         side_outcome = world.execute(frame(approach, np.cross([0, 0, 1.0], approach), centre + 0.012 * approach), 0.075)
     assert outcome.held
     assert "opening" in outcome.over_functional_parts
+    assert outcome.over_parts is not None and set(outcome.over_functional_parts) <= set(outcome.over_parts)
+    assert "body" in outcome.over_parts  # measured for every part, grasp-role ones too
     assert "lid" in outcome.touched_parts
     assert not outcome.functional_clear
     assert side_outcome.held, side_outcome

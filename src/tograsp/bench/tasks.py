@@ -63,7 +63,8 @@ class TaskDefinition:
     grasp_parts : tuple of str
         Parts the gripper may touch (every contact must be on one of them).
     keep_clear : tuple of str
-        Parts that must not be touched, approached within the clearance, or covered from above.
+        Parts that must not be touched, approached within the clearance, or covered from above
+        (whatever their role: hanging keeps the handle, a grasp-role part, free).
     require_touch : tuple of str
         Parts that must be touched (empty: any of ``grasp_parts``).
     max_tilt_deg : float or None
@@ -120,7 +121,8 @@ class TaskDefinition:
             if distance is not None and distance < outcome.clearance_m:
                 reasons.append(f"gripper came within {distance * 1000:.0f} mm of the {part} "
                                f"(clearance {outcome.clearance_m * 1000:.0f} mm)")
-            if part in outcome.over_functional_parts:
+            over = outcome.over_parts if outcome.over_parts is not None else outcome.over_functional_parts
+            if part in over:
                 reasons.append(f"gripper over the {part}")
         if self.max_tilt_deg is not None and stable and outcome.tilt_deg_while_held > self.max_tilt_deg:
             reasons.append(f"object tilted {outcome.tilt_deg_while_held:.0f} deg while held "
@@ -159,7 +161,8 @@ def _not_over(part: str) -> Callable[[TrialOutcome], list[str]]:
     """A rule: the gripper must not cover ``part`` from above (touching it is already a stray contact)."""
 
     def rule(outcome: TrialOutcome) -> list[str]:
-        return [f"gripper over the {part}"] if part in outcome.over_functional_parts else []
+        over = outcome.over_parts if outcome.over_parts is not None else outcome.over_functional_parts
+        return [f"gripper over the {part}"] if part in over else []
 
     return rule
 

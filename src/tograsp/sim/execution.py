@@ -256,9 +256,11 @@ def execute_grasp(world: SimWorld, pose_base: ArrayLike, width_m: float | None =
     object_geoms = np.where(geom_part > 0)[0]
     min_dist = np.full(n_parts + 1, cfg.distance_range_m)
     over = np.zeros(n_parts + 1, bool)
-    functional_parts = [pid for pid, role in world.part_roles.items() if role == "functional"]
+    # "over" is measured for every part, whatever its role: a task may keep a grasp-role part free (a cup is hung by
+    # the handle it could otherwise be held by)
+    watched_parts = list(world.part_roles)
     samples = {g: _footprint_samples(int(m.geom_type[g]), m.geom_size[g], float(m.geom_rbound[g]))
-               for pid in functional_parts for g in world.part_geoms[pid]}
+               for pid in watched_parts for g in world.part_geoms[pid]}
     rbound = m.geom_rbound
     gsize = m.geom_size
 
@@ -276,7 +278,7 @@ def execute_grasp(world: SimWorld, pose_base: ArrayLike, width_m: float | None =
         box_pos = d.geom_xpos[gripper_geoms]
         box_R = d.geom_xmat[gripper_geoms].reshape(-1, 3, 3)
         half = gsize[gripper_geoms]
-        for pid in functional_parts:
+        for pid in watched_parts:
             if over[pid]:
                 continue
             points = np.concatenate([d.geom_xpos[g] + samples[g] @ d.geom_xmat[g].reshape(3, 3).T
@@ -347,6 +349,7 @@ def execute_grasp(world: SimWorld, pose_base: ArrayLike, width_m: float | None =
     roles = {target_parts[pid]: world.part_roles[pid] for pid in target_parts}
     near = tuple(sorted(n for n, dist in part_min.items() if roles[n] == "functional" and dist < cfg.clearance_m))
     over_parts = tuple(sorted(target_parts[pid] for pid in target_parts if over[pid]))
+    over_functional = tuple(p for p in over_parts if roles[p] == "functional")
     others_touched = tuple(sorted(world.object_names[int(o)] for o in np.nonzero(objects_touched)[0]
                                   if o != target_id and o > 0))
     width_end = gripper.max_width_m - sum(float(d.qpos[a]) for a in world.finger_qpos_adr)
@@ -354,7 +357,8 @@ def execute_grasp(world: SimWorld, pose_base: ArrayLike, width_m: float | None =
         target_object=obj.name, object_family=obj.family, part_roles=roles,
         lifted=bool(lifted_rise.get(target_id, 0.0) > threshold), held=held, lift_height_m=rise_end,
         link_contacts=link_contacts, touched_parts=touched_parts, held_parts=tuple(held_parts),
-        part_min_distance_m=part_min, near_functional_parts=near, over_functional_parts=over_parts,
+        part_min_distance_m=part_min, near_functional_parts=near, over_functional_parts=over_functional,
+        over_parts=over_parts,
         clearance_m=cfg.clearance_m, table_collision_during_approach=table_hit,
         pregrasp_collision=pregrasp_collision, other_objects_touched=others_touched,
         tilt_deg_while_held=float(max_tilt[target_id]), final_width_m=max(width_end, 0.0),

@@ -49,6 +49,9 @@ class TrialOutcome:
         Functional parts that a gripper link came within ``clearance_m`` of (or touched).
     over_functional_parts : tuple of str
         Functional parts that some gripper link was above (inside the part's footprint, higher than its base).
+    over_parts : tuple of str or None
+        Every part, whatever its role, that some gripper link was above (the same test); None in an outcome
+        that did not measure it (then the functional ones are all that is known).
     clearance_m : float
         The clearance distance used.
     table_collision_during_approach : bool
@@ -88,6 +91,7 @@ class TrialOutcome:
     sim_time_s: float = 0.0
     wall_time_s: float = 0.0
     extra: Mapping[str, float] = field(default_factory=dict)
+    over_parts: tuple[str, ...] | None = None
 
     @property
     def functional_clear(self) -> bool:
@@ -109,6 +113,7 @@ class TrialOutcome:
             "part_min_distance_m": dict(self.part_min_distance_m),
             "near_functional_parts": list(self.near_functional_parts),
             "over_functional_parts": list(self.over_functional_parts), "clearance_m": self.clearance_m,
+            "over_parts": None if self.over_parts is None else list(self.over_parts),
             "functional_clear": self.functional_clear,
             "table_collision_during_approach": self.table_collision_during_approach,
             "pregrasp_collision": self.pregrasp_collision,
