@@ -327,3 +327,33 @@ def test_a_tool_lying_flat_is_held_by_a_shallow_pinch_only_with_firm_pads(soft):
         centre[2] = 0.0046
         outcome = world.execute(frame([0, 0, -1], horizontal(pose[:3, 1]), centre), 0.044)
     assert (outcome.lifted and outcome.held) is not soft
+
+
+def test_a_block_is_held_at_the_rated_force_and_slips_below_the_coulomb_limit():
+    # Franka Hand datasheet: 70 N continuous grip force. Two pads of friction mu hold a block of mass m while
+    # 2 mu F > m g (Coulomb): the simulated gripper must hold 1 kg at the rated force and lose it when the force
+    # leaves less than the block's weight (the lift's acceleration only adds to the load).
+    from dataclasses import replace
+
+    from tograsp.core.gripper import gripper_preset
+    from tograsp.sim.gripper import GripperSimConfig
+    from tograsp.sim.world import WorldConfig
+
+    franka = gripper_preset("franka")
+    assert franka.grip_force_n == 70.0
+    mu = GripperSimConfig().finger_friction[0]
+    mass, g = 1.0, 9.81
+    block = ObjectSpec("block", "box", (PartSpec("body", "grasp", (GeomSpec("box", (0.02, 0.03, 0.03),
+                                                                                 (0, 0, 0.03)),)),), mass)
+
+    def lift(force_n: float):
+        config = WorldConfig(gripper=replace(franka, grip_force_n=force_n))
+        with SimWorld([block], config, seed=0, placements=[(0.5, 0.0, 0.0)]) as world:
+            centre = world.object_pose(1)[:3, 3] + [0, 0, 0.04]
+            return world.execute(frame([0, 0, -1], [1, 0, 0], centre), 0.04)
+
+    rated = lift(franka.grip_force_n)
+    assert 2 * mu * franka.grip_force_n > 5 * mass * g and rated.held
+    limit = mass * g / (2 * mu)  # the force that would just carry the weight
+    assert lift(2.0 * limit).held  # twice the limit holds: the simulated pads follow Coulomb friction ...
+    assert not lift(0.6 * limit).held  # ... and 60 % of it does not
