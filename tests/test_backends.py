@@ -138,7 +138,8 @@ def test_embedders_are_built_from_their_config(fresh_backends):
 def test_every_configurable_builtin_declares_a_frozen_config_with_defaults():
     expected = {"grasp_proposer.antipodal", "grasp_proposer.contact_graspnet", "grasp_proposer.graspnet_baseline",
                 "grasp_proposer.anygrasp", "object_segmenter.tabletop", "text_embedder.hashing",
-                "text_embedder.minilm", "image_embedder.colour-shape", "part_proposer.geometric-cues",
+                "text_embedder.minilm", "image_embedder.colour-shape", "image_embedder.efficientnet-lite0",
+                "part_proposer.geometric-cues",
                 "part_proposer.ghs", "object_segmenter.grounded-sam", "part_proposer.sam-parts"}
     found = set()
     for kind, entries in BUILTIN_BACKENDS.items():

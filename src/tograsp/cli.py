@@ -478,6 +478,17 @@ def _sizes(text: str) -> tuple[int, ...]:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def _cmd_bench_image_retrieval(args: argparse.Namespace) -> int:
+    from tograsp.bench.image_retrieval import ImageRetrievalBenchConfig, run_image_retrieval_benchmark
+
+    result = run_image_retrieval_benchmark(ImageRetrievalBenchConfig(
+        embedders=tuple(n.strip() for n in args.embedders.split(",") if n.strip()), gallery_views=args.gallery_views,
+        query_views=args.query_views))
+    lines = [f"{name:<20} precision@1 {row['precision_at_1']}   precision@3 {row['precision_at_3']}"
+             for name, row in result["embedders"].items()]
+    return _bench_report(args, result, True, lines)
+
+
 def _cmd_bench_memory_scale(args: argparse.Namespace) -> int:
     from tograsp.bench.memory_scale import MemoryScaleConfig, run_memory_scale_benchmark
 
@@ -803,6 +814,15 @@ def build_parser() -> argparse.ArgumentParser:
     memory_scale.add_argument("--seed", type=_count, default=0)
     memory_scale.add_argument("--json", action="store_true")
     memory_scale.set_defaults(handler=_cmd_bench_memory_scale)
+
+    retrieval = bench.add_parser("image-retrieval", help="image-level retrieval precision of the image embedders "
+                                                         "(tune-split gallery, test-split queries)")
+    retrieval.add_argument("--embedders", default="colour-shape,efficientnet-lite0",
+                           help="comma-separated image-embedder backends (default colour-shape,efficientnet-lite0)")
+    retrieval.add_argument("--gallery-views", type=_positive, default=5, help="gallery views per family (tune seeds)")
+    retrieval.add_argument("--query-views", type=_positive, default=5, help="query views per family (test seeds)")
+    retrieval.add_argument("--json", action="store_true")
+    retrieval.set_defaults(handler=_cmd_bench_image_retrieval)
 
     objects_bench = bench.add_parser("objects", help="target selection in clutter; with --set, task-valid executions "
                                                      "on an object set")

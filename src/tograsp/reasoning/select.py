@@ -46,8 +46,8 @@ def select_task_region(task: TaskSpec, parts: Candidates) -> PartSelection:
     roles = part_roles_by_label(task, parts.labels)
     grasp_ids: tuple[int, ...] = ()
     touch_only = touch_only_parts(task.action, task.target_object)
-    top_kept_clear = not task.avoid_parts or not all(p in touch_only for p in task.avoid_parts
-                                                     if part_cue(task.target_object, p) == "top")
+    tops = [p for p in task.avoid_parts if part_cue(task.target_object, p) == "top"]
+    top_kept_clear = not (tops and all(p in touch_only for p in tops))
     for part in task.grasp_parts:  # most preferred part first; take the first one that is visible
         cue = part_cue(task.target_object, part)
         found = tuple(i for i, label in zip(ids, parts.labels, strict=True)
