@@ -171,6 +171,8 @@ def test_hanging_a_cup_with_no_handle_in_sight_is_declined_with_the_reason():
     parts_stage = selection.record.stage("parts")
     assert "needs the cup's handle" in parts_stage.fallback_reason
     assert selection.record.stage("filter").output["region_policy"] == "declined"
+    # the end of the record says which stage left nothing to execute, not only that nothing was left
+    assert selection.record.fallbacks["critic"].startswith("no reachable candidate (the parts stage declined: the hang")
 
 
 def test_rule_critic_rejects_top_grasps_of_a_travel_mug_for_pouring():

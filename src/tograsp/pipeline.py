@@ -497,8 +497,9 @@ def _decide(observation: Observation, instruction: str, cfg: PipelineConfig, rea
     with recorder.stage("describe", "descriptors") as slot:
         described = _describe(slot, observation, candidates, scene, grounding, gripper, cfg)
 
+    why_empty = _why_no_candidate(scene, grounding, grasps_cam, reachable)
     with recorder.stage("critic", critic.name if critic is not None else "geometric:best-score") as slot:
-        decision = _criticise(slot, task, instruction, described, scene, critic)
+        decision = _criticise(slot, task, instruction, described, scene, critic, why_empty)
 
     ranked = _final_grasps(decision, candidates, described.descriptors, observation, cfg)
     overlay = draw_candidate_overlay(observation, candidates, described.descriptors, gripper,
@@ -930,8 +931,22 @@ def _describe(slot: _Slot, observation: Observation, candidates: GraspSet, scene
     return _Described(descriptors, table, image, crop)
 
 
+def _why_no_candidate(scene: _SceneObjects, grounding: _Grounding, proposed: GraspSet, reachable: GraspSet) -> str:
+    """Which stage left no candidate, in words (empty when candidates remain)."""
+    if len(reachable):
+        return ""
+    if not scene.object_mask.any():
+        return "no object was isolated on the table"
+    if grounding.declined is not None:
+        return f"the parts stage declined: {grounding.declined}"
+    if not len(proposed):
+        return "the proposer found no grasp in the task region"
+    return (f"none of the {len(proposed)} proposed grasps passed the region filter, the hand's clearance from the "
+            "parts to keep free and the reachability gate (see the filter stage)")
+
+
 def _criticise(slot: _Slot, task: TaskSpec | None, instruction: str, described: _Described, scene: _SceneObjects,
-               critic: Critic | None) -> Decision:
+               critic: Critic | None, why_empty: str = "") -> Decision:
     """Stage 8: group A's best score (critic off), or the critic's ranking."""
     descriptors = described.descriptors
     if critic is None:
@@ -952,7 +967,8 @@ def _criticise(slot: _Slot, task: TaskSpec | None, instruction: str, described: 
         slot.model_step(step.prompts, step.raw_replies, decision.fallback_reason)
         slot.result = CriticResult(decision, step.audit, step.problems)
     if not decision.ranked_ids and slot.fallback_reason is None:
-        slot.fall_back(decision.fallback_reason or "no reachable candidate; nothing to execute")
+        slot.fall_back(decision.fallback_reason or (f"no reachable candidate ({why_empty}); nothing to execute"
+                                                    if why_empty else "no reachable candidate; nothing to execute"))
     decision.check_ids({d.id for d in descriptors})  # the critic may only pick IDs the geometry produced
     return decision
 

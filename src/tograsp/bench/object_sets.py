@@ -397,7 +397,9 @@ def _run_trial(object_set: str, row: TaskDefinition, seed: int, cfg: ObjectSetBe
                          reasons=[f"execution error: {type(exc).__name__}: {_gist(str(exc))}"])
             return trial
         if report is None:
-            trial["reasons"] = ["no reachable candidate"]
+            critic_note = str(selection.record.fallbacks.get("critic", ""))
+            trial["reasons"] = [critic_note.removesuffix("; nothing to execute") if critic_note.startswith(
+                "no reachable candidate (") else "no reachable candidate"]
             return trial
         verdict = row.judge(robot.outcomes[-1])
         trial.update(attempts=len(report.attempts), held=bool(report.success),
