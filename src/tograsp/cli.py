@@ -544,7 +544,8 @@ def _cmd_bench_clutter(args: argparse.Namespace) -> int:
     if args.segmenter is not None:
         pipeline = replace(pipeline, object_segmenter=args.segmenter)
     bench_config = ClutterBenchConfig(split=args.split, scenes=args.scenes, min_categories=args.min_categories,
-                                      target_choice=not args.instances_only, pipeline=pipeline)
+                                      target_choice=not args.instances_only, pipeline=pipeline,
+                                      taught_views=args.taught_views, taught_embedder=args.taught_embedder)
     if args.config is not None:  # the file's tabletop settings are the ones under test
         bench_config = replace(bench_config, segmenter=pipeline.segmenter)
     result = run_clutter_benchmark(bench_config)
@@ -554,6 +555,10 @@ def _cmd_bench_clutter(args: argparse.Namespace) -> int:
     if result["target_choice"] is not None:
         lines += [f"target {variant:<6} chose {row['chose']}, correct {row['correct']} (ceiling {row['ceiling']})"
                   for variant, row in result["target_choice"].items()]
+    if result.get("taught"):
+        taught = result["taught"]
+        lines.append(f"taught ({taught['views_per_family']} view(s) a family, {taught['embedder']}) chose "
+                     f"{taught['chose']}, correct {taught['correct']} (ceiling {taught['ceiling']})")
     return _bench_report(args, result, args.per_trial, lines)
 
 
@@ -854,6 +859,11 @@ def build_parser() -> argparse.ArgumentParser:
     clutter.add_argument("--segmenter", default=None,
                          help="object_segmenter backend under test (default tabletop, read before and after "
                               "splitting; grounded-sam or a plug-in is read once, settings from --config)")
+    clutter.add_argument("--taught-views", type=_count, default=0,
+                         help="also recognise the target by its taught exemplars: views per family from the tune "
+                              "split (default 0: off)")
+    clutter.add_argument("--taught-embedder", default="efficientnet-lite0",
+                         help="image embedder of the taught exemplars (default efficientnet-lite0)")
     clutter.add_argument("--per-trial", action="store_true", help="include every scene in the output")
     clutter.add_argument("--json", action="store_true")
     clutter.set_defaults(handler=_cmd_bench_clutter)

@@ -125,3 +125,26 @@ def test_another_segmenter_is_read_once_and_named_after_itself(fresh_backends):
     assert len(calls) == 2  # the instances, then the pipeline's objects stage
     assert result["config"]["object_segmenter"] == "test-largest"
     json.dumps(result)
+
+
+def test_taught_exemplars_recognise_the_target_and_are_scored_like_the_choice():
+    pytest.importorskip("mujoco")
+    from tograsp.bench.clutter import run_clutter_benchmark
+
+    result = run_clutter_benchmark(ClutterBenchConfig(split="test", scenes=2, tasks=("pour_kettle", "hammer_nail"),
+                                                      taught_views=1, taught_embedder="colour-shape"))
+    taught = result["taught"]
+    assert taught["views_per_family"] == 1 and taught["embedder"].startswith("colour-shape")
+    rows = result["trials"]
+    entries = [r["taught"] for r in rows]
+    assert taught["correct"] == f"{sum(e['correct'] for e in entries)}/2"
+    assert taught["chose"] == f"{sum(e['chose'] for e in entries)}/2"
+    for row, entry in zip(rows, entries, strict=True):
+        assert entry["correct"] == (entry["chose"] and entry["iou"] > 0.5)
+        assert len(entry["labels"]) == row["before"]["candidates"]  # one label per candidate of the first reading
+        assert entry["reason"]
+    assert set(taught["by_task"]) == {"pour_kettle", "hammer_nail"}
+    assert run_clutter_benchmark(ClutterBenchConfig(split="test", scenes=1, tasks=("cut",),
+                                                    target_choice=False))["taught"] is None
+    with pytest.raises(InputError, match="taught_views"):
+        ClutterBenchConfig(taught_views=-1)

@@ -25,6 +25,13 @@ candidate with the fragments the pipeline merges into it) is compared with the t
 ground truth: correct when the reasoner chose and the IoU exceeds ``success_iou``. The
 ceiling counts scenes where some candidate has IoU > ``success_iou`` with the target.
 
+(c) Taught objects (``taught_views`` > 0). A person has taught every family of the generator
+by ``taught_views`` corrections ("this is the hammer") on single-object views of the **tune**
+split (seeds 0 ..., the object cut out by the simulator's mask, as the correction page's
+chosen candidate would be); the first reading's candidates of each scene are then recognised by
+their nearest exemplar (:func:`tograsp.memory.recognition.recognise_target`, image embedder
+``taught_embedder``), scored as in (b): ``taught`` in the result.
+
 The segmenter's own time per scene (process time, one core) is reported for both.
 """
 
@@ -46,6 +53,7 @@ from tograsp.core.errors import InputError, ToGraspError, describe
 from tograsp.core.observation import Observation
 from tograsp.core.records import Candidates
 from tograsp.core.stage_results import ObjectsResult
+from tograsp.memory.recognition import RecognitionConfig, recognise_target
 from tograsp.perception.tabletop import TabletopSegmenterConfig, segment_tabletop
 from tograsp.pipeline import PipelineConfig, select_grasp
 
@@ -86,6 +94,12 @@ class ClutterBenchConfig:
     pipeline : PipelineConfig
         Base settings of the target choice (with the tabletop segmenter, its settings are replaced by
         the reading's). Its ``object_segmenter`` names the segmenter under test.
+    taught_views : int
+        Taught views per family for (c); 0 (the default) skips it.
+    taught_embedder : str
+        Image-embedder backend of (c).
+    recognition : RecognitionConfig
+        Settings of the recognition in (c).
     """
 
     split: str = "tune"
@@ -98,8 +112,14 @@ class ClutterBenchConfig:
     target_choice: bool = True
     segmenter: TabletopSegmenterConfig = field(default_factory=TabletopSegmenterConfig)
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    taught_views: int = 0
+    taught_embedder: str = "efficientnet-lite0"
+    recognition: RecognitionConfig = field(default_factory=RecognitionConfig)
 
     def __post_init__(self) -> None:
+        if isinstance(self.taught_views, bool) or not isinstance(self.taught_views, int) or \
+                not 0 <= self.taught_views <= 100:
+            raise InputError(describe("ClutterBenchConfig.taught_views", "an integer in [0, 100]", self.taught_views))
         if self.split not in ("tune", "test"):
             raise InputError(describe("ClutterBenchConfig.split", "'tune' or 'test'", repr(self.split)))
         if self.scenes < 1 or not self.tasks:
@@ -218,6 +238,7 @@ def run_clutter_benchmark(config: ClutterBenchConfig | None = None) -> dict[str,
 
     cfg = config or ClutterBenchConfig()
     readings = _readings(cfg)
+    teacher = _Teacher(cfg) if cfg.taught_views and cfg.target_choice else None
     rows: list[dict[str, Any]] = []
     for seed, task, scene in _scene_seeds(cfg):
         with SimWorld.from_seed(seed, task.family, scene=scene) as world:
@@ -241,6 +262,8 @@ def run_clutter_benchmark(config: ClutterBenchConfig | None = None) -> dict[str,
                 entry.update(object_stage_trial(observation, target, task, pipeline, cfg.success_iou,
                                                 truth.instance_mask, families))
             row[variant] = entry
+            if teacher is not None and "taught" not in row:  # the first reading's candidates
+                row["taught"] = teacher.choose(observation, candidates, task.family, target, cfg.success_iou)
         rows.append(row)
     names = tuple(readings)
     return {"config": {"split": cfg.split, "scenes": cfg.scenes, "tasks": list(cfg.tasks),
@@ -253,7 +276,47 @@ def run_clutter_benchmark(config: ClutterBenchConfig | None = None) -> dict[str,
                               if cfg.target_choice else None),
             "by_task": {t: {v: _choice_summary([r for r in rows if r["task"] == t], v, cfg.success_iou)
                             for v in names} for t in dict.fromkeys(r["task"] for r in rows)},
+            "taught": None if teacher is None else {
+                "views_per_family": cfg.taught_views, "embedder": teacher.embedder.name,
+                "exemplars": f"tune seeds 0-{cfg.taught_views - 1}, every family",
+                "min_similarity": cfg.recognition.min_similarity,
+                **_choice_summary(rows, "taught", cfg.success_iou),
+                "by_task": {t: _choice_summary([r for r in rows if r["task"] == t], "taught", cfg.success_iou)
+                            for t in dict.fromkeys(r["task"] for r in rows)}},
             "trials": rows}
+
+
+class _Teacher:
+    """The taught exemplars of (c) and the recognition of a scene's target (see the module docstring)."""
+
+    def __init__(self, cfg: ClutterBenchConfig) -> None:
+        from tograsp.backends import backend_instance
+        from tograsp.sim.objects import object_families
+        from tograsp.sim.world import SceneConfig, SimWorld
+
+        self.embedder = backend_instance("image_embedder", cfg.taught_embedder)
+        self.recognition = cfg.recognition
+        vectors, names = [], []
+        for family in object_families():
+            for seed in range(cfg.taught_views):
+                with SimWorld.from_seed(seed, family, scene=SceneConfig(family=family, split="tune")) as world:
+                    rendered = world.render(cfg.camera)
+                mask = rendered.ground_truth.instance_mask == 1
+                if mask.sum() >= 3:
+                    vectors.append(self.embedder.embed(rendered.observation.rgb, mask))
+                    names.append(family)
+        self.exemplars, self.names = np.stack(vectors), tuple(names)
+
+    def choose(self, observation: Observation, candidates: Candidates, family: str, target: NDArray[np.bool_],
+               success_iou: float) -> dict[str, Any]:
+        """The recognised target among ``candidates``, scored against ``target``."""
+        embedded = (np.stack([self.embedder.embed(observation.rgb, m) for m in candidates.masks]) if len(candidates)
+                    else np.zeros((0, self.exemplars.shape[1])))
+        found = recognise_target(embedded, self.exemplars, self.names, family, self.recognition)
+        iou = mask_iou(candidates.masks[found.chosen], target) if found.chosen is not None else 0.0
+        return {"chose": found.chosen is not None, "iou": round(iou, 4), "correct": iou > success_iou,
+                "ceiling": max((mask_iou(m, target) for m in candidates.masks), default=0.0),
+                "labels": list(found.labels), "reason": found.reason}
 
 
 def _readings(cfg: ClutterBenchConfig) -> dict[str, PipelineConfig]:
