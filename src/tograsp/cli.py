@@ -558,7 +558,8 @@ def _cmd_bench_clutter(args: argparse.Namespace) -> int:
     if result.get("taught"):
         taught = result["taught"]
         lines.append(f"taught ({taught['views_per_family']} view(s) a family, {taught['embedder']}) chose "
-                     f"{taught['chose']}, correct {taught['correct']} (ceiling {taught['ceiling']})")
+                     f"{taught['chose']}, correct {taught['correct']} (ceiling {taught['ceiling']}); then the reasoner "
+                     f"where it declines: correct {taught['then_reasoner']['correct']}")
     return _bench_report(args, result, args.per_trial, lines)
 
 

@@ -144,6 +144,8 @@ def test_taught_exemplars_recognise_the_target_and_are_scored_like_the_choice():
         assert len(entry["labels"]) == row["before"]["candidates"]  # one label per candidate of the first reading
         assert entry["reason"]
     assert set(taught["by_task"]) == {"pour_kettle", "hammer_nail"}
+    fallback = sum(r["taught"]["correct"] if r["taught"]["chose"] else r["before"]["correct"] for r in rows)
+    assert taught["then_reasoner"]["correct"] == f"{fallback}/2" and taught["then_reasoner"]["reading"] == "before"
     assert run_clutter_benchmark(ClutterBenchConfig(split="test", scenes=1, tasks=("cut",),
                                                     target_choice=False))["taught"] is None
     with pytest.raises(InputError, match="taught_views"):

@@ -30,7 +30,9 @@ by ``taught_views`` corrections ("this is the hammer") on single-object views of
 split (seeds 0 ..., the object cut out by the simulator's mask, as the correction page's
 chosen candidate would be); the first reading's candidates of each scene are then recognised by
 their nearest exemplar (:func:`tograsp.memory.recognition.recognise_target`, image embedder
-``taught_embedder``), scored as in (b): ``taught`` in the result.
+``taught_embedder``), scored as in (b): ``taught`` in the result; ``then_reasoner`` scores the
+recognition where it chooses and the offline reasoner's choice (b, first reading) where it
+declines.
 
 The segmenter's own time per scene (process time, one core) is reported for both.
 """
@@ -281,9 +283,18 @@ def run_clutter_benchmark(config: ClutterBenchConfig | None = None) -> dict[str,
                 "exemplars": f"tune seeds 0-{cfg.taught_views - 1}, every family",
                 "min_similarity": cfg.recognition.min_similarity,
                 **_choice_summary(rows, "taught", cfg.success_iou),
+                "then_reasoner": _taught_then_reasoner(rows, names[0]),
                 "by_task": {t: _choice_summary([r for r in rows if r["task"] == t], "taught", cfg.success_iou)
                             for t in dict.fromkeys(r["task"] for r in rows)}},
             "trials": rows}
+
+
+def _taught_then_reasoner(rows: list[dict[str, Any]], reading: str) -> dict[str, str]:
+    """The taught recognition where it chooses, the offline reasoner's choice (``reading``) where it declines."""
+    n = len(rows)
+    chose = sum(r["taught"]["chose"] or r[reading]["chose"] for r in rows)
+    correct = sum(r["taught"]["correct"] if r["taught"]["chose"] else r[reading]["correct"] for r in rows)
+    return {"chose": f"{chose}/{n}", "correct": f"{correct}/{n}", "reading": reading}
 
 
 class _Teacher:
