@@ -56,9 +56,11 @@ def test_a_correction_in_clutter_lands_on_the_object_the_run_chose(clutter, tmp_
     assert selection.parts is not None and len(selection.parts)
     experience, crop = correction_from_run(run, 1, "test", HashingTextEmbedder(), ColourShapeImageEmbedder())
     rgb = rendered.observation.rgb
-    np.testing.assert_array_equal(crop, object_crop(rgb, chosen))
+    part = selection.parts.masks[selection.parts.index_of(1)]
+    np.testing.assert_array_equal(crop, object_crop(rgb, chosen, marked=part))  # the chosen part tinted
+    assert not np.array_equal(crop, object_crop(rgb, chosen))
     assert crop.shape != object_crop(rgb, objects.masks[0]).shape or not np.array_equal(
-        crop, object_crop(rgb, objects.masks[0]))  # not the largest object
+        crop, object_crop(rgb, objects.masks[0], marked=part))  # not the largest object
     assert experience.part_cue in selection.parts.labels[0]
     assert experience.image_embedding.tolist() == ColourShapeImageEmbedder().embed(rgb, chosen).tolist()
 

@@ -421,6 +421,54 @@ def test_a_recall_stopped_by_geometry_is_recorded_without_infinity(hammer_scene,
     json.dumps(selection.record.to_json(), allow_nan=False)
 
 
+def test_the_exemplar_image_reaches_the_vlm_part_request_and_is_recorded(hammer_scene, correction_scene,
+                                                                         offline_embedders, tmp_path, monkeypatch):
+    """S2 2.7: with an activated experience, the VLM sees the exemplar's image (its corrected part tinted)."""
+    import base64
+    import hashlib
+    import io
+
+    from PIL import Image
+
+    from tests.reasoning.openai_server import FakeOpenAIServer
+    from tograsp.memory.hitl import object_crop
+    from tograsp.memory.retrieval import Recaller
+    from tograsp.memory.store import ExperienceStore
+
+    for name in ("http_proxy", "HTTP_PROXY", "all_proxy", "ALL_PROXY"):
+        monkeypatch.delenv(name, raising=False)
+    observation, _ = hammer_scene
+    text, image = offline_embedders
+    seen, selection_seen, _, _, head_id = correction_scene
+    correction = _correction(correction_scene, text, image)
+    head = selection_seen.parts.masks[selection_seen.parts.index_of(head_id)]
+    crop = object_crop(seen.rgb, selection_seen.object_mask, marked=head)
+    store = ExperienceStore(tmp_path / "experiences.db")
+    store.add(correction, crop)
+    digest = hashlib.sha256(store.read_crop(correction.experience_id)).hexdigest()
+    parse = json.dumps({"action": "sweep", "target_object": "hammer", "grasp_parts": ["head"], "avoid_parts": [],
+                        "rationale": "the head has the largest face"})
+    config = _config(observation, semantic_isolation=True, memory=True, reasoner_backend="vlm")
+    with FakeOpenAIServer([parse] + [json.dumps({"grasp_ids": [1], "avoid_ids": [], "reasoning": "as shown"})] * 3
+                          ) as server:
+        selection = select_grasp(observation, SWEEP + ".", config, client=_vlm_client(server),
+                                 recaller=Recaller(store, text, image))
+        bodies = [r.body for r in server.requests]
+    recall = selection.record.stage("recall").output
+    assert recall["activated"] and recall["experience"]["image_sha256"] == digest  # the record names the image
+    part_requests = [b for b in bodies if b["response_format"]["json_schema"]["name"] == "part_selection"]
+    assert len(part_requests) == 1
+    content = part_requests[0]["messages"][1]["content"]
+    images = [c["image_url"]["url"] for c in content if c["type"] == "image_url"]
+    assert len(images) == 2  # the numbered parts, then the exemplar
+    captions = [c["text"] for c in content if c["type"] == "text"]
+    assert any("tinted green" in c for c in captions)
+    sent = base64.b64decode(images[1].split(",", 1)[1])
+    with Image.open(io.BytesIO(sent)) as received:
+        np.testing.assert_array_equal(np.asarray(received.convert("RGB")), crop)  # the stored crop, lossless
+    assert "tinted green" in selection.record.stage("parts").prompts[-1]
+
+
 def test_memory_without_semantic_isolation_recalls_but_keeps_the_whole_object(hammer_scene, correction_scene,
                                                                                offline_embedders):
     observation, _ = hammer_scene

@@ -56,7 +56,8 @@ def correction_from_run(run_dir: str | Path, part_id: int | tuple[int, ...] | li
     Returns
     -------
     (Experience, numpy.ndarray of uint8)
-        The experience and the object crop to store with it.
+        The experience and the object crop to store with it, the chosen part tinted
+        (:data:`tograsp.memory.hitl.MARK_RGB`): the exemplar image a VLM is shown on recall.
 
     Raises
     ------
@@ -88,4 +89,5 @@ def correction_from_run(run_dir: str | Path, part_id: int | tuple[int, ...] | li
     experience = make_experience(record.instruction, action, target_object, run.parts, [int(i) for i in ids],
                                  observation.rgb, run.target_mask, shape, elongation, text_embedder,
                                  image_embedder, reasoning, part_role, source)
-    return experience, object_crop(observation.rgb, run.target_mask)
+    chosen = np.any(run.parts.masks[[run.parts.index_of(int(i)) for i in ids]], axis=0)
+    return experience, object_crop(observation.rgb, run.target_mask, marked=chosen)

@@ -652,9 +652,10 @@ def _ground_task_region(slot: _Slot, recorder: _Recorder, observation: Observati
                                            round(cue.height_m, 4))
                          for i, cue in zip(parts.ids, found.cues, strict=True)))
     exemplar: RecalledExperience | None = None
+    exemplar_image: NDArray[np.uint8] | None = None
     if cfg.memory and recaller is not None:
         with recorder.stage("recall", f"experience:{recaller.text_embedder.name}") as recall_slot:
-            exemplar = _recall(recall_slot, recaller, observation, scene, found, task, instruction)
+            exemplar, exemplar_image = _recall(recall_slot, recaller, observation, scene, found, task, instruction)
     whole_object = _Grounding(parts, scene.object_mask, scene.object_mask, marks)
     if not cfg.semantic_isolation:
         slot.result = dataclasses.replace(
@@ -664,7 +665,9 @@ def _ground_task_region(slot: _Slot, recorder: _Recorder, observation: Observati
         slot.result = dataclasses.replace(result, task_region="whole object")
         slot.fall_back("no task or no part candidates; region = whole object")
         return whole_object
-    step = reasoner.choose_parts(task, instruction, parts, marks, exemplar)
+    # the exemplar's image goes to reasoners that take it (a keyword of the Reasoner protocol since 2026-12-24)
+    step = (reasoner.choose_parts(task, instruction, parts, marks, exemplar, exemplar_image=exemplar_image)
+            if exemplar_image is not None else reasoner.choose_parts(task, instruction, parts, marks, exemplar))
     choice: PartSelection = step.result
     if step.prompts:
         slot.backend = f"{cfg.part_proposer}+{reasoner.name}"
@@ -740,15 +743,19 @@ def _marks_image(observation: Observation, parts: Candidates, object_mask: NDArr
 
 
 def _recall(slot: _Slot, recaller: Recaller, observation: Observation, scene: _SceneObjects, found: GeometricParts,
-            task: TaskSpec | None, instruction: str) -> RecalledExperience | None:
-    """Stage 3: experience retrieval for the target (Hi-RAGrasp 2.6-2.7); the exemplar when the gate let it through."""
+            task: TaskSpec | None, instruction: str) -> tuple[RecalledExperience | None, NDArray[np.uint8] | None]:
+    """Stage 3: experience retrieval for the target (Hi-RAGrasp 2.6-2.7): the exemplar when the gate let it through,
+    and its stored image (S2's exemplar-aligned prompt shows it to a VLM)."""
     target_name = task.target_object if task is not None else ""
     recall = recaller.recall(instruction, target_name, observation.rgb, scene.target_mask, found.shape,
                              found.elongation)
     found_experience = recall.experience
+    image, digest = (None, None) if found_experience is None or not recall.activated else \
+        _exemplar_image(recaller, found_experience.experience_id)
     summary = None if found_experience is None else RecalledExperience(
         found_experience.experience_id, found_experience.instruction, found_experience.target_object,
-        found_experience.part_cue, found_experience.part_role, found_experience.reasoning, found_experience.source)
+        found_experience.part_cue, found_experience.part_role, found_experience.reasoning, found_experience.source,
+        digest)
     slot.result = RecallResult(
         level=recall.level, activated=recall.activated, reason=recall.reason,
         text_similarity=_finite(recall.text_similarity), image_similarity=_finite(recall.image_similarity),
@@ -756,8 +763,23 @@ def _recall(slot: _Slot, recaller: Recaller, observation: Observation, scene: _S
         scores=tuple({k: _finite(v) for k, v in row.items()} for row in recall.candidates), experience=summary)
     if not recall.activated:
         slot.fall_back(f"{recall.reason}; the reasoner's own knowledge is used")
-        return None
-    return summary
+        return None, None
+    return summary, image
+
+
+def _exemplar_image(recaller: Recaller, experience_id: str) -> tuple[NDArray[np.uint8] | None, str | None]:
+    """The stored crop of an experience as RGB and the SHA-256 of its PNG bytes ((None, None) without one)."""
+    import hashlib
+    import io
+
+    from PIL import Image
+
+    data = recaller.store.read_crop(experience_id)
+    if data is None:
+        return None, None
+    with Image.open(io.BytesIO(data)) as crop:
+        rgb = np.asarray(crop.convert("RGB"), dtype=np.uint8)
+    return rgb, hashlib.sha256(data).hexdigest()
 
 
 def _missing_required_part(task: TaskSpec | None, parts: Candidates) -> str | None:

@@ -100,7 +100,11 @@ class ObjectsResult:
 
 @dataclass(frozen=True)
 class RecalledExperience:
-    """The experience that recall matched (a summary; the store holds the rest)."""
+    """The experience that recall matched (a summary; the store holds the rest).
+
+    ``image_sha256`` is the SHA-256 of the exemplar image given to the reasoner with it (the
+    stored crop's PNG bytes, the corrected part tinted), None when the store holds no crop.
+    """
 
     experience_id: str
     instruction: str
@@ -109,6 +113,7 @@ class RecalledExperience:
     part_role: str
     reasoning: str
     source: str
+    image_sha256: str | None = None
 
 
 @dataclass(frozen=True)

@@ -25,8 +25,16 @@ from tograsp.memory.experience import Experience
 __all__ = ["make_experience", "object_crop", "shared_cue"]
 
 
-def object_crop(rgb: NDArray[np.uint8], mask: NDArray[np.bool_], margin_px: int = 8) -> NDArray[np.uint8]:
-    """The object's bounding box (plus a margin) cut out of ``rgb``, background whitened."""
+#: The tint of a corrected part on a stored crop (what a VLM is told to look for in the exemplar's image).
+MARK_RGB = (0, 200, 0)
+
+
+def object_crop(rgb: NDArray[np.uint8], mask: NDArray[np.bool_], margin_px: int = 8,
+                marked: NDArray[np.bool_] | None = None) -> NDArray[np.uint8]:
+    """The object's bounding box (plus a margin) cut out of ``rgb``, background whitened.
+
+    ``marked`` (the corrected part, (H, W) bool) is tinted half-way to :data:`MARK_RGB` on the object.
+    """
     image = check_rgb(rgb)
     m = check_mask(mask, "mask", image.shape[:2])
     if not m.any():
@@ -35,7 +43,11 @@ def object_crop(rgb: NDArray[np.uint8], mask: NDArray[np.bool_], margin_px: int 
     top, bottom = max(v.min() - margin_px, 0), min(v.max() + margin_px + 1, image.shape[0])
     left, right = max(u.min() - margin_px, 0), min(u.max() + margin_px + 1, image.shape[1])
     crop = image[top:bottom, left:right].copy()
-    crop[~m[top:bottom, left:right]] = 255
+    inside = m[top:bottom, left:right]
+    if marked is not None:
+        part = check_mask(marked, "marked", image.shape[:2])[top:bottom, left:right] & inside
+        crop[part] = (0.5 * crop[part] + 0.5 * np.asarray(MARK_RGB)).astype(np.uint8)
+    crop[~inside] = 255
     return crop
 
 

@@ -117,8 +117,14 @@ class Reasoner(Protocol):
         ...
 
     def choose_parts(self, task: TaskSpec | None, instruction: str, parts: Candidates,
-                     marks_image: NDArray[np.uint8] | None, exemplar: RecalledExperience | None) -> ReasonerStep:
-        """A :class:`PartSelection` among ``parts`` (aligned with ``exemplar`` when one was recalled)."""
+                     marks_image: NDArray[np.uint8] | None, exemplar: RecalledExperience | None,
+                     exemplar_image: NDArray[np.uint8] | None = None) -> ReasonerStep:
+        """A :class:`PartSelection` among ``parts`` (aligned with ``exemplar`` when one was recalled).
+
+        ``exemplar_image`` is the recalled experience's stored image (the object, the corrected part
+        tinted), when the store has one; the pipeline passes it only then, so a reasoner without the
+        keyword still runs without it.
+        """
         ...
 
 
@@ -182,7 +188,8 @@ class RuleReasoner:
         return ReasonerStep(select_object(task, sizes))
 
     def choose_parts(self, task: TaskSpec | None, instruction: str, parts: Candidates,
-                     marks_image: NDArray[np.uint8] | None, exemplar: RecalledExperience | None) -> ReasonerStep:
+                     marks_image: NDArray[np.uint8] | None, exemplar: RecalledExperience | None,
+                     exemplar_image: NDArray[np.uint8] | None = None) -> ReasonerStep:
         if exemplar is not None:
             return ReasonerStep(select_with_exemplar(task, parts, exemplar.part_cue, exemplar.part_role,
                                                      f"experience:{exemplar.experience_id[:8]}", exemplar.reasoning))
@@ -225,13 +232,14 @@ class VLMReasoner:
         return ReasonerStep.from_vlm(step, ObjectChoice(target, {}, reasoning))
 
     def choose_parts(self, task: TaskSpec | None, instruction: str, parts: Candidates,
-                     marks_image: NDArray[np.uint8] | None, exemplar: RecalledExperience | None) -> ReasonerStep:
+                     marks_image: NDArray[np.uint8] | None, exemplar: RecalledExperience | None,
+                     exemplar_image: NDArray[np.uint8] | None = None) -> ReasonerStep:
         if marks_image is None:
             raise InputError(describe("marks_image", "the numbered part candidates image", None))
         example = None if exemplar is None else (f"for {exemplar.instruction!r} the right part to "
                                                  f"{exemplar.part_role} was the {exemplar.part_cue!r}"
                                                  f" ({exemplar.reasoning})")
-        step = vlm_select_parts(self.client, task, instruction, parts, marks_image, example)
+        step = vlm_select_parts(self.client, task, instruction, parts, marks_image, example, exemplar_image)
         choice: PartSelection = step.result
         if step.fallback_reason:
             choice = dataclasses.replace(choice, fallback_reason=step.fallback_reason)

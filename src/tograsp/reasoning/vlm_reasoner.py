@@ -120,9 +120,13 @@ _R = TypeVar("_R", bound=VLMReply)
 
 
 def _ask(client: ChatClient, system: str, user: str, image: NDArray[np.uint8] | None, model: type[_R],
-         candidate_ids: Sequence[int], name: str) -> tuple[str | None, _R | None, list[str]]:
-    """One request under ``model``'s schema: (raw reply or None, the validated reply or None, the problems met)."""
-    content = [text_part(user)] + ([image_part(image)] if image is not None else [])
+         candidate_ids: Sequence[int], name: str, extra: Sequence[dict[str, Any]] = ()
+         ) -> tuple[str | None, _R | None, list[str]]:
+    """One request under ``model``'s schema: (raw reply or None, the validated reply or None, the problems met).
+
+    ``extra`` content parts (a caption and a second image) follow the image.
+    """
+    content = [text_part(user)] + ([image_part(image)] if image is not None else []) + list(extra)
     raw, failure = _call(client, system, content, reply_json_schema(model, candidate_ids), name)
     problems: list[str] = [failure] if failure else []
     if raw is None or failure is not None:  # a cut reply is recorded, not read
@@ -198,8 +202,14 @@ def vlm_select_object(client: ChatClient, task: TaskSpec | None, instruction: st
                    f"{reason}; the largest object candidate was taken")
 
 
+#: The caption of the exemplar's image in a part-selection request (S2 2.7's exemplar-aligned prompt).
+EXEMPLAR_IMAGE_CAPTION = ("The next image is that earlier case: the object as the person saw it, with the part "
+                          "they chose tinted green. Choose the corresponding part in the first image.")
+
+
 def vlm_select_parts(client: ChatClient, task: TaskSpec | None, instruction: str, parts: Candidates,
-                     marks_image: NDArray[np.uint8], exemplar: str | None = None) -> VLMStep:
+                     marks_image: NDArray[np.uint8], exemplar: str | None = None,
+                     exemplar_image: NDArray[np.uint8] | None = None) -> VLMStep:
     """Choose the task region among ``parts`` with the VLM (Set-of-Marks); rule selection on an unusable reply.
 
     Parameters
@@ -214,6 +224,9 @@ def vlm_select_parts(client: ChatClient, task: TaskSpec | None, instruction: str
         The candidates drawn with their numbers (:func:`tograsp.perception.marks.draw_marks`).
     exemplar : str, optional
         A retrieved corrected experience, in words, to align with.
+    exemplar_image : numpy.ndarray of uint8, shape (h, w, 3), optional
+        That experience's stored image (the corrected part tinted), sent after the Set-of-Marks
+        image with :data:`EXEMPLAR_IMAGE_CAPTION`.
     """
     ids = [int(i) for i in parts.ids]
     lines = [f"Task instruction: {instruction}"]
@@ -224,9 +237,10 @@ def vlm_select_parts(client: ChatClient, task: TaskSpec | None, instruction: str
     if exemplar:
         lines.append(f"A person corrected a similar case before: {exemplar}. Follow that example.")
     user = "\n".join(lines)
-    prompts = (PARTS_SYSTEM_PROMPT, user)
+    extra = [text_part(EXEMPLAR_IMAGE_CAPTION), image_part(exemplar_image)] if exemplar_image is not None else []
+    prompts: tuple[str, ...] = (PARTS_SYSTEM_PROMPT, user) + ((EXEMPLAR_IMAGE_CAPTION,) if extra else ())
     raw, reply, problems = _ask(client, PARTS_SYSTEM_PROMPT, user, marks_image, PartChoiceReply, ids,
-                                "part_selection")
+                                "part_selection", extra)
     if reply is not None:  # at least one grasp ID, none of them avoided
         selection = PartSelection(tuple(reply.grasp_ids), tuple(reply.avoid_ids), tuple(reply.grasp_ids),
                                   reply.reasoning, client.name)
