@@ -33,6 +33,8 @@ once per process from their own config section.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import io
 import logging
 import time
 from collections.abc import Iterator, Mapping
@@ -769,10 +771,7 @@ def _recall(slot: _Slot, recaller: Recaller, observation: Observation, scene: _S
 
 def _exemplar_image(recaller: Recaller, experience_id: str) -> tuple[NDArray[np.uint8] | None, str | None]:
     """The stored crop of an experience as RGB and the SHA-256 of its PNG bytes ((None, None) without one)."""
-    import hashlib
-    import io
-
-    from PIL import Image
+    from PIL import Image  # imported on recall only (Pillow is a core dependency)
 
     data = recaller.store.read_crop(experience_id)
     if data is None:

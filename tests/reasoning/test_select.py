@@ -8,7 +8,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from tograsp.core.records import Candidates, TaskSpec
-from tograsp.reasoning.knowledge import ACTIONS, OBJECTS, part_cue, touch_only_parts
+from tograsp.reasoning.knowledge import ACTIONS, OBJECTS, only_untouched, part_cue
 from tograsp.reasoning.parse import parse_instruction
 from tograsp.reasoning.select import (
     PartSelection,
@@ -270,8 +270,7 @@ def test_selection_invariants(obj, sentence, labels, first_id):
             assert any(c is not None and label_matches(cands.labels[i - first_id], c) for c in cues)
         chosen = [cands.labels[i - first_id] for i in sel.grasp_ids]
         tops = [p for p in task.avoid_parts if part_cue(task.target_object, p) == "top"]
-        touch_only = touch_only_parts(task.action, task.target_object)
-        top_kept_clear = not (tops and all(p in touch_only for p in tops))  # hanging's rim is only kept untouched
+        top_kept_clear = not only_untouched(task.action, task.target_object, tops)  # hanging's rim: untouched only
         if (ACTIONS[task.action].approach_for(task.target_object) == "side" and top_kept_clear
                 and any("upper" in c for c in chosen)):
             assert all("upper" in c.split() for c in chosen)  # upper ones only when nothing else carries the cue

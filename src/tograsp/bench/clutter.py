@@ -302,21 +302,14 @@ class _Teacher:
 
     def __init__(self, cfg: ClutterBenchConfig) -> None:
         from tograsp.backends import backend_instance
+        from tograsp.bench.image_retrieval import single_object_views
         from tograsp.sim.objects import object_families
-        from tograsp.sim.world import SceneConfig, SimWorld
 
         self.embedder = backend_instance("image_embedder", cfg.taught_embedder)
         self.recognition = cfg.recognition
-        vectors, names = [], []
-        for family in object_families():
-            for seed in range(cfg.taught_views):
-                with SimWorld.from_seed(seed, family, scene=SceneConfig(family=family, split="tune")) as world:
-                    rendered = world.render(cfg.camera)
-                mask = rendered.ground_truth.instance_mask == 1
-                if mask.sum() >= 3:
-                    vectors.append(self.embedder.embed(rendered.observation.rgb, mask))
-                    names.append(family)
-        self.exemplars, self.names = np.stack(vectors), tuple(names)
+        views = single_object_views(object_families(), "tune", 0, cfg.taught_views, cfg.camera)
+        self.exemplars = np.stack([self.embedder.embed(rgb, mask) for _, _, rgb, mask in views])
+        self.names = tuple(family for family, *_ in views)
 
     def choose(self, observation: Observation, candidates: Candidates, family: str, target: NDArray[np.bool_],
                success_iou: float) -> dict[str, Any]:

@@ -12,6 +12,7 @@ is of the query's family, precision@3 the share with the family among the three 
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,7 +20,7 @@ import numpy as np
 
 from tograsp.core.errors import InputError, describe
 
-__all__ = ["ImageRetrievalBenchConfig", "run_image_retrieval_benchmark", "DEFAULT_FAMILIES"]
+__all__ = ["ImageRetrievalBenchConfig", "run_image_retrieval_benchmark", "single_object_views", "DEFAULT_FAMILIES"]
 
 logger = logging.getLogger(__name__)
 
@@ -61,9 +62,13 @@ class ImageRetrievalBenchConfig:
                                       (self.embedders, self.families)))
 
 
-def _views(families: tuple[str, ...], split: str, first_seed: int, count: int, camera: str
-           ) -> list[tuple[str, int, np.ndarray, np.ndarray]]:
-    """(family, seed, rgb, object mask) of ``count`` seeded single-object scenes per family."""
+def single_object_views(families: Sequence[str], split: str, first_seed: int, count: int, camera: str
+                        ) -> list[tuple[str, int, np.ndarray, np.ndarray]]:
+    """(family, seed, rgb, object mask) of ``count`` seeded single-object scenes per family of ``split``.
+
+    The mask is the simulator's instance mask (what a person's correction would mark); views whose
+    object shows fewer than 3 pixels are left out.
+    """
     from tograsp.sim.world import SceneConfig, SimWorld
 
     views = []
@@ -88,8 +93,8 @@ def run_image_retrieval_benchmark(config: ImageRetrievalBenchConfig | None = Non
     from tograsp.backends import backend_instance
 
     cfg = config or ImageRetrievalBenchConfig()
-    gallery = _views(cfg.families, "tune", 0, cfg.gallery_views, cfg.camera)
-    queries = _views(cfg.families, "test", 1000, cfg.query_views, cfg.camera)
+    gallery = single_object_views(cfg.families, "tune", 0, cfg.gallery_views, cfg.camera)
+    queries = single_object_views(cfg.families, "test", 1000, cfg.query_views, cfg.camera)
     labels = np.array([family for family, *_ in gallery])
     results: dict[str, Any] = {}
     for name in cfg.embedders:

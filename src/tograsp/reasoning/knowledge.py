@@ -19,15 +19,15 @@ experience or a VLM replaces them when available. The labels are those of
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
 from tograsp.core.errors import InputError, describe
 
 __all__ = ["ObjectKnowledge", "ActionKnowledge", "OBJECTS", "ACTIONS", "find_object", "find_action",
-           "part_cue", "part_named", "touch_only_cues", "touch_only_parts", "Approach", "ActionRole", "PART_WORDS",
-           "PLACES", "VERB_SYNONYMS"]
+           "part_cue", "part_named", "touch_only_cues", "touch_only_parts", "only_untouched", "Approach",
+           "ActionRole", "PART_WORDS", "PLACES", "VERB_SYNONYMS"]
 
 Approach = Literal["side", "top", "any"]
 ActionRole = Literal["task", "transfer", "generic"]
@@ -614,6 +614,16 @@ def touch_only_parts(action: str, object_name: str) -> tuple[str, ...]:
     """The parts ``action`` keeps untouched on ``object_name`` but lets the hand pass near (empty if unknown)."""
     known = ACTIONS.get(action)
     return () if known is None else known.parts_for(object_name, "touch_only")
+
+
+def only_untouched(action: str, object_name: str, tops: Sequence[str]) -> bool:
+    """True when ``tops`` (avoided parts at the object's top) are all only kept untouched by ``action`` (none: False).
+
+    A top kept only untouched (hanging's rim) lets the hand pass beside it; any other kept top
+    must stay clear of the whole hand.
+    """
+    touch_only = touch_only_parts(action, object_name)
+    return bool(tops) and all(part in touch_only for part in tops)
 
 
 def touch_only_cues(action: str, object_name: str) -> tuple[str, ...]:

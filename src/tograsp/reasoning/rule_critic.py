@@ -41,7 +41,7 @@ from tograsp.core.errors import ConfigError, describe
 from tograsp.core.gripper import GripperGeometry, gripper_preset
 from tograsp.core.records import Decision, Descriptor, TaskSpec
 from tograsp.reasoning.critic_reply import best_score_decision
-from tograsp.reasoning.knowledge import ACTIONS, part_cue, touch_only_parts
+from tograsp.reasoning.knowledge import ACTIONS, only_untouched, part_cue
 from tograsp.reasoning.select import part_roles_by_label
 
 __all__ = ["RuleCriticConfig", "CandidateAudit", "RuleCriticResult", "rule_critic", "LID_BAND_M", "TOP_MARGIN_M",
@@ -237,8 +237,7 @@ def _covers_top(d: Descriptor, task: TaskSpec, side_only: bool, object_height_m:
     if object_height_m is None:
         return None
     kept_tops = [p for p in task.avoid_parts if p in TOP_PARTS]
-    touch_only = touch_only_parts(task.action, task.target_object)
-    if kept_tops and all(p in touch_only for p in kept_tops):  # a rim kept untouched, not clear (hanging)
+    if only_untouched(task.action, task.target_object, kept_tops):  # a rim kept untouched, not clear (hanging)
         clearance = cfg.touch_only_clearance_m
     else:
         clearance = min(cfg.top_clearance_m, cfg.top_clearance_fraction * object_height_m)

@@ -9,13 +9,13 @@ becomes the object minus the avoided parts, and the selection says so. For tasks
 keep the top clear (pouring), candidates tagged ``upper`` are left out of the region
 when others carry the cue: the hand body would reach the lid from there; not when the
 tops the task avoids are only kept untouched (hanging's rim,
-:func:`~tograsp.reasoning.knowledge.touch_only_parts`), which the hand may pass beside.
+:func:`~tograsp.reasoning.knowledge.only_untouched`), which the hand may pass beside.
 """
 
 from __future__ import annotations
 
 from tograsp.core.records import Candidates, PartSelection, TaskSpec
-from tograsp.reasoning.knowledge import ACTIONS, part_cue, touch_only_parts
+from tograsp.reasoning.knowledge import ACTIONS, only_untouched, part_cue
 
 __all__ = ["PartSelection", "label_matches", "select_task_region", "select_with_exemplar", "part_roles_by_label"]
 
@@ -45,9 +45,8 @@ def select_task_region(task: TaskSpec, parts: Candidates) -> PartSelection:
     ids = [int(i) for i in parts.ids]
     roles = part_roles_by_label(task, parts.labels)
     grasp_ids: tuple[int, ...] = ()
-    touch_only = touch_only_parts(task.action, task.target_object)
     tops = [p for p in task.avoid_parts if part_cue(task.target_object, p) == "top"]
-    top_kept_clear = not (tops and all(p in touch_only for p in tops))
+    top_kept_clear = not only_untouched(task.action, task.target_object, tops)
     for part in task.grasp_parts:  # most preferred part first; take the first one that is visible
         cue = part_cue(task.target_object, part)
         found = tuple(i for i, label in zip(ids, parts.labels, strict=True)
