@@ -177,6 +177,26 @@ def test_a_region_lying_within_the_table_noise_keeps_its_points(overhead):
     assert "region_height_threshold_m" not in off.stats and len(off.grasps) == 0
 
 
+
+def test_the_fingertips_go_lower_on_a_region_lying_flat(overhead):
+    # a 2.5 mm stamped handle found by colour: the tips go down to flat_tip_height_m, so more pad
+    # squeezes it than at the general clearance; a standing bar keeps the general clearance
+    flat = Box((0.0, 0.0, 0.00125), (0.06, 0.007, 0.00125))
+    obs = overhead([flat])
+    region = np.abs(obs.depth_m - overhead([]).depth_m) > 1e-4
+    table = AntipodalConfig(flat_region_fraction=0.5, table_noise_sigmas=0.0)  # the fixed margin: the region is flat
+    low = propose_antipodal(obs, region, table)
+    off = propose_antipodal(obs, region, dataclasses.replace(table, flat_tip_height_m=0.001))
+    assert low.stats["fingertips_above_table_m"] == pytest.approx(0.0005)
+    assert "fingertips_above_table_m" not in off.stats
+    low_tips, off_tips = (_world(r, obs).centers[:, 2].min() for r in (low, off))
+    assert low_tips == pytest.approx(0.0005, abs=2e-4) and off_tips >= 0.001 - 1e-4
+    bar = Box((0.0, 0.0, 0.01), (0.06, 0.008, 0.01))
+    standing = overhead([bar])
+    upright = propose_antipodal(standing, np.abs(standing.depth_m - overhead([]).depth_m) > 1e-4, table)
+    assert "fingertips_above_table_m" not in upright.stats
+    assert _world(upright, standing).centers[:, 2].min() >= 0.001 - 1e-4
+
 def test_a_body_near_the_stroke_is_taken_with_the_hand_fully_open(overhead):
     # 7.6 cm across: with 4 mm a jaw it needs 8.4 cm, more than the 8 cm stroke; fully open leaves 2 mm a jaw
     cylinder = Cylinder((0.0, 0.0), 0.038, 0.12)

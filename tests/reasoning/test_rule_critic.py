@@ -410,3 +410,4 @@ def test_a_rim_kept_untouched_lets_a_side_grasp_rise_to_the_pads_reach_below_it(
     assert rule_critic(hang, too_high, object_height_m=0.06).decision.ranked_ids == ()
     # pouring keeps the opening clear of the whole hand: the same grasp is rejected there (half the height)
     assert rule_critic(POUR, high, object_height_m=0.06).decision.ranked_ids == ()
+

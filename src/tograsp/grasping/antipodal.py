@@ -30,7 +30,7 @@ from __future__ import annotations
 import logging
 import time
 from collections import Counter
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -142,6 +142,18 @@ class AntipodalConfig:
         is known to a fraction of a millimetre (the plane fitted to ~10^5 depth points is, for a
         camera without depth bias) and an arm repeatable to 0.1 mm (the Franka's datasheet), or a
         compliant descent that tolerates a light touch; raise both for a table known less well.
+    flat_tip_height_m : float
+        For a region lying flat (its median height below the noise threshold: stamped cutlery, a
+        thin comb), the deepest insertion leaves the fingertips this far above the table instead of
+        ``table_clearance_m + table_tip_margin_m`` (the closed hand then keeps
+        ``min(table_clearance_m, flat_tip_height_m)``); at or above their sum it changes nothing.
+        A pad squeezes a flat part only over the height between the tips and the part's top: on
+        tune-split steel handles 3.8-4.9 mm thick (scoop 0 and 2, poke 0 and 2, cut 3 and 4),
+        re-executing the same grasp at other heights held 2 of 6 with 0.8 mm of pad on the handle,
+        4 with 1 mm and 5 with 1.5 mm, so a 2-3 mm handle (the thinnest stamped cutlery) needs the
+        tips within about a millimetre of the table. Chosen on the tune split (scoop, cut, poke,
+        comb, brush_oil, 20 trials each, the critic's ``min_height_m`` equal): 1 mm (off) 91 of 100,
+        0.5 mm 93, 0.3 mm 93; 0.5 mm kept, tied with the lowest and further from the table.
     max_view_angle_deg : float
         Largest angle between the approach and the camera's viewing ray at the seed
         (larger means approaching from the unseen back of the object).
@@ -222,6 +234,7 @@ class AntipodalConfig:
     approach_corridor_m: float = 0.05
     table_clearance_m: float = 0.0005
     table_tip_margin_m: float = 0.0005
+    flat_tip_height_m: float = 0.0005
     max_view_angle_deg: float = 100.0
     occlusion_tolerance_m: float = 0.012
     min_support_points: int = 6
@@ -270,6 +283,7 @@ class AntipodalConfig:
                 ("fingertip_margin_m", 0.0, False, 1.0, "m"), ("collision_margin_m", 0.0, False, 1.0, "m"),
                 ("approach_corridor_m", 0.0, False, 1.0, "m"), ("table_clearance_m", 0.0, False, 1.0, "m"),
                 ("table_tip_margin_m", 0.0, False, 1.0, "m"),
+                ("flat_tip_height_m", 0.0, False, 1.0, "m"),
                 ("max_view_angle_deg", 0.0, False, 180.0, "degrees"),
                 ("occlusion_tolerance_m", 0.0, False, 1.0, "m"), ("friction_coefficient", 0.0, False, 1.73, ""),
                 ("visible_contact_slack_deg", 0.0, False, 180.0, "degrees"),
@@ -434,6 +448,10 @@ def propose_antipodal(
         if region_threshold < threshold:
             above |= cloud_region & (height > region_threshold)
             stats["region_height_threshold_m"] = round(region_threshold, 5)
+            flat_cfg = _flat_region_config(cfg)
+            if flat_cfg is not cfg:
+                cfg = flat_cfg
+                stats["fingertips_above_table_m"] = round(cfg.table_clearance_m + cfg.table_tip_margin_m, 5)
         down = -table.normal
     else:
         above = np.ones(len(cloud), bool)
@@ -710,6 +728,19 @@ def _region_height_threshold(height: NDArray[np.float64], in_region: NDArray[np.
     if median >= threshold or median <= 0:
         return threshold
     return min(max(cfg.flat_region_fraction * median, cfg.min_object_height_m / 2), threshold)
+
+
+def _flat_region_config(cfg: AntipodalConfig) -> AntipodalConfig:
+    """The config for a region lying flat: the fingertips go down to ``flat_tip_height_m`` above the table.
+
+    A pad squeezes a flat part only over the height between the fingertips and the part's top;
+    with the tips at the general clearance a 2-3 mm handle leaves less pad on it than holds
+    (see ``flat_tip_height_m``).
+    """
+    if cfg.flat_tip_height_m >= cfg.table_clearance_m + cfg.table_tip_margin_m:
+        return cfg
+    clearance = min(cfg.table_clearance_m, cfg.flat_tip_height_m)
+    return replace(cfg, table_clearance_m=clearance, table_tip_margin_m=cfg.flat_tip_height_m - clearance)
 
 
 def _table_limited_depth(center, frames, x0, table: Plane, gripper: GripperGeometry,

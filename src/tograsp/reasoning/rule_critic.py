@@ -82,8 +82,9 @@ class RuleCriticConfig:
         grasp on a sloping wall (a kettle's belly, a tapered tumbler) tilts that far.
     min_height_m : float
         Grasp centres lower than this above the table risk table contact: the antipodal
-        proposer's lowest fingertips, ``AntipodalConfig.table_clearance_m`` +
-        ``table_tip_margin_m`` (0.5 + 0.5 mm), chosen with them on the tune split (see there).
+        proposer's lowest fingertips, ``AntipodalConfig.flat_tip_height_m`` (0.5 mm, on a part
+        lying flat; elsewhere ``table_clearance_m + table_tip_margin_m``, 1 mm), chosen with it on
+        the tune split (see there).
     top_down_tilt_deg : float
         Approaches steeper than this (tilt below it) in the upper third cover the top: below
         45 deg the hand body (the palm, ``finger_length_m`` behind the centre) lies more above the
@@ -118,7 +119,7 @@ class RuleCriticConfig:
     """
 
     max_tilt_deg: float = 110.0
-    min_height_m: float = 0.001
+    min_height_m: float = 0.0005
     top_down_tilt_deg: float = 45.0
     top_clearance_m: float = _top_clearance(gripper_preset("franka"))
     top_clearance_fraction: float = 0.5
