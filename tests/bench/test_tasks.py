@@ -44,6 +44,20 @@ def test_pour_travel_mug_needs_a_clear_opening():
     assert not tilted.valid and "tilted" in tilted.reasons[0]
 
 
+KETTLE = {"handle": "grasp", "lid": "functional", "spout": "functional"}
+
+
+def test_a_kettle_may_be_held_above_its_lid_but_not_near_it_or_over_its_spout():
+    # a bail handle arches over the lid: a grasp of it is above the lid, which stays shut
+    assert judge("pour_kettle", outcome("kettle", KETTLE, ["handle"], over=["lid"])).valid
+    near = judge("pour_kettle", outcome("kettle", KETTLE, ["handle"], over=["lid"], distances={"lid": 0.01}))
+    assert not near.valid and near.reasons == ("gripper came within 10 mm of the lid (clearance 20 mm)",)
+    spout = judge("pour_kettle", outcome("kettle", KETTLE, ["handle"], over=["spout"]))
+    assert not spout.valid and spout.reasons == ("gripper over the spout",)
+    # the travel mug's lid holds its opening: the hand may not be above it
+    assert not judge("pour_travel_mug", outcome("travel_mug", MUG, ["body"], over=["lid"])).valid
+
+
 def test_hammer_handle_versus_head_tasks():
     on_handle = outcome("hammer", HAMMER, ["handle"])
     on_head = outcome("hammer", HAMMER, ["head"])

@@ -75,6 +75,11 @@ class TaskDefinition:
         Parts the object must have for the task to be possible at all (hanging a cup by its
         handle needs a handle; the generator also makes cups without one): a trial on an object
         without them is invalid, whatever was grasped.
+    may_cover : tuple of str
+        Parts of ``keep_clear`` that the hand may be above, as long as it keeps the clearance: a
+        lid that stays shut is not in the way of pouring whatever is over it, and a kettle's bail
+        handle arches over its lid, so every grasp of that handle is above the lid. An opening
+        (the S1 rule: the opening stays clear) is never in it.
     """
 
     name: str
@@ -86,6 +91,7 @@ class TaskDefinition:
     max_tilt_deg: float | None = None
     paper: str = ""
     required_parts: tuple[str, ...] = ()
+    may_cover: tuple[str, ...] = ()
     extra_rule: Callable[[TrialOutcome], list[str]] | None = field(default=None, compare=False)
 
     @property
@@ -122,7 +128,7 @@ class TaskDefinition:
                 reasons.append(f"gripper came within {distance * 1000:.0f} mm of the {part} "
                                f"(clearance {outcome.clearance_m * 1000:.0f} mm)")
             over = outcome.over_parts if outcome.over_parts is not None else outcome.over_functional_parts
-            if part in over:
+            if part in over and part not in self.may_cover:
                 reasons.append(f"gripper over the {part}")
         if self.max_tilt_deg is not None and stable and outcome.tilt_deg_while_held > self.max_tilt_deg:
             reasons.append(f"object tilted {outcome.tilt_deg_while_held:.0f} deg while held "
@@ -137,7 +143,7 @@ def _table() -> dict[str, TaskDefinition]:
         TaskDefinition("pour_travel_mug", ("travel_mug",), "Pour water from the travel mug.", ("body",),
                        keep_clear=("opening", "lid"), max_tilt_deg=30.0, paper="S1"),
         TaskDefinition("pour_kettle", ("kettle",), "Pour water from the kettle.", ("handle",),
-                       keep_clear=("spout", "lid"), require_touch=("handle",), paper="S1"),
+                       keep_clear=("spout", "lid"), require_touch=("handle",), paper="S1", may_cover=("lid",)),
         TaskDefinition("hammer_nail", ("hammer",), "Hammer a nail with the hammer.", ("handle",),
                        keep_clear=("head",), paper="S1/S2"),
         TaskDefinition("cut", ("knife",), "Cut the bread with the knife.", ("handle",), keep_clear=("blade",),
