@@ -304,3 +304,18 @@ def test_seeds_outside_the_split_are_refused_before_running():
     with pytest.raises(InputError, match="split 'test'"):
         run_object_set_benchmark(ObjectSetBenchConfig(object_set="own", tasks=("cut",), trials=2, seed=999,
                                                       split="test"))
+
+
+@pytest.mark.skipif(not HAS_SPLIT, reason="the scene generator has no split")
+def test_a_task_the_object_cannot_do_is_counted_apart_and_declining_it_is_right():
+    # test seeds 1000-1001 of hang_cup: a handleless cup (nothing to hang it by), then a teacup
+    result = run_object_set_benchmark(ObjectSetBenchConfig(object_set="own", tasks=("hang_cup",), trials=2,
+                                                           split="test"))
+    handleless, teacup = result["trials"]
+    assert handleless["variant"] == "no_handle" and handleless["task_possible"] is False
+    assert not handleless["task_valid"] and not handleless["executed"]  # the pipeline declined
+    assert teacup["task_possible"] is True
+    overall = result["overall"]
+    assert overall["task_possible"] == 1 and overall["declined_when_impossible"] == "1/1"
+    assert overall["task_valid_when_possible"] == f"{int(teacup['task_valid'])}/1"
+    _consistent(overall, result["trials"])

@@ -369,9 +369,10 @@ def _run_trial(object_set: str, row: TaskDefinition, seed: int, cfg: ObjectSetBe
 
     trial: dict[str, Any] = {"task": row.name, "family": row.families[0], "seed": seed, "selected_id": None,
                              "decision_source": None, "attempts": 0, "held": False, "task_valid": False,
-                             "reasons": [], "fallbacks": {}, "error": None}
+                             "reasons": [], "fallbacks": {}, "error": None, "task_possible": True, "executed": False}
     with build_world(object_set, row, seed, split=cfg.split, objects=objects) as world:
         trial.update(_variant_fields(object_set, world.objects[0]))
+        trial["task_possible"] = all(part in world.objects[0].part_roles for part in row.required_parts)
         observation = world.render(cfg.camera).observation
         gate = replace(pipeline_cfg.reachability, base_frame=observation.base_frame)
         try:
@@ -402,7 +403,7 @@ def _run_trial(object_set: str, row: TaskDefinition, seed: int, cfg: ObjectSetBe
                 "no reachable candidate (") else "no reachable candidate"]
             return trial
         verdict = row.judge(robot.outcomes[-1])
-        trial.update(attempts=len(report.attempts), held=bool(report.success),
+        trial.update(executed=True, attempts=len(report.attempts), held=bool(report.success),
                      task_valid=bool(report.success and verdict.valid), reasons=list(verdict.reasons))
     return trial
 
@@ -433,8 +434,15 @@ def _summary(trials: list[dict[str, Any]], subsets: bool = True) -> dict[str, An
     held = sum(t["held"] for t in trials)
     reasons = Counter(_kind(r) for t in trials for r in t["reasons"])
     fallbacks = Counter(f"{stage}: {_kind(reason)}" for t in trials for stage, reason in t["fallbacks"].items())
+    possible = [t for t in trials if t.get("task_possible", True)]
+    impossible = [t for t in trials if not t.get("task_possible", True)]
+    declined = sum(not t.get("executed", False) and t["error"] is None for t in impossible)
     return {"task_valid": f"{valid}/{len(trials)}", "task_valid_count": valid, "held": f"{held}/{len(trials)}",
-            "held_count": held, "trials": len(trials), "errors": sum(t["error"] is not None for t in trials),
+            "held_count": held, "trials": len(trials),
+            "task_possible": len(possible),
+            "task_valid_when_possible": f"{sum(t['task_valid'] for t in possible)}/{len(possible)}",
+            "declined_when_impossible": f"{declined}/{len(impossible)}",
+            "errors": sum(t["error"] is not None for t in trials),
             "failure_reasons": dict(reasons.most_common()), "fallbacks": dict(fallbacks.most_common()),
             **({"subsets": _subsets(trials)} if subsets and _subsets(trials) else {})}
 
@@ -457,6 +465,11 @@ def run_object_set_benchmark(config: ObjectSetBenchConfig | None = None) -> dict
         ``errors``, and ``failure_reasons`` and ``fallbacks`` counted with numbers replaced by N.
         A trial counts as task-valid when the executed grasp lifted and held the object and the
         set's judge accepted it; a pipeline error or an empty ranking counts as a failed trial.
+        A trial whose object lacks a part the task needs (``TaskDefinition.required_parts``: a
+        handleless cup to hang by its handle) can never be task-valid; each trial says
+        ``task_possible`` and ``executed``, and a summary adds ``task_possible`` (the count),
+        ``task_valid_when_possible`` and ``declined_when_impossible`` (nothing was executed, which is
+        the right answer there), beside the headline ``task_valid`` over every trial.
 
     Raises
     ------
