@@ -477,6 +477,10 @@ def test_a_bail_over_the_lid_is_a_handle_not_the_top(built, curved, yaw):
     top = only(found, "top")
     assert share(names, top, "handle") < 0.15  # the lid is the top; the bail is not avoided with it
     assert share(names, top, "lid", "body") > 0.85
+    # pieces of the bail cut off by dropout join the bail: the top stays low, not up against the grip
+    # (the 13 cm body's bail rises 7 cm; a post piece left in the top once lifted it to 15.9 cm)
+    top_height = found.cues[found.candidates.labels.index("top")].height_m
+    assert top_height < 0.13 + 0.25 * 0.07
     side = ("handle-like protrusion", "paired handle-like protrusion")
     assert not any(lab in side for lab in found.candidates.labels)  # no side handle made up
 

@@ -1233,13 +1233,21 @@ def _protrusion_groups(cloud: _Cloud, body: _Body, cfg: PartsConfig) -> list[NDA
 
 def _above_structures(cloud: _Cloud, body: _Body, cfg: PartsConfig) -> tuple[list[NDArray[np.bool_]],
                                                                               NDArray[np.bool_]]:
-    """Split the points above the body's top into top arches and compact parts of the top."""
+    """Split the points above the body's top into top arches and compact parts of the top.
+
+    A compact piece within ``merge_gap`` of the body's mean radius of an arch is a piece of that
+    arch cut off by depth dropout (a bail's post where it meets the bar), not a part of the top:
+    left in the top, it put the lid to keep clear right against the handle.
+    """
+    from scipy.spatial import cKDTree
+
     index = np.flatnonzero(body.above)
     compact = np.zeros(len(cloud.z), bool)
     arches: list[NDArray[np.bool_]] = []
     if not len(index):
         return arches, compact
     labels = _components(cloud.xyz[index], cfg.link_spacings * body.spacing_m)
+    pieces: list[NDArray[np.int64]] = []
     for label in np.unique(labels):
         members = index[labels == label]
         major, minor = _plan_extents(cloud.xyz[members, :2])
@@ -1248,6 +1256,14 @@ def _above_structures(cloud: _Cloud, body: _Body, cfg: PartsConfig) -> tuple[lis
             group = np.zeros(len(cloud.z), bool)
             group[members] = True
             arches.append(group)
+        else:
+            pieces.append(members)
+    trees = [cKDTree(cloud.xyz[arch]) for arch in arches]
+    near_m = cfg.merge_gap * body.section.mean_radius_m
+    for members in pieces:
+        gaps = [float(tree.query(cloud.xyz[members], distance_upper_bound=near_m)[0].min()) for tree in trees]
+        if gaps and min(gaps) <= near_m:
+            arches[int(np.argmin(gaps))][members] = True
         else:
             compact[members] = True
     return arches, compact
