@@ -586,6 +586,33 @@ def test_knife_thick_end_is_the_handle(sim_scene, seed):
     assert share(names, only(found, "thick"), "handle") > 0.9
 
 
+@pytest.mark.parametrize("seed", [0, 2])
+def test_a_steel_knifes_point_is_no_end_of_its_own(sim_scene, seed):
+    # blade and handle of one steel, the handle a little thicker; the blade's point narrows over its
+    # last slices, which alone were once the best change point (the whole knife became one end)
+    obs, mask, names, found = sim_scene("knife", seed, "thin_handle")
+    assert found.shape == "elongated"
+    assert share(names, only(found, "thick"), "handle") > 0.85
+    assert share(names, only(found, "thin"), "blade") > 0.8
+    thin = only(found, "thin")
+    assert thin.sum() > 0.25 * (mask & obs.valid_depth).sum()  # the blade, not just its point
+
+
+def test_only_a_taper_at_the_ends_is_left_out_of_the_change_point_fit():
+    from tograsp.perception.parts import _without_tapered_tips
+
+    def profile(widths, heights):
+        return np.log(np.column_stack([widths, heights])), np.ones(len(widths), bool)
+
+    # a knife: handle 16 mm wide and 5 mm thick, blade 20 mm and 2.5 mm, narrowing to its point
+    knife, valid = profile([16, 16, 16, 16, 16, 20, 20, 20, 20, 20, 14, 7], [5, 5, 5, 5, 5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2])
+    assert np.flatnonzero(~_without_tapered_tips(knife, valid, 2)).tolist() == [10, 11]
+    assert _without_tapered_tips(knife, valid, 0).all()
+    # a hammer: the head at the end is wider and taller than the handle; the handle's butt is no narrower
+    hammer, valid = profile([26] * 11 + [110], [26] * 11 + [30])
+    assert _without_tapered_tips(hammer, valid, 2).all()
+
+
 def test_sim_heights_are_plausible(sim_scene):
     # tools lie flat (low for their length), containers stand; the reading uses the depth only
     cfg = PartsConfig()

@@ -120,6 +120,12 @@ class PartsConfig:
         head's face (ASME B107.41 catalogue sizes), so the head fills one or two.
     min_end_slices : int
         Fewest slices an end candidate covers.
+    max_taper_slices : int
+        Most slices at each end of a tool left out of the change-point fit where the tool tapers
+        there (each narrower than the slice inside it and no taller: a blade's point, a rounded
+        butt); they still belong to their end. 0 fits every slice. A stated design choice, not
+        fitted: a knife's point narrows over its last few centimetres, one or two of the 12
+        slices of a 200-340 mm knife.
     section_tolerance : float
         Distance from the body's section model (circle or rectangle), as a share of the
         middle band's minor extent in plan (about the visible depth of the body, whatever
@@ -294,6 +300,7 @@ class PartsConfig:
     opening_span: float = 0.33
     slices: int = 12
     min_end_slices: int = 1
+    max_taper_slices: int = 2
     section_tolerance: float = 0.06
     side_view_share: float = 0.1
     height_bands: int = 24
@@ -351,7 +358,8 @@ class PartsConfig:
         # Counts: the upper bounds are far beyond any use and bound the work per object (slices = 10**9
         # allocated 7.5 GiB); min_end_slices: both ends of the profile must fit in the slices.
         for name, low, high in (("slices", 2, 1000), ("height_bands", 4, 1000), ("min_part_points", 1, 1_000_000),
-                                ("first_id", 0, 2**31 - 1), ("min_end_slices", 1, None)):
+                                ("first_id", 0, 2**31 - 1), ("min_end_slices", 1, None),
+                                ("max_taper_slices", 0, 1000)):
             value = getattr(self, name)
             high = self.slices // 2 if high is None else high  # slices is checked by then
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
@@ -780,10 +788,33 @@ def _split_index(features: NDArray[np.float64], valid: NDArray[np.bool_], min_sl
     return best
 
 
+def _without_tapered_tips(features: NDArray[np.float64], valid: NDArray[np.bool_], most: int) -> NDArray[np.bool_]:
+    """``valid`` less the slices at either end where the tool tapers: narrower than the slice inside and no taller.
+
+    A blade's point or a rounded butt narrows over its last slice or two; left in the change-point
+    fit, that one narrow slice was the best split, and the whole knife, blade and handle, became
+    one end. A working end that is wider or taller than what leads to it (a hammer's head) is no
+    taper and stays. At most ``most`` slices go from each end.
+    """
+    fitted = valid.copy()
+    order = np.flatnonzero(valid)
+    for step in (1, -1):
+        ends = order if step == 1 else order[::-1]
+        for k in range(min(most, len(ends) - 2)):
+            here, inside = ends[k], ends[k + 1]
+            narrower = features[here, 0] < features[inside, 0]
+            no_taller = features[here, 1] <= features[inside, 1]
+            if not (narrower and no_taller):
+                break
+            fitted[here] = False
+    return fitted
+
+
 def _elongated(cloud: _Cloud, cfg: PartsConfig) -> tuple[list[NDArray[np.bool_]], list[PartCue]]:
     """Cut a lying tool where its cross-section changes (GHS slices + one change point)."""
     index, features, valid = _profile(cloud, cfg)
-    split = _split_index(features, valid, cfg.min_end_slices) if valid.sum() >= 2 else cfg.slices // 2
+    fitted = _without_tapered_tips(features, valid, cfg.max_taper_slices)
+    split = _split_index(features, fitted, cfg.min_end_slices) if fitted.sum() >= 2 else cfg.slices // 2
     ends = [index < split, index >= split]
     widths = [_robust_range(cloud.across[e]) for e in ends]
     heights = [float(np.percentile(cloud.z[e], 95)) if e.any() else 0.0 for e in ends]
