@@ -578,7 +578,7 @@ def _cmd_bench_protocol(args: argparse.Namespace) -> int:
     seed = args.seed if args.seed is not None else (1000 if args.split == "test" else 0)
     result = run_protocol(ProtocolConfig(groups=tuple(args.groups.split(",")), trials=args.trials, seed=seed,
                                          camera=args.camera, split=args.split, max_attempts=args.attempts,
-                                         retry_attempts=args.retry))
+                                         retry_attempts=args.retry, arm=args.arm))
     lines = [f"{task:<18} " + "  ".join(f"{g}: {c}" for g, c in cells.items())
              for task, cells in result["task_valid_counts"].items()]
     for group, cells in result["rates"].items():
@@ -590,6 +590,9 @@ def _cmd_bench_protocol(args: argparse.Namespace) -> int:
               for name, test in result["tests"].items()]
     lines += [f"failures {g}: " + ", ".join(f"{mode} {n}" for mode, n in modes.items() if n)
               for g, modes in result["failure_modes"].items()]
+    lines += [f"arm {result['config']['arm']} {g}: {a['rejected']} of {a['checked']} candidates out of reach, "
+              f"{a['trials_with_none_feasible']} trials with none in reach"
+              for g, a in result.get("arm_feasibility", {}).items()]
     return _bench_report(args, result, args.per_trial, lines)
 
 
@@ -887,6 +890,8 @@ def build_parser() -> argparse.ArgumentParser:
     protocol.add_argument("--retry", type=_count, default=3,
                           help="ranked-retry budget of the separate with-retry row (0: none)")
     protocol.add_argument("--seed", type=_count, default=None, help="first seed (default: the split's first)")
+    protocol.add_argument("--arm", default=None, choices=("panda", "tm5_700", "ur5e"),
+                          help="check the shortlist with this arm's IK in every group and count its rejections")
     protocol.add_argument("--per-trial", action="store_true", help="include every trial in the output")
     protocol.add_argument("--json", action="store_true")
     protocol.set_defaults(handler=_cmd_bench_protocol)

@@ -53,3 +53,38 @@ def test_wilson_and_fisher_match_known_values():
 def test_unknown_groups_are_refused():
     with pytest.raises(InputError, match="groups among"):
         run_protocol(ProtocolConfig(groups=("E",), trials=1))
+
+
+def test_an_arm_checks_the_shortlist_and_its_rejections_are_counted():
+    result = run_protocol(ProtocolConfig(tasks=("pour_travel_mug",), groups=("D",), trials=2, arm="ur5e"))
+    assert result["config"]["arm"] == "ur5e"
+    rows = result["trials"]
+    assert all(r["arm_checked"] >= r["arm_feasible"] >= 0 for r in rows)
+    assert any(r["arm_checked"] > 0 for r in rows)  # the IK stage ran
+    arm = result["arm_feasibility"]["D"]
+    assert arm["checked"] == sum(r["arm_checked"] for r in rows)
+    assert arm["rejected"] == sum(r["arm_checked"] - r["arm_feasible"] for r in rows)
+    infeasible = [r for r in rows if r["failure_mode"] == "kinematically infeasible"]
+    assert arm["trials_with_none_feasible"] == len(infeasible)
+    for row in infeasible:
+        assert row["arm_checked"] > 0 and row["arm_feasible"] == 0 and not row["task_valid"]
+    without = run_protocol(ProtocolConfig(tasks=("pour_travel_mug",), groups=("D",), trials=1))
+    assert without["config"]["arm"] is None and "arm_feasibility" not in without
+    assert without["trials"][0]["arm_checked"] == 0
+
+
+def test_an_unknown_arm_is_refused_before_any_trial():
+    with pytest.raises(InputError, match="arm"):
+        run_protocol(ProtocolConfig(trials=1, arm="kuka"))
+
+
+def test_the_cli_offers_every_arm_preset():
+    from tograsp.cli import build_parser
+    from tograsp.grasping.kinematics import ARM_PRESETS
+
+    parser = build_parser()
+    for name in ARM_PRESETS:
+        assert parser.parse_args(["bench", "protocol", "--arm", name]).arm == name
+    assert parser.parse_args(["bench", "protocol"]).arm is None
+    with pytest.raises(SystemExit):
+        parser.parse_args(["bench", "protocol", "--arm", "kuka"])

@@ -605,7 +605,7 @@ def test_only_a_taper_at_the_ends_is_left_out_of_the_change_point_fit():
         return np.log(np.column_stack([widths, heights])), np.ones(len(widths), bool)
 
     # a knife: handle 16 mm wide and 5 mm thick, blade 20 mm and 2.5 mm, narrowing to its point
-    knife, valid = profile([16, 16, 16, 16, 16, 20, 20, 20, 20, 20, 14, 7], [5, 5, 5, 5, 5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2])
+    knife, valid = profile([16] * 5 + [20] * 5 + [14, 7], [5] * 5 + [2.5] * 6 + [2])
     assert np.flatnonzero(~_without_tapered_tips(knife, valid, 2)).tolist() == [10, 11]
     assert _without_tapered_tips(knife, valid, 0).all()
     # a hammer: the head at the end is wider and taller than the handle; the handle's butt is no narrower

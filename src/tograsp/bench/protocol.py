@@ -30,6 +30,7 @@ from tograsp.bench.stats import Rate, fisher_p, rate
 from tograsp.bench.tasks import judge, task_definition
 from tograsp.core.errors import InputError, describe
 from tograsp.execution.routine import execute_ranked
+from tograsp.grasping.kinematics import arm_preset
 from tograsp.pipeline import GROUPS, PipelineConfig, group_config, select_grasp
 
 __all__ = ["GROUPS", "FAILURE_MODES", "ProtocolConfig", "run_protocol"]
@@ -65,6 +66,12 @@ class ProtocolConfig:
         same executions: retry only continues down the ranked list). 0 runs no retry.
     pipeline : PipelineConfig
         Base settings; each group sets its two switches.
+    arm : str or None
+        Arm preset (:data:`tograsp.grasping.kinematics.ARM_PRESETS`: ``"ur5e"``, ``"panda"``,
+        ``"tm5_700"``) whose IK checks the shortlist in every group (``PipelineConfig.arm``), as
+        the critic paper's motion-planning extension would; None leaves it to ``pipeline``.
+        A trial whose every reachable candidate the arm cannot reach fails as
+        ``"kinematically infeasible"``.
     """
 
     tasks: tuple[str, ...] = ("pour_travel_mug", "pour_kettle", "hammer_nail")
@@ -76,10 +83,20 @@ class ProtocolConfig:
     max_attempts: int = 1
     retry_attempts: int = 3
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    arm: str | None = None
 
 
 #: Failure modes of a trial, after the paper's failure analysis (S1 IV-C), from what the record and physics say.
-FAILURE_MODES = ("no reachable candidate", "critic rejected all", "execution failure", "task-invalid grasp")
+FAILURE_MODES = ("no reachable candidate", "kinematically infeasible", "critic rejected all", "execution failure",
+                 "task-invalid grasp")
+
+
+def _arm_counts(selection: Any) -> tuple[int, int]:
+    """(candidates the arm's IK checked, of which feasible) in ``selection``'s record (0, 0 when it did not run)."""
+    if not selection.record.has_stage("arm_feasibility"):
+        return 0, 0
+    result = selection.record.result("arm_feasibility")
+    return (int(result.checked), int(result.feasible)) if result is not None else (0, 0)
 
 
 def _failure_mode(selection: Any, held: bool, valid: bool) -> str | None:
@@ -87,6 +104,9 @@ def _failure_mode(selection: Any, held: bool, valid: bool) -> str | None:
     if valid:
         return None
     if not selection.ranked:
+        checked, feasible = _arm_counts(selection)
+        if checked and not feasible:
+            return "kinematically infeasible"
         critic = selection.record.stage("critic").fallback_reason or ""
         return "critic rejected all" if "rejected every candidate" in critic else "no reachable candidate"
     return "task-invalid grasp" if held else "execution failure"
@@ -114,7 +134,10 @@ def run_protocol(config: ProtocolConfig | None = None) -> dict[str, Any]:
         raise InputError(describe("groups/trials/attempts", f"groups among {sorted(GROUPS)}, trials >= 1, "
                                   "max_attempts >= 1, retry_attempts >= 0",
                                   (list(cfg.groups), cfg.trials, cfg.max_attempts, cfg.retry_attempts)))
-    pipelines = {g: group_config(g, cfg.pipeline) for g in cfg.groups}
+    base = cfg.pipeline if cfg.arm is None else replace(cfg.pipeline, arm=cfg.arm)
+    if base.arm is not None:
+        arm_preset(base.arm)  # an unknown arm fails here, before any trial
+    pipelines = {g: group_config(g, base) for g in cfg.groups}
     budget = max(cfg.max_attempts, cfg.retry_attempts)
     rows: list[dict[str, Any]] = []
     started = time.perf_counter()
@@ -141,11 +164,19 @@ def run_protocol(config: ProtocolConfig | None = None) -> dict[str, Any]:
                         row.update(attempts=min(len(report.attempts), cfg.max_attempts), held=held, task_valid=valid,
                                    reasons=reasons, task_valid_with_retry=valid_retry,
                                    attempts_with_retry=len(report.attempts))
+                    row["arm_checked"], row["arm_feasible"] = _arm_counts(selection)
                     row["failure_mode"] = _failure_mode(selection, row["held"], row["task_valid"])
                 rows.append(row)
                 logger.info("%s group %s seed %d: held %s, task-valid %s", task_name, group, seed, row["held"],
                             row["task_valid"])
     return _summarise(cfg, rows, time.perf_counter() - started)
+
+
+def _arm_summary(rows: list[dict[str, Any]]) -> dict[str, int]:
+    """Candidates the arm's IK checked and rejected over ``rows``, and the trials it left with none."""
+    return {"checked": sum(r["arm_checked"] for r in rows),
+            "rejected": sum(r["arm_checked"] - r["arm_feasible"] for r in rows),
+            "trials_with_none_feasible": sum(bool(r["arm_checked"]) and not r["arm_feasible"] for r in rows)}
 
 
 def _summarise(cfg: ProtocolConfig, rows: list[dict[str, Any]], total_s: float) -> dict[str, Any]:
@@ -160,7 +191,7 @@ def _summarise(cfg: ProtocolConfig, rows: list[dict[str, Any]], total_s: float) 
     result: dict[str, Any] = {
         "config": {"tasks": list(cfg.tasks), "groups": list(cfg.groups), "trials": cfg.trials, "seed": cfg.seed,
                    "camera": cfg.camera, "split": cfg.split, "max_attempts": cfg.max_attempts,
-                   "retry_attempts": cfg.retry_attempts},
+                   "retry_attempts": cfg.retry_attempts, "arm": cfg.arm if cfg.arm is not None else cfg.pipeline.arm},
         "task_valid_counts": counts,
         "overall": {g: f"{r.successes}/{r.trials}" for g, r in overall_rates.items()},
         "rates": {g: {"overall": dataclasses.asdict(overall_rates[g]),
@@ -170,6 +201,8 @@ def _summarise(cfg: ProtocolConfig, rows: list[dict[str, Any]], total_s: float) 
         "total_s": total_s,
         "trials": rows,
     }
+    if result["config"]["arm"] is not None:
+        result["arm_feasibility"] = {g: _arm_summary(of(None, g)) for g in cfg.groups}
     if cfg.retry_attempts > 1:
         result["with_retry"] = {g: str(cell(of(None, g), "task_valid_with_retry")) for g in cfg.groups}
     tests = {}
