@@ -148,6 +148,13 @@ def test_the_hand_keeps_its_clearance_from_the_parts_to_keep_free(hammer_scene):
     filtered = wide.record.stage("filter").output
     assert filtered["avoid_too_close"] > 0 and filtered["reachable"] == 0 and not wide.ranked
     assert "of a part to keep free" in filtered["region"]
+    # every described candidate says how far its hand stays from the head, as the critic reads it
+    described = [c for c in off.record.stage("describe").output["candidates"]]
+    assert described and all(c["keep_free_clearance_cm"] >= 0 for c in described)
+    assert [d.keep_free_clearance_m for d in off.descriptors] == pytest.approx(
+        [c["keep_free_clearance_cm"] / 100 for c in described], abs=5e-4)
+    whole = select_grasp(observation, sentence, _config(observation))  # isolation off: nothing is kept free
+    assert all(d.keep_free_clearance_m is None for d in whole.descriptors)
 
 
 def test_hanging_keeps_the_rim_untouched_but_lets_the_hand_pass_near_it():

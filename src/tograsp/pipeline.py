@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 from tograsp.core.config import config_to_mapping
 from tograsp.core.decision_record import DecisionRecord, FinalGrasp, StageRecord, error_entry, observation_hashes
 from tograsp.core.errors import ConfigError, InputError, InstructionError, StageError, ToGraspError, describe
-from tograsp.core.geometry import transform_points
+from tograsp.core.geometry import invert_transform, transform_points
 from tograsp.core.grasps import GraspSet
 from tograsp.core.gripper import GripperGeometry, gripper_preset
 from tograsp.core.observation import Observation
@@ -940,6 +940,13 @@ def _describe(slot: _Slot, observation: Observation, candidates: GraspSet, scene
     """Stage 7: descriptors and the numbered overlay the critic reads."""
     descriptors = describe_grasps(candidates, observation, scene.table_z_m, scene.top_z_m, grounding.parts,
                                   cfg.descriptors)
+    clear = grounding.clear_mask
+    if clear is not None and clear.any() and descriptors:
+        T_cam_from_base = invert_transform(observation.T_base_from_cam)
+        clearance = hand_clearance(candidates.transformed(T_cam_from_base, observation.camera_frame), observation,
+                                   clear, gripper)
+        descriptors = tuple(dataclasses.replace(d, keep_free_clearance_m=float(c)) if np.isfinite(c) else d
+                            for d, c in zip(descriptors, clearance, strict=True))
     crop = None
     if cfg.overlay_zoom and descriptors:
         v, u = np.nonzero(scene.object_mask)

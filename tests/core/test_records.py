@@ -60,6 +60,12 @@ def test_descriptor_validation():
         Descriptor(1, (1, 2), 0.5, 190.0, "neutral", 0.1, "upper")
     with pytest.raises(InputError, match="z_tag"):
         Descriptor(1, (1, 2), 0.5, 10.0, "neutral", 0.1, "top")  # type: ignore[arg-type]
+    assert d.keep_free_clearance_m is None
+    assert Descriptor(1, (1, 2), 0.5, 10.0, "neutral", 0.1, "upper", keep_free_clearance_m=0.03
+                      ).keep_free_clearance_m == 0.03
+    for bad in (-0.01, float("nan"), float("inf")):
+        with pytest.raises(InputError, match="keep_free_clearance_m"):
+            Descriptor(1, (1, 2), 0.5, 10.0, "neutral", 0.1, "upper", keep_free_clearance_m=bad)
 
 
 def test_decision_rules():

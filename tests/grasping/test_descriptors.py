@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -54,6 +56,9 @@ def test_hand_made_poses(observation):
     assert d[0].part_label == "body"
     table = descriptor_table(d)
     assert table[0]["z_height_cm"] == 14.0 and table[1]["arm_alignment"] == "facing_outwards"
+    assert "keep_free_clearance_cm" not in table[0]  # nothing kept free was measured
+    measured = descriptor_table((dataclasses.replace(d[0], keep_free_clearance_m=0.0234),))
+    assert measured[0]["keep_free_clearance_cm"] == 2.3
 
 
 def test_descriptor_input_checks(observation):

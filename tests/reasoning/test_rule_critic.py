@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import random
 
 import pytest
@@ -411,3 +412,21 @@ def test_a_rim_kept_untouched_lets_a_side_grasp_rise_to_the_pads_reach_below_it(
     # pouring keeps the opening clear of the whole hand: the same grasp is rejected there (half the height)
     assert rule_critic(POUR, high, object_height_m=0.06).decision.ranked_ids == ()
 
+
+
+def test_the_clearance_bonus_prefers_the_grasp_farther_from_what_is_kept_free():
+    cut = parse_instruction("Cut the bread with the knife.")
+    near = desc(1, score=0.8, tilt=0.0, z=0.01, tag="lower", part="narrow thick end")
+    far = desc(2, score=0.7, tilt=0.0, z=0.01, tag="lower", part="narrow thick end")
+    near, far = (dataclasses.replace(d, keep_free_clearance_m=c) for d, c in ((near, 0.012), (far, 0.06)))
+    assert rule_critic(cut, [near, far]).decision.ranked_ids == (1, 2)  # off by default: the score decides
+    weighted = RuleCriticConfig(clearance_bonus=0.5)
+    result = rule_critic(cut, [near, far], weighted)
+    assert result.decision.ranked_ids == (2, 1)
+    # 6 cm is past the 5 cm scale: the whole bonus; 1.2 cm earns 0.24 of it
+    assert audit_of(result, 2).utility - audit_of(result, 1).utility == pytest.approx(0.7 - 0.8 + 0.5 * (1 - 0.24))
+    unmeasured = dataclasses.replace(far, keep_free_clearance_m=None)
+    assert rule_critic(cut, [near, unmeasured], weighted).decision.ranked_ids == (1, 2)
+    with pytest.raises(ConfigError, match="clearance_scale_m"):
+        RuleCriticConfig(clearance_scale_m=0.0)
+    assert RuleCriticConfig.for_gripper("robotiq_2f85").clearance_scale_m == pytest.approx(0.035 + 0.02)

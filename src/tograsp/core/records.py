@@ -221,6 +221,11 @@ class Descriptor:
         Which third of the object's height the grasp lies in.
     part_label : str or None
         The part the grasp centre falls in, when parts are known.
+    keep_free_clearance_m : float or None
+        Least distance, metres, from the hand (both fingers open and closed, and the palm) to
+        the seen points of the parts the task keeps free
+        (:func:`tograsp.grasping.region.hand_clearance`); None when no part is kept free or
+        none is seen.
     """
 
     id: int
@@ -231,6 +236,7 @@ class Descriptor:
     z_m: float
     z_tag: HeightTag
     part_label: str | None = None
+    keep_free_clearance_m: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.id, (int, np.integer)) or self.id < 0:
@@ -248,6 +254,11 @@ class Descriptor:
             raise InputError(describe("arm_alignment", f"one of {_ARM_ALIGNMENTS}", repr(self.arm_alignment)))
         if self.z_tag not in _HEIGHT_TAGS:
             raise InputError(describe("z_tag", f"one of {_HEIGHT_TAGS}", repr(self.z_tag)))
+        if self.keep_free_clearance_m is not None:
+            clearance = float(check_finite(self.keep_free_clearance_m, "keep_free_clearance_m", ()))
+            if clearance < 0:
+                raise InputError(describe("keep_free_clearance_m", "a distance >= 0 in metres, or None", clearance))
+            set_field(self, "keep_free_clearance_m", clearance)
 
 
 @dataclass(frozen=True)

@@ -213,6 +213,8 @@ def descriptor_table(descriptors: tuple[Descriptor, ...]) -> list[dict]:
             "z_height_cm": round(d.z_m * 100, 1),
             "z_tag": d.z_tag,
             "part": d.part_label,
+            **({} if d.keep_free_clearance_m is None
+               else {"keep_free_clearance_cm": round(d.keep_free_clearance_m * 100, 1)}),
         }
         for d in descriptors
     ]

@@ -52,7 +52,8 @@ Descriptor fields: id; pixel_uv (where the grasp centre is in the image); score
 horizontal side grasp); arm_alignment (facing_outwards = the hand points away from
 the robot base, facing_inwards = towards it); z_height_cm (above the table); z_tag
 (upper, middle or lower third of the object); part (the geometric part cue the grasp
-centre falls in, when known).
+centre falls in, when known); keep_free_clearance_cm (when parts are kept free: how close
+the hand comes to the nearest of them, fingers and palm; more is safer).
 
 Answer with exactly one JSON object and nothing else:
 {"functional_constraint": "<what the task needs kept free>",

@@ -110,6 +110,17 @@ class RuleCriticConfig:
     outward_bonus : float
         Added for ``facing_outwards`` alignment (a natural reach of the arm): a tie-breaker, half
         the height bonus; a design choice, not fitted.
+    clearance_bonus : float
+        Added, times ``min(keep_free_clearance_m / clearance_scale_m, 1)``, for a candidate whose
+        hand keeps its distance from the parts the task keeps free (the descriptor's
+        ``keep_free_clearance_m``; none measured: no bonus): of two grasps on the right part, the
+        one farther from the blade, lid or spout ranks first. 0 turns it off. Off by default: on
+        the own tune split 0, 0.25 and 0.5 all gave 150 of 180 task-valid trials, and 0.5 the same
+        118 of 160 as 0 on the robosuite development set; nothing measured chose it.
+    clearance_scale_m : float
+        The clearance that earns the whole bonus: the hand's reach around its centre, half the
+        Franka palm's height (3 cm), plus :data:`TOP_MARGIN_M` (2 cm) = 5 cm, as the pipeline's
+        region clearance; a design choice, not fitted. :meth:`for_gripper` derives it.
     when_none_valid : {"fallback", "abstain"}
         What to do when every candidate is rejected.
     fallback_on_avoided : bool
@@ -126,6 +137,8 @@ class RuleCriticConfig:
     touch_only_clearance_m: float = _touch_only_clearance(gripper_preset("franka"))
     height_bonus: float = 0.1
     outward_bonus: float = 0.05
+    clearance_bonus: float = 0.0
+    clearance_scale_m: float = gripper_preset("franka").palm_height_m / 2 + TOP_MARGIN_M
     when_none_valid: Literal["fallback", "abstain"] = "fallback"
     fallback_on_avoided: bool = False
 
@@ -140,7 +153,9 @@ class RuleCriticConfig:
         """
         geometry = gripper_preset(gripper) if isinstance(gripper, str) else gripper
         return dataclasses.replace(cls(), **{"top_clearance_m": _top_clearance(geometry),
-                                             "touch_only_clearance_m": _touch_only_clearance(geometry), **overrides})
+                                             "touch_only_clearance_m": _touch_only_clearance(geometry),
+                                             "clearance_scale_m": geometry.palm_height_m / 2 + TOP_MARGIN_M,
+                                             **overrides})
 
     def __post_init__(self) -> None:
         if self.when_none_valid not in ("fallback", "abstain"):
@@ -149,7 +164,12 @@ class RuleCriticConfig:
         if not isinstance(self.fallback_on_avoided, bool):
             raise ConfigError(describe("RuleCriticConfig.fallback_on_avoided", "true or false",
                                        repr(self.fallback_on_avoided)))
-        for name in ("min_height_m", "top_clearance_m", "touch_only_clearance_m", "height_bonus", "outward_bonus"):
+        if isinstance(self.clearance_scale_m, bool) or not isinstance(self.clearance_scale_m, (int, float)) \
+                or not self.clearance_scale_m > 0:
+            raise ConfigError(describe("RuleCriticConfig.clearance_scale_m", "a distance > 0 in metres",
+                                       self.clearance_scale_m))
+        for name in ("min_height_m", "top_clearance_m", "touch_only_clearance_m", "height_bonus", "outward_bonus",
+                     "clearance_bonus"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not value >= 0:
                 raise ConfigError(describe(f"RuleCriticConfig.{name}", "a number >= 0", value))
@@ -268,6 +288,8 @@ def _audit(d: Descriptor, task: TaskSpec, role: str, side_only: bool, heights: t
         utility += cfg.height_bonus * (1.0 if d.z_tag == heights[0] else 0.5)
     if d.arm_alignment == "facing_outwards":
         utility += cfg.outward_bonus
+    if d.keep_free_clearance_m is not None:
+        utility += cfg.clearance_bonus * min(d.keep_free_clearance_m / cfg.clearance_scale_m, 1.0)
     on_grasp_part = role.startswith("grasp:") and role[6:] in task.grasp_parts
     tier = task.grasp_parts.index(role[6:]) if on_grasp_part else len(task.grasp_parts)
     what = f"on the {role[6:]} ({d.part_label})" if on_grasp_part else where
