@@ -134,6 +134,18 @@ def test_semantic_isolation_keeps_grasps_on_the_handle(hammer_scene):
     assert selection.record.stage("propose").output["seed_region"] == "task region"
 
 
+def test_without_part_isolation_the_task_region_is_the_whole_target(hammer_scene):
+    observation, _ = hammer_scene
+    sentence = "Hammer a nail with the hammer."
+    whole = select_grasp(observation, sentence, _config(observation, semantic_isolation=True, part_isolation=False))
+    assert "part isolation off" in whole.record.stage("parts").output["task_region"]
+    assert np.array_equal(whole.region_mask, whole.object_mask)
+    assert whole.record.stage("propose").output["seed_region"] == "whole object"
+    assert whole.record.stage("parse").output["task"]["target_object"] == "hammer"  # the target is still read
+    handle = select_grasp(observation, sentence, _config(observation, semantic_isolation=True))
+    assert handle.region_mask.sum() < whole.region_mask.sum()
+
+
 def test_the_hand_keeps_its_clearance_from_the_parts_to_keep_free(hammer_scene):
     from tograsp.grasping.region import RegionFilterConfig
 

@@ -596,6 +596,20 @@ def _cmd_bench_protocol(args: argparse.Namespace) -> int:
     return _bench_report(args, result, args.per_trial, lines)
 
 
+def _cmd_bench_s2(args: argparse.Namespace) -> int:
+    from tograsp.bench.s2 import S2_TASKS, S2BenchConfig, run_s2_benchmark
+
+    tasks = tuple(args.tasks.split(",")) if args.tasks else S2_TASKS
+    result = run_s2_benchmark(S2BenchConfig(tasks=tasks, trials=args.trials, split=args.split,
+                                            methods=tuple(args.methods.split(","))))
+    lines = [f"{method:<15} grasp success {row['grasp_success']} ({row['grasp_success_rate']['low'] * 100:.0f}-"
+             f"{row['grasp_success_rate']['high'] * 100:.0f}%), task region SSR {row['task_region_ssr']}, "
+             f"mIoU {row['mIoU']:.3f}" for method, row in result["methods"].items()]
+    lines += [f"{task:<24} " + "  ".join(f"{m}: {row['grasp_success']}" for m, row in cells.items())
+              for task, cells in result["by_task"].items()]
+    return _bench_report(args, result, args.per_trial, lines)
+
+
 def _cmd_bench_sentences(args: argparse.Namespace) -> int:
     from tograsp.bench.sentences import SentenceBenchConfig, run_sentence_benchmark
     from tograsp.reasoning.parse import ParseConfig
@@ -895,6 +909,16 @@ def build_parser() -> argparse.ArgumentParser:
     protocol.add_argument("--per-trial", action="store_true", help="include every trial in the output")
     protocol.add_argument("--json", action="store_true")
     protocol.set_defaults(handler=_cmd_bench_protocol)
+    s2 = bench.add_parser("s2", help="Hi-RAGrasp's experiment: 8 tasks x 3 methods (object mask, without and with "
+                                     "memory) in 4-6-object clutter, one attempt each")
+    s2.add_argument("--trials", type=_positive, default=20, help="scenes per task (default 20, as the paper)")
+    s2.add_argument("--split", choices=("tune", "test"), default="test", help="generator split of the scenes")
+    s2.add_argument("--methods", default="object_mask,without_memory,with_memory",
+                    help="comma-separated methods among object_mask, without_memory, with_memory")
+    s2.add_argument("--tasks", default=None, help="comma-separated tasks (default: the paper's 8)")
+    s2.add_argument("--per-trial", action="store_true", help="include every trial in the output")
+    s2.add_argument("--json", action="store_true")
+    s2.set_defaults(handler=_cmd_bench_s2)
     sentences = bench.add_parser("sentences", help="the offline instruction parser on its paraphrase suite")
     sentences.add_argument("--split", default="test", choices=("tune", "test", "all"))
     sentences.add_argument("--similarity", default="default", choices=("default", "minilm"),

@@ -107,6 +107,10 @@ class PipelineConfig:
     ----------
     semantic_isolation : bool
         Ablation switch: propose and filter in the task region (off: the whole object).
+    part_isolation : bool
+        With ``semantic_isolation``, whether the task region is a part of the chosen object (on)
+        or the chosen object whole (off: Hi-RAGrasp's object-mask baseline, a grasp generator on
+        the target's mask; the instruction still picks the target among the objects).
     critic : bool
         Ablation switch: rank candidates with the critic (off: best reachable score).
     memory : bool
@@ -180,6 +184,7 @@ class PipelineConfig:
     """
 
     semantic_isolation: bool = False
+    part_isolation: bool = True
     critic: bool = False
     memory: bool = False
     critic_backend: str = "rule"
@@ -663,6 +668,10 @@ def _ground_task_region(slot: _Slot, recorder: _Recorder, observation: Observati
         slot.result = dataclasses.replace(
             result, task_region="whole object (semantic isolation off; parts only label the descriptors)")
         return whole_object
+    if not cfg.part_isolation:
+        slot.result = dataclasses.replace(
+            result, task_region="the chosen object whole (part isolation off; parts only label the descriptors)")
+        return whole_object
     if (task is None and exemplar is None) or len(parts) == 0:
         slot.result = dataclasses.replace(result, task_region="whole object")
         slot.fall_back("no task or no part candidates; region = whole object")
@@ -863,7 +872,8 @@ def _propose(slot: _Slot, observation: Observation, scene: _SceneObjects, ground
         notes = [str(proposal.stats[key]) for key in ("downsampled", "trimmed") if proposal.stats.get(key)]
     else:
         grasps = proposer.propose(observation, seeds)
-    slot.result = ProposeResult(len(grasps), "task region" if cfg.semantic_isolation else "whole object",
+    slot.result = ProposeResult(len(grasps), "task region" if cfg.semantic_isolation and cfg.part_isolation
+                                else "whole object",
                                 float(grasps.scores.max()) if len(grasps) else None, tuple(notes))
     if notes:
         slot.fall_back("; ".join(notes))

@@ -59,7 +59,7 @@ from tograsp.memory.recognition import RecognitionConfig, recognise_target
 from tograsp.perception.tabletop import TabletopSegmenterConfig, segment_tabletop
 from tograsp.pipeline import PipelineConfig, select_grasp
 
-__all__ = ["ClutterBenchConfig", "instance_scores", "object_stage_trial", "run_clutter_benchmark"]
+__all__ = ["ClutterBenchConfig", "clutter_scenes", "instance_scores", "object_stage_trial", "run_clutter_benchmark"]
 
 logger = logging.getLogger(__name__)
 
@@ -211,23 +211,38 @@ def object_stage_trial(observation: Observation, target: NDArray[np.bool_], task
             "chosen_family": chosen_family, "error": None}
 
 
-def _scene_seeds(cfg: ClutterBenchConfig) -> Iterator[tuple[int, TaskDefinition, Any]]:
-    """(seed, task, SceneConfig) of every scene, in order; see the module docstring."""
+def clutter_scenes(tasks: tuple[str, ...], scenes: int, split: str, min_categories: int
+                   ) -> Iterator[tuple[int, TaskDefinition, Any]]:
+    """(seed, task, SceneConfig) of ``scenes`` cluttered scenes, the k-th posed for ``tasks[k % len(tasks)]``.
+
+    Each takes the next seed of ``split`` (:func:`tograsp.sim.objects.split_seeds`) whose 4-6
+    objects span at least ``min_categories`` families; the task's family is the target (object 1).
+
+    Raises
+    ------
+    InputError
+        If the split runs out of such seeds.
+    """
     from tograsp.sim.objects import split_seeds
     from tograsp.sim.world import SceneConfig, scene_objects
 
-    seeds = iter(split_seeds(cfg.split))
-    for k in range(cfg.scenes):
-        task = task_definition(cfg.tasks[k % len(cfg.tasks)])
-        scene = SceneConfig(family=task.family, clutter=True, split=cfg.split)
+    seeds = iter(split_seeds(split))
+    for k in range(scenes):
+        task = task_definition(tasks[k % len(tasks)])
+        scene = SceneConfig(family=task.family, clutter=True, split=split)
         for seed in seeds:
             objects, _ = scene_objects(seed, scene)
-            if len({o.family for o in objects}) >= cfg.min_categories:
+            if len({o.family for o in objects}) >= min_categories:
                 yield seed, task, scene
                 break
         else:
-            raise InputError(describe(f"seeds of the {cfg.split} split", f"{cfg.scenes} scenes of "
-                                      f">= {cfg.min_categories} families", f"only {k} found"))
+            raise InputError(describe(f"seeds of the {split} split", f"{scenes} scenes of "
+                                      f">= {min_categories} families", f"only {k} found"))
+
+
+def _scene_seeds(cfg: ClutterBenchConfig) -> Iterator[tuple[int, TaskDefinition, Any]]:
+    """(seed, task, SceneConfig) of every scene, in order; see the module docstring."""
+    return clutter_scenes(cfg.tasks, cfg.scenes, cfg.split, cfg.min_categories)
 
 
 def run_clutter_benchmark(config: ClutterBenchConfig | None = None) -> dict[str, Any]:

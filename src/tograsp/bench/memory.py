@@ -38,7 +38,7 @@ from tograsp.memory.retrieval import Recaller, RetrievalConfig
 from tograsp.memory.store import ExperienceStore
 from tograsp.pipeline import PipelineConfig, select_grasp
 
-__all__ = ["PARAPHRASES", "MemoryBenchConfig", "run_memory_benchmark"]
+__all__ = ["PARAPHRASES", "MemoryBenchConfig", "allowed_parts_mask", "oracle_part_choice", "run_memory_benchmark"]
 
 logger = logging.getLogger(__name__)
 
@@ -97,12 +97,13 @@ class MemoryBenchConfig:
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
 
 
-def _allowed_parts(truth, parts: tuple[str, ...]):
+def allowed_parts_mask(truth, parts: tuple[str, ...]):
+    """The visible pixels of instance 1 (the target) on the ground-truth parts named ``parts``."""
     ids = [pid for pid, name in truth.part_names.items() if name.split("/")[-1] in parts]
     return np.isin(truth.part_mask, ids) & (truth.instance_mask == 1)
 
 
-def _oracle_choice(parts, allowed) -> tuple[list[int], float]:
+def oracle_part_choice(parts, allowed) -> tuple[list[int], float]:
     """Greedy: add the candidate that raises the IoU of the union with ``allowed`` most, while it rises.
 
     Only candidates whose labels share a cue word with the first choice are added (one cue).
@@ -157,8 +158,8 @@ def run_memory_benchmark(config: MemoryBenchConfig | None = None) -> dict[str, A
                 selection = select_grasp(observation, task.instruction, pipeline)
                 if selection.parts is None or not len(selection.parts):
                     continue
-                allowed = _allowed_parts(truth, task.grasp_parts)
-                chosen, best = _oracle_choice(selection.parts, allowed)
+                allowed = allowed_parts_mask(truth, task.grasp_parts)
+                chosen, best = oracle_part_choice(selection.parts, allowed)
                 parts_out: PartsResult = selection.record.result("parts")
                 parsed: ParseResult = selection.record.result("parse")
                 target = selection.target_mask if selection.target_mask is not None else selection.object_mask
@@ -188,7 +189,7 @@ def run_memory_benchmark(config: MemoryBenchConfig | None = None) -> dict[str, A
                         recall: RecallResult | None = selection.record.result("recall") if memory else None
                         row: dict[str, Any] = {
                             "task": task_name, "seed": seed, "memory": memory,
-                            "iou": mask_iou(region, _allowed_parts(truth, task.grasp_parts)),
+                            "iou": mask_iou(region, allowed_parts_mask(truth, task.grasp_parts)),
                             "recall": recall.level if recall is not None else None,
                             "activated": recall.activated if recall is not None else None,
                         }

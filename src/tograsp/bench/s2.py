@@ -1,0 +1,273 @@
+"""Hi-RAGrasp's real-robot experiment (S2 4.3, Tables 7-8) in simulation: 8 tasks x 3 methods in clutter.
+
+Protocol:
+
+1. **Scenes.** For each of the paper's 8 tasks (cut with the knife, poke with the fork, scoop with
+   the spoon, hammer a nail, sweep with the hammer's head, hang the cup, brush oil, comb),
+   ``trials`` cluttered scenes of 4-6 objects from at least ``min_categories`` families, the
+   task's object among distractors in random poses (:func:`tograsp.bench.clutter.clutter_scenes`,
+   seeds of ``split``; object 1 is the target).
+2. **Corrections** (for the memory method only). For every task, a simulated person corrects the
+   pipeline on ``correction_seeds`` single-object scenes of the **tune** split: the oracle of
+   :mod:`tograsp.bench.memory` names the part candidates that best match the parts the task table
+   allows, stored as experiences. The test scenes never provide a correction.
+3. **Methods**, all on one grasp proposer (the configured one, antipodal by default), one
+   decision and **one attempt** per scene:
+
+   * ``object_mask``: the instruction picks the target among the objects, and grasps are taken
+     anywhere on its mask, best proposal score first (the paper's AnyGrasp row on the
+     GroundedSAM mask): ``semantic_isolation`` on, ``part_isolation`` and the critic off;
+   * ``without_memory``: the full pipeline (part isolation, rule critic) without experience
+     (the paper's "Baseline");
+   * ``with_memory``: the same with the corrections recalled (the paper's "Ours").
+4. **Scores.** The executed grasp is judged by the task table (lifted, held, on the allowed
+   part, clear of the parts to keep free, the right object): *grasp success*, as the paper's
+   Table 8. The grounded region (``Selection.part_region_mask``) against the target's visible
+   pixels on the allowed parts: IoU > ``success_iou`` is a *segmentation success* (SSR, Table 7),
+   with the mean IoU. Wilson 95% intervals on the counts.
+
+The paper measured each method 20 times per task on a real robot with learned perception and a
+VLM; the differences are listed in ``docs/benchmarks.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import tempfile
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tograsp.bench.clutter import clutter_scenes
+from tograsp.bench.memory import allowed_parts_mask, oracle_part_choice
+from tograsp.bench.segmentation import mask_iou
+from tograsp.bench.stats import rate
+from tograsp.bench.tasks import TaskDefinition, task_definition
+from tograsp.core.errors import InputError, ToGraspError, describe
+from tograsp.core.stage_results import ParseResult, PartsResult, RecallResult
+from tograsp.memory.embedders import ColourShapeImageEmbedder, text_embedder
+from tograsp.memory.hitl import make_experience, object_crop
+from tograsp.memory.retrieval import Recaller, RetrievalConfig
+from tograsp.memory.store import ExperienceStore
+from tograsp.pipeline import PipelineConfig, execute_selection, select_grasp
+
+__all__ = ["S2_TASKS", "S2_METHODS", "PAPER", "S2BenchConfig", "run_s2_benchmark"]
+
+logger = logging.getLogger(__name__)
+
+#: The paper's 8 task instructions, as rows of the task table.
+S2_TASKS = ("cut", "poke", "scoop", "hammer_nail", "sweep_with_hammer_head", "hang_cup", "brush_oil", "comb")
+#: Methods: name -> what it is (see the module docstring).
+S2_METHODS = {
+    "object_mask": "grasps anywhere on the target's mask, best score first (the paper's AnyGrasp row)",
+    "without_memory": "part isolation and the rule critic, no experience (the paper's Baseline)",
+    "with_memory": "the same with corrected experience recalled (the paper's Ours)",
+}
+#: The paper's averages over its 8 tasks x 20 real trials (S2 Tables 7-8), percent; None: not reported.
+PAPER = {
+    "grasp_success": {"object_mask": 46.25, "without_memory": 44.375, "with_memory": 75.0},
+    "task_region_ssr": {"object_mask": None, "without_memory": 50.0, "with_memory": 90.0},
+}
+
+
+@dataclass(frozen=True)
+class S2BenchConfig:
+    """Settings of the S2 benchmark.
+
+    Attributes
+    ----------
+    tasks : tuple of str
+        Rows of the task table (default: the paper's 8).
+    trials : int
+        Scenes per task (the paper: 20).
+    split : {"tune", "test"}
+        Generator split of the scenes (reported numbers: ``"test"``).
+    min_categories : int
+        Fewest object families in a scene (the paper: at least 3).
+    methods : tuple of str
+        Keys of :data:`S2_METHODS`.
+    correction_seeds : tuple of int
+        Tune-split single-object scenes per task on which the corrections are made.
+    camera : str
+        Simulated camera.
+    text_embedder : str
+        ``"auto"``, ``"minilm"`` or ``"hashing"`` for the experiences.
+    retrieval : RetrievalConfig
+        Thresholds of the recall.
+    success_iou : float
+        IoU above which a grounded region counts as a segmentation success.
+    pipeline : PipelineConfig
+        Base settings; each method sets its switches.
+    """
+
+    tasks: tuple[str, ...] = S2_TASKS
+    trials: int = 20
+    split: str = "test"
+    min_categories: int = 3
+    methods: tuple[str, ...] = tuple(S2_METHODS)
+    correction_seeds: tuple[int, ...] = (0,)
+    camera: str = "angled"
+    text_embedder: str = "auto"
+    retrieval: RetrievalConfig = field(default_factory=RetrievalConfig)
+    success_iou: float = 0.5
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+
+    def __post_init__(self) -> None:
+        unknown = [m for m in self.methods if m not in S2_METHODS]
+        if unknown or not self.methods:
+            raise InputError(describe("S2BenchConfig.methods", f"a non-empty subset of {list(S2_METHODS)}",
+                                      repr(self.methods)))
+        for task in self.tasks:
+            task_definition(task)  # an unknown task fails here, naming the table
+        if isinstance(self.trials, bool) or not isinstance(self.trials, int) or self.trials < 1:
+            raise InputError(describe("S2BenchConfig.trials", "an integer >= 1", repr(self.trials)))
+        if self.split not in ("tune", "test"):
+            raise InputError(describe("S2BenchConfig.split", "'tune' or 'test'", repr(self.split)))
+        if "with_memory" in self.methods and not self.correction_seeds:
+            raise InputError(describe("S2BenchConfig.correction_seeds", "at least one tune seed for with_memory",
+                                      repr(self.correction_seeds)))
+        if not 0.0 < self.success_iou < 1.0:
+            raise InputError(describe("S2BenchConfig.success_iou", "an IoU in (0, 1)", repr(self.success_iou)))
+
+
+def _method_config(base: PipelineConfig, method: str) -> PipelineConfig:
+    if method == "object_mask":
+        return replace(base, semantic_isolation=True, part_isolation=False, critic=False, memory=False)
+    return replace(base, semantic_isolation=True, part_isolation=True, critic=True, memory=method == "with_memory")
+
+
+def _correct(store: ExperienceStore, task: TaskDefinition, seed: int, cfg: S2BenchConfig, texts: Any,
+             images: Any) -> dict[str, Any] | None:
+    """One oracle correction on a tune single-object scene, stored; its summary (None: no part candidates)."""
+    from tograsp.sim.world import SceneConfig, SimWorld
+
+    with SimWorld.from_seed(seed, task.family, scene=SceneConfig(family=task.family, split="tune")) as world:
+        rendered = world.render(cfg.camera)
+    observation, truth = rendered.observation, rendered.ground_truth
+    pipeline = _method_config(cfg.pipeline, "without_memory")
+    pipeline = replace(pipeline, reachability=replace(pipeline.reachability, base_frame=observation.base_frame))
+    selection = select_grasp(observation, task.instruction, pipeline)
+    if selection.parts is None or not len(selection.parts):
+        return None
+    chosen, best = oracle_part_choice(selection.parts, allowed_parts_mask(truth, task.grasp_parts))
+    parts_out: PartsResult = selection.record.result("parts")
+    parsed: ParseResult = selection.record.result("parse")
+    target = selection.target_mask if selection.target_mask is not None else selection.object_mask
+    experience = make_experience(
+        task.instruction, parsed.task.action if parsed.task is not None else "", task.family.replace("_", " "),
+        selection.parts, chosen, observation.rgb, target, parts_out.object_shape or "upright",
+        parts_out.elongation or 1.0, texts, images,
+        f"oracle: candidates {chosen} match {list(task.grasp_parts)} with IoU {best:.2f}", source="oracle:simulator")
+    store.add(experience, object_crop(observation.rgb, target))
+    return {"task": task.name, "seed": seed, "part_cue": experience.part_cue, "chosen": chosen,
+            "iou": round(best, 4)}
+
+
+def _trial(task: TaskDefinition, seed: int, scene: Any, method: str, cfg: S2BenchConfig,
+           recaller: Recaller | None) -> dict[str, Any]:
+    """One method on one scene: decide, execute the first grasp, judge; the region's IoU with the truth."""
+    from tograsp.sim.robot import SimRobot
+    from tograsp.sim.world import SimWorld
+
+    row: dict[str, Any] = {"task": task.name, "seed": seed, "method": method, "executed": False, "held": False,
+                           "task_valid": False, "iou": 0.0, "reasons": [], "recall": None, "error": None,
+                           "task_possible": True}
+    with SimWorld.from_seed(seed, task.family, scene=scene) as world:
+        row["families"] = [o.family for o in world.objects]
+        row["task_possible"] = all(part in world.objects[0].part_roles for part in task.required_parts)
+        rendered = world.render(cfg.camera)
+        observation, truth = rendered.observation, rendered.ground_truth
+        pipeline = _method_config(cfg.pipeline, method)
+        pipeline = replace(pipeline, reachability=replace(pipeline.reachability, base_frame=observation.base_frame))
+        try:
+            selection = select_grasp(observation, task.instruction, pipeline,
+                                     recaller=recaller if method == "with_memory" else None)
+        except ToGraspError as exc:  # a failed trial with its reason, not a crash
+            row.update(error=f"{type(exc).__name__}: {exc}", reasons=[f"pipeline error: {type(exc).__name__}"])
+            return row
+        region = selection.part_region_mask if selection.part_region_mask is not None else selection.object_mask
+        row["iou"] = round(mask_iou(region, allowed_parts_mask(truth, task.grasp_parts)), 4)
+        if method == "with_memory" and selection.record.has_stage("recall"):
+            recall: RecallResult = selection.record.result("recall")
+            row["recall"] = {"level": recall.level, "activated": recall.activated}
+        robot = SimRobot(world, target=world.object_names[1])  # judged on the target, whatever was grasped
+        report, _ = execute_selection(selection, robot, 1)
+        if report is None:
+            row["reasons"] = [str(selection.record.fallbacks.get("critic", "no reachable candidate"))]
+            return row
+        verdict = task.judge(robot.outcomes[-1])
+        row.update(executed=True, held=bool(report.success), task_valid=bool(report.success and verdict.valid),
+                   reasons=list(verdict.reasons))
+    return row
+
+
+def _summary(rows: list[dict[str, Any]], success_iou: float) -> dict[str, Any]:
+    valid = rate(sum(r["task_valid"] for r in rows), len(rows))
+    segmented = rate(sum(r["iou"] > success_iou for r in rows), len(rows))
+    return {"grasp_success": f"{valid.successes}/{valid.trials}", "grasp_success_rate": dataclasses.asdict(valid),
+            "task_region_ssr": f"{segmented.successes}/{segmented.trials}",
+            "task_region_ssr_rate": dataclasses.asdict(segmented),
+            "mIoU": round(float(np.mean([r["iou"] for r in rows])), 3) if rows else 0.0,
+            "executed": f"{sum(r['executed'] for r in rows)}/{len(rows)}",
+            "task_possible": sum(r.get("task_possible", True) for r in rows),
+            "errors": sum(r["error"] is not None for r in rows)}
+
+
+def run_s2_benchmark(config: S2BenchConfig | None = None) -> dict[str, Any]:
+    """Make the corrections, then run every method on every scene; see the module docstring.
+
+    Returns
+    -------
+    dict
+        ``config``, ``paper`` (:data:`PAPER`), ``corrections``, ``methods`` (method -> summary:
+        ``grasp_success`` and ``task_region_ssr`` as ``"k/n"`` with their Wilson intervals,
+        ``mIoU``, ``executed``, ``errors``), ``by_task`` (task -> method -> summary), ``total_s``
+        and ``trials`` (one row per scene and method).
+
+    Raises
+    ------
+    InputError
+        For a bad configuration, or a split without enough cluttered scenes.
+    BackendUnavailableError
+        Without MuJoCo (``pip install 'tograsp[sim]'``).
+    """
+    cfg = config or S2BenchConfig()
+    started = time.perf_counter()
+    texts, images = text_embedder(cfg.text_embedder), ColourShapeImageEmbedder()
+    scenes = list(clutter_scenes(cfg.tasks, cfg.trials * len(cfg.tasks), cfg.split, cfg.min_categories))
+    corrections: list[dict[str, Any]] = []
+    rows: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory() as folder, ExperienceStore(Path(folder) / "memory.db") as store:
+        recaller = None
+        if "with_memory" in cfg.methods:
+            for name in cfg.tasks:
+                for seed in cfg.correction_seeds:
+                    made = _correct(store, task_definition(name), seed, cfg, texts, images)
+                    if made is not None:
+                        corrections.append(made)
+            recaller = Recaller(store, texts, images, cfg.retrieval)
+        for seed, task, scene in scenes:
+            for method in cfg.methods:
+                row = _trial(task, seed, scene, method, cfg, recaller)
+                rows.append(row)
+                logger.info("s2 %s seed %d %s: task-valid %s, IoU %.2f", task.name, seed, method, row["task_valid"],
+                            row["iou"])
+    return {
+        "config": {"tasks": list(cfg.tasks), "trials": cfg.trials, "split": cfg.split,
+                   "min_categories": cfg.min_categories, "methods": list(cfg.methods),
+                   "correction_seeds": list(cfg.correction_seeds), "corrections_split": "tune",
+                   "camera": cfg.camera, "text_embedder": texts.name, "image_embedder": images.name,
+                   "success_iou": cfg.success_iou, "max_attempts": 1, "proposer": cfg.pipeline.proposer,
+                   "seeds": [seed for seed, _, _ in scenes]},
+        "paper": PAPER,
+        "corrections": corrections,
+        "methods": {m: _summary([r for r in rows if r["method"] == m], cfg.success_iou) for m in cfg.methods},
+        "by_task": {t: {m: _summary([r for r in rows if r["task"] == t and r["method"] == m], cfg.success_iou)
+                        for m in cfg.methods} for t in cfg.tasks},
+        "total_s": round(time.perf_counter() - started, 1),
+        "trials": rows,
+    }
