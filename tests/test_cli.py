@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import subprocess
 import sys
@@ -186,3 +187,32 @@ def test_bench_memory_scale_reports_each_size(capsys):
     assert "recall median" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         main(["bench", "memory-scale", "--sizes", "ten"])
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_a_bench_on_a_terminal_shows_its_progress_and_stays_quiet_otherwise():
+    import logging
+
+    from tograsp.cli import bench_progress, build_parser
+
+    parser = build_parser()
+    text = parser.parse_args(["bench", "protocol", "--trials", "1"])
+    assert bench_progress(text, io.StringIO()) is None  # a pipe or a file: quiet
+    assert bench_progress(parser.parse_args(["bench", "protocol", "--json"]), _Terminal()) is None
+    assert bench_progress(parser.parse_args(["-v", "bench", "protocol"]), _Terminal()) is None  # -v shows them anyway
+    assert bench_progress(parser.parse_args(["doctor"]), _Terminal()) is None
+    terminal = _Terminal()
+    handler = bench_progress(text, terminal)
+    bench_logger = logging.getLogger("tograsp.bench")
+    try:
+        assert handler is not None
+        logging.getLogger("tograsp.bench.protocol").info("pour_kettle group D seed %d: held True", 1000)
+        assert "tograsp bench: pour_kettle group D seed 1000: held True" in terminal.getvalue()
+    finally:
+        bench_logger.removeHandler(handler)
+        bench_logger.propagate = True
+        bench_logger.setLevel(logging.NOTSET)

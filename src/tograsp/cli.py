@@ -955,12 +955,35 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def bench_progress(args: argparse.Namespace, stream: Any) -> logging.Handler | None:
+    """A handler that shows a benchmark's per-trial log lines on ``stream`` as progress, or None.
+
+    Only for ``tograsp bench ...`` on a terminal (``stream.isatty()``) without ``--json`` and without
+    ``-v`` (which shows them anyway): a long benchmark then says where it is, and a pipe, a file or
+    JSON output stays quiet.
+    """
+    if getattr(args, "command", None) != "bench" or getattr(args, "json", False) or args.verbose:
+        return None
+    isatty = getattr(stream, "isatty", None)
+    if not callable(isatty) or not isatty():
+        return None
+    handler = logging.StreamHandler(stream)
+    handler.setLevel(logging.INFO)
+    handler.setFormatter(logging.Formatter("tograsp bench: %(message)s"))
+    bench_logger = logging.getLogger("tograsp.bench")
+    bench_logger.setLevel(logging.INFO)
+    bench_logger.propagate = False  # the root handler shows warnings only; this one shows the progress
+    bench_logger.addHandler(handler)
+    return handler
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the process exit code (2 for a tograsp error)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    bench_progress(args, sys.stderr)
     try:
         return int(args.handler(args))
     except KeyboardInterrupt:
