@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import binary_dilation
 
-from tograsp.core.errors import InputError, describe
+from tograsp.core.errors import ConfigError, InputError, describe
 from tograsp.core.geometry import depth_to_points, project_points
 from tograsp.core.grasps import GraspSet
 from tograsp.core.gripper import GripperGeometry
@@ -91,6 +91,25 @@ class RegionFilterConfig:
     dilation_step_px: int = 4
     max_dilation_px: int = 24
     avoid_clearance_m: float = 0.01
+
+    def __post_init__(self) -> None:
+        def refuse(name: str, expected: str) -> ConfigError:
+            return ConfigError(describe(f"RegionFilterConfig.{name}", expected, repr(getattr(self, name)),
+                                        f"The default is {getattr(RegionFilterConfig, name)!r}."))
+
+        if self.mode not in ("mask", "slice_bounds", "near_points"):
+            raise refuse("mode", "one of 'mask', 'slice_bounds', 'near_points'")
+        if self.policy not in ("dilate", "widen_to_object", "keep"):
+            raise refuse("policy", "one of 'dilate', 'widen_to_object', 'keep'")
+        for name, low, high in (("dilation_px", 0, 10_000), ("min_survivors", 0, 1_000_000),
+                                ("dilation_step_px", 1, 10_000), ("max_dilation_px", 0, 10_000)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
+                raise refuse(name, f"an integer in [{low}, {high}]")
+        for name in ("slice_margin_m", "depth_extension_m", "near_distance_m", "avoid_clearance_m"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not 0 <= value <= 1.0:
+                raise refuse(name, "a distance in [0, 1] metres")  # NaN fails the comparison too
 
 
 @dataclass(frozen=True, eq=False)
