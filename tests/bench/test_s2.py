@@ -62,7 +62,7 @@ def test_bad_settings_are_refused(kwargs, match):
         S2BenchConfig(**kwargs)
 
 
-def test_the_cli_runs_it():
+def test_the_cli_takes_its_options():
     from tograsp.cli import build_parser
 
     args = build_parser().parse_args(["bench", "s2", "--trials", "2", "--methods", "object_mask", "--tasks", "comb"])

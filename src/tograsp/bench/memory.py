@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from tograsp.bench.segmentation import mask_iou
-from tograsp.bench.tasks import judge, task_definition
+from tograsp.bench.tasks import TaskDefinition, judge, task_definition
 from tograsp.core.errors import InputError, describe
 from tograsp.core.stage_results import ParseResult, PartsResult, RecallResult
 from tograsp.execution.routine import execute_ranked
@@ -38,7 +38,8 @@ from tograsp.memory.retrieval import Recaller, RetrievalConfig
 from tograsp.memory.store import ExperienceStore
 from tograsp.pipeline import PipelineConfig, select_grasp
 
-__all__ = ["PARAPHRASES", "MemoryBenchConfig", "allowed_parts_mask", "oracle_part_choice", "run_memory_benchmark"]
+__all__ = ["PARAPHRASES", "MemoryBenchConfig", "allowed_parts_mask", "oracle_correction", "oracle_part_choice",
+           "run_memory_benchmark"]
 
 logger = logging.getLogger(__name__)
 
@@ -133,6 +134,41 @@ def oracle_part_choice(parts, allowed) -> tuple[list[int], float]:
     return (chosen or [parts.first_id]), best
 
 
+def oracle_correction(store: ExperienceStore, task: TaskDefinition, seed: int, scene: Any, camera: str,
+                      pipeline: PipelineConfig, texts: Any, images: Any) -> dict[str, Any] | None:
+    """Render the seeded single-object scene, run ``pipeline`` and store the oracle's correction of it.
+
+    The oracle (:func:`oracle_part_choice`) names the part candidates that best match the parts
+    ``task`` allows; the correction is stored in ``store`` as an experience with the object's crop.
+
+    Returns
+    -------
+    dict or None
+        ``task``, ``seed``, ``part_cue``, ``chosen`` (candidate IDs) and ``iou`` (of their union with
+        the allowed parts); None when the pipeline found no part candidates (nothing is stored).
+    """
+    from tograsp.sim.world import SimWorld
+
+    with SimWorld.from_seed(seed, task.family, scene=scene) as world:
+        rendered = world.render(camera)
+    observation, truth = rendered.observation, rendered.ground_truth
+    pipeline = replace(pipeline, reachability=replace(pipeline.reachability, base_frame=observation.base_frame))
+    selection = select_grasp(observation, task.instruction, pipeline)
+    if selection.parts is None or not len(selection.parts):
+        return None
+    chosen, best = oracle_part_choice(selection.parts, allowed_parts_mask(truth, task.grasp_parts))
+    parts_out: PartsResult = selection.record.result("parts")
+    parsed: ParseResult = selection.record.result("parse")
+    target = selection.target_mask if selection.target_mask is not None else selection.object_mask
+    experience = make_experience(
+        task.instruction, parsed.task.action if parsed.task is not None else "", task.family.replace("_", " "),
+        selection.parts, chosen, observation.rgb, target, parts_out.object_shape or "upright",
+        parts_out.elongation or 1.0, texts, images,
+        f"oracle: candidates {chosen} match {list(task.grasp_parts)} with IoU {best:.2f}", source="oracle:simulator")
+    store.add(experience, object_crop(observation.rgb, target))
+    return {"task": task.name, "seed": seed, "part_cue": experience.part_cue, "chosen": chosen, "iou": best}
+
+
 def run_memory_benchmark(config: MemoryBenchConfig | None = None) -> dict[str, Any]:
     """Make the corrections, then test memory off and on; see the module docstring."""
     from tograsp.sim.robot import SimRobot
@@ -151,27 +187,10 @@ def run_memory_benchmark(config: MemoryBenchConfig | None = None) -> dict[str, A
         for task_name in cfg.tasks:
             task = task_definition(task_name)
             for seed in cfg.train_seeds:
-                with SimWorld.from_seed(seed, task.family, scene=SceneConfig(family=task.family)) as world:
-                    rendered = world.render(cfg.camera)
-                observation, truth = rendered.observation, rendered.ground_truth
-                pipeline = replace(base, reachability=replace(base.reachability, base_frame=observation.base_frame))
-                selection = select_grasp(observation, task.instruction, pipeline)
-                if selection.parts is None or not len(selection.parts):
-                    continue
-                allowed = allowed_parts_mask(truth, task.grasp_parts)
-                chosen, best = oracle_part_choice(selection.parts, allowed)
-                parts_out: PartsResult = selection.record.result("parts")
-                parsed: ParseResult = selection.record.result("parse")
-                target = selection.target_mask if selection.target_mask is not None else selection.object_mask
-                experience = make_experience(
-                    task.instruction, parsed.task.action if parsed.task is not None else "", task.family.replace(
-                        "_", " "), selection.parts, chosen, observation.rgb, target,
-                    parts_out.object_shape or "upright", parts_out.elongation or 1.0, texts, images,
-                    f"oracle: candidates {chosen} match {list(task.grasp_parts)} with IoU {best:.2f}",
-                    source="oracle:simulator")
-                store.add(experience, object_crop(observation.rgb, target))
-                corrections.append({"task": task_name, "seed": seed, "part_cue": experience.part_cue,
-                                    "chosen": chosen, "iou": best})
+                made = oracle_correction(store, task, seed, SceneConfig(family=task.family), cfg.camera, base,
+                                         texts, images)
+                if made is not None:
+                    corrections.append(made)
         recaller = Recaller(store, texts, images, cfg.retrieval)
         for task_name in cfg.tasks:
             task = task_definition(task_name)

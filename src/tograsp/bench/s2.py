@@ -43,14 +43,13 @@ from typing import Any
 import numpy as np
 
 from tograsp.bench.clutter import clutter_scenes
-from tograsp.bench.memory import allowed_parts_mask, oracle_part_choice
+from tograsp.bench.memory import allowed_parts_mask, oracle_correction
 from tograsp.bench.segmentation import mask_iou
 from tograsp.bench.stats import rate
 from tograsp.bench.tasks import TaskDefinition, task_definition
 from tograsp.core.errors import InputError, ToGraspError, describe
-from tograsp.core.stage_results import ParseResult, PartsResult, RecallResult
+from tograsp.core.stage_results import RecallResult
 from tograsp.memory.embedders import ColourShapeImageEmbedder, text_embedder
-from tograsp.memory.hitl import make_experience, object_crop
 from tograsp.memory.retrieval import Recaller, RetrievalConfig
 from tograsp.memory.store import ExperienceStore
 from tograsp.pipeline import PipelineConfig, execute_selection, select_grasp
@@ -140,33 +139,6 @@ def _method_config(base: PipelineConfig, method: str) -> PipelineConfig:
     return replace(base, semantic_isolation=True, part_isolation=True, critic=True, memory=method == "with_memory")
 
 
-def _correct(store: ExperienceStore, task: TaskDefinition, seed: int, cfg: S2BenchConfig, texts: Any,
-             images: Any) -> dict[str, Any] | None:
-    """One oracle correction on a tune single-object scene, stored; its summary (None: no part candidates)."""
-    from tograsp.sim.world import SceneConfig, SimWorld
-
-    with SimWorld.from_seed(seed, task.family, scene=SceneConfig(family=task.family, split="tune")) as world:
-        rendered = world.render(cfg.camera)
-    observation, truth = rendered.observation, rendered.ground_truth
-    pipeline = _method_config(cfg.pipeline, "without_memory")
-    pipeline = replace(pipeline, reachability=replace(pipeline.reachability, base_frame=observation.base_frame))
-    selection = select_grasp(observation, task.instruction, pipeline)
-    if selection.parts is None or not len(selection.parts):
-        return None
-    chosen, best = oracle_part_choice(selection.parts, allowed_parts_mask(truth, task.grasp_parts))
-    parts_out: PartsResult = selection.record.result("parts")
-    parsed: ParseResult = selection.record.result("parse")
-    target = selection.target_mask if selection.target_mask is not None else selection.object_mask
-    experience = make_experience(
-        task.instruction, parsed.task.action if parsed.task is not None else "", task.family.replace("_", " "),
-        selection.parts, chosen, observation.rgb, target, parts_out.object_shape or "upright",
-        parts_out.elongation or 1.0, texts, images,
-        f"oracle: candidates {chosen} match {list(task.grasp_parts)} with IoU {best:.2f}", source="oracle:simulator")
-    store.add(experience, object_crop(observation.rgb, target))
-    return {"task": task.name, "seed": seed, "part_cue": experience.part_cue, "chosen": chosen,
-            "iou": round(best, 4)}
-
-
 def _trial(task: TaskDefinition, seed: int, scene: Any, method: str, cfg: S2BenchConfig,
            recaller: Recaller | None) -> dict[str, Any]:
     """One method on one scene: decide, execute the first grasp, judge; the region's IoU with the truth."""
@@ -235,6 +207,8 @@ def run_s2_benchmark(config: S2BenchConfig | None = None) -> dict[str, Any]:
     BackendUnavailableError
         Without MuJoCo (``pip install 'tograsp[sim]'``).
     """
+    from tograsp.sim.world import SceneConfig
+
     cfg = config or S2BenchConfig()
     started = time.perf_counter()
     texts, images = text_embedder(cfg.text_embedder), ColourShapeImageEmbedder()
@@ -245,10 +219,13 @@ def run_s2_benchmark(config: S2BenchConfig | None = None) -> dict[str, Any]:
         recaller = None
         if "with_memory" in cfg.methods:
             for name in cfg.tasks:
+                task = task_definition(name)
                 for seed in cfg.correction_seeds:
-                    made = _correct(store, task_definition(name), seed, cfg, texts, images)
+                    made = oracle_correction(store, task, seed, SceneConfig(family=task.family, split="tune"),
+                                             cfg.camera, _method_config(cfg.pipeline, "without_memory"), texts,
+                                             images)
                     if made is not None:
-                        corrections.append(made)
+                        corrections.append({**made, "iou": round(made["iou"], 4)})
             recaller = Recaller(store, texts, images, cfg.retrieval)
         for seed, task, scene in scenes:
             for method in cfg.methods:
