@@ -151,15 +151,21 @@ def test_the_hand_keeps_its_clearance_from_the_parts_to_keep_free(hammer_scene):
 
     observation, _ = hammer_scene
     sentence = "Hammer a nail with the hammer."
-    off = select_grasp(observation, sentence, _config(observation, semantic_isolation=True,
-                                                      region=RegionFilterConfig(avoid_clearance_m=0.0)))
+    off = select_grasp(observation, sentence, _config(observation, semantic_isolation=True, region=RegionFilterConfig(
+        avoid_clearance_m=0.0, avoid_part_clearance_m=0.0)))
     assert off.record.stage("filter").output["avoid_too_close"] == 0 and off.ranked
     # a clearance wider than the hammer: every grasp on the handle comes nearer the head than that
-    wide = select_grasp(observation, sentence, _config(observation, semantic_isolation=True,
-                                                       region=RegionFilterConfig(avoid_clearance_m=0.5)))
+    wide = select_grasp(observation, sentence, _config(observation, semantic_isolation=True, region=RegionFilterConfig(
+        avoid_clearance_m=0.5, avoid_part_clearance_m=0.0)))
     filtered = wide.record.stage("filter").output
     assert filtered["avoid_too_close"] > 0 and filtered["reachable"] == 0 and not wide.ranked
     assert "of a part to keep free" in filtered["region"]
+    # the head is the part itself, not a band of a body: the part clearance alone drops them too
+    part = select_grasp(observation, sentence, _config(observation, semantic_isolation=True, region=RegionFilterConfig(
+        avoid_clearance_m=0.0, avoid_part_clearance_m=0.5)))
+    filtered = part.record.stage("filter").output
+    assert filtered["avoid_too_close"] > 0 and filtered["reachable"] == 0
+    assert "of a handle, spout or tool part to keep free" in filtered["region"]
     # every described candidate says how far its hand stays from the head, as the critic reads it
     described = [c for c in off.record.stage("describe").output["candidates"]]
     assert described and all(c["keep_free_clearance_cm"] >= 0 for c in described)
@@ -192,6 +198,33 @@ def test_hanging_a_cup_with_no_handle_in_sight_is_declined_with_the_reason():
     assert selection.record.stage("filter").output["region_policy"] == "declined"
     # the end of the record says which stage left nothing to execute, not only that nothing was left
     assert selection.record.fallbacks["critic"].startswith("no reachable candidate (the parts stage declined: the hang")
+
+
+def test_hanging_a_small_cup_seeds_its_grasps_below_the_rim_band_and_holds_it_away_from_the_handle():
+    from tograsp.bench.object_sets import build_world
+    from tograsp.grasping.region import RegionFilterConfig
+    from tograsp.reasoning.rule_critic import RuleCriticConfig
+
+    # tune seed 4 of hang_cup: a 5.5 cm espresso cup, its handle in sight; the back of the cup is hidden
+    with build_world("own", "hang_cup", 4, split="tune") as world:
+        assert world.objects[0].variant == "espresso"
+        observation = world.render("angled").observation
+    cfg = _config(observation, semantic_isolation=True, critic=True)
+    selection = select_grasp(observation, "Hang the cup on the rack by its handle.", cfg)
+    parts = selection.record.stage("parts").output
+    clearance = RuleCriticConfig().touch_only_clearance_m
+    assert f"at least {clearance * 100:.0f} cm below the top" in parts["task_region"]
+    _, points = observation.points_cam(selection.region_mask)
+    heights = (points @ observation.T_base_from_cam[:3, :3].T + observation.T_base_from_cam[:3, 3])[:, 2]
+    table_z = selection.record.stage("describe").output["table_z_m"]
+    assert heights.max() - table_z <= parts["object_height_m"] - clearance + 1e-6
+    # the chosen grasp closes across the cup (the completed back holds the far jaw) and keeps 2 cm from the handle
+    assert selection.ranked
+    chosen = next(d for d in selection.descriptors if d.id == selection.decision.selected_id)
+    assert chosen.approach_tilt_deg > 60.0
+    assert chosen.keep_free_clearance_m >= RegionFilterConfig().avoid_part_clearance_m
+    proposer = selection.record.stage("propose")
+    assert proposer.output["grasps"] > 0
 
 
 def test_rule_critic_rejects_top_grasps_of_a_travel_mug_for_pouring():

@@ -75,7 +75,7 @@ from tograsp.grasping.overlay import draw_candidate_overlay, overlay_crop_box
 from tograsp.grasping.reachability import ReachabilityConfig, apply_gate, check_reachable
 from tograsp.grasping.region import RegionFilterConfig, filter_by_region, hand_clearance
 from tograsp.perception.marks import draw_marks, draw_marks_zoomed, whiten_background
-from tograsp.perception.parts import GeometricParts, PartsConfig, clear_of, measure_object
+from tograsp.perception.parts import BAND_CUES, GeometricParts, PartsConfig, clear_of, measure_object
 from tograsp.perception.tabletop import TabletopSegmentation, TabletopSegmenterConfig
 from tograsp.reasoning.capacity import CapacityConfig, check_capacity
 from tograsp.reasoning.knowledge import ACTIONS, part_cue, touch_only_cues
@@ -626,8 +626,9 @@ def _object_sizes(observation: Observation, objects: Candidates, table_z: float,
 @dataclass(frozen=True, eq=False)
 class _Grounding:
     """The parts stage's masks (pipeline-internal); ``avoid_mask`` the parts to keep free, ``clear_mask`` those of
-    them the whole hand keeps its distance from (the touch-only ones left out), ``declined`` why no part the task
-    allows can be held (then no grasp is offered)."""
+    them the whole hand keeps its distance from (the touch-only ones left out), ``clear_part_mask`` those of them
+    that are the part itself rather than a band of a body (kept farther, ``avoid_part_clearance_m``), ``declined``
+    why no part the task allows can be held (then no grasp is offered)."""
 
     parts: Candidates | None
     region_mask: NDArray[np.bool_]
@@ -636,6 +637,7 @@ class _Grounding:
     avoid_mask: NDArray[np.bool_] | None = None
     declined: str | None = None
     clear_mask: NDArray[np.bool_] | None = None
+    clear_part_mask: NDArray[np.bool_] | None = None
 
 
 def _ground_task_region(slot: _Slot, recorder: _Recorder, observation: Observation, scene: _SceneObjects,
@@ -700,6 +702,8 @@ def _ground_task_region(slot: _Slot, recorder: _Recorder, observation: Observati
     touch_only = touch_only_cues(task.action, task.target_object) if task is not None else ()
     kept_clear = tuple(i for i in choice.avoid_ids if parts.labels[parts.index_of(i)] not in touch_only)
     clear = _union(parts, kept_clear) if kept_clear else None
+    whole_parts = tuple(i for i in kept_clear if parts.labels[parts.index_of(i)] not in BAND_CUES)
+    clear_parts = _union(parts, whole_parts) if whole_parts else None
     region = _union(parts, choice.region_ids) if choice.region_ids else scene.object_mask
     result = dataclasses.replace(result, selection=choice, task_region=f"part candidates {list(choice.region_ids)}",
                                  region_pixels=int(region.sum()), problems=problems, object_width_m=footprint,
@@ -712,17 +716,20 @@ def _ground_task_region(slot: _Slot, recorder: _Recorder, observation: Observati
     if missing is not None:
         slot.result = dataclasses.replace(result, task_region=f"none: {missing}")
         slot.fall_back(f"declined: {missing}")
-        return _Grounding(parts, region, region, marks, avoid, missing, clear)
+        return _Grounding(parts, region, region, marks, avoid, missing, clear, clear_parts)
     if capacity.declined:
         slot.result = dataclasses.replace(result, task_region="none: no part the task allows can be held")
         slot.fall_back(f"declined: {capacity.reason}")
-        return _Grounding(parts, region, region, marks, avoid, capacity.reason, clear)
+        return _Grounding(parts, region, region, marks, avoid, capacity.reason, clear, clear_parts)
     if not region.any():
         slot.fall_back("the selected region is empty; region = whole object")
-        return dataclasses.replace(whole_object, avoid_mask=avoid, clear_mask=clear)
+        return dataclasses.replace(whole_object, avoid_mask=avoid, clear_mask=clear, clear_part_mask=clear_parts)
     slot.fall_back(choice.fallback_reason)
     cleared = _keep_clear(slot, observation, region, parts, choice, kept_clear, found.shape, cfg, scene.table_z_m)
-    return _Grounding(parts, cleared, region, marks, avoid, clear_mask=clear)
+    untouched = tuple(i for i in choice.avoid_ids if parts.labels[parts.index_of(i)] in touch_only)
+    if untouched and found.shape == "upright" and found.height_m is not None:
+        cleared = _below_untouched_top(slot, observation, cleared, found.height_m, cfg, scene.table_z_m)
+    return _Grounding(parts, cleared, region, marks, avoid, clear_mask=clear, clear_part_mask=clear_parts)
 
 
 def _part_candidates(slot: _Slot, observation: Observation, scene: _SceneObjects, cfg: PipelineConfig
@@ -856,6 +863,34 @@ def _keep_clear(slot: _Slot, observation: Observation, region: NDArray[np.bool_]
     return region
 
 
+def _below_untouched_top(slot: _Slot, observation: Observation, region: NDArray[np.bool_], object_height_m: float,
+                         cfg: PipelineConfig, table_z_m: float) -> NDArray[np.bool_]:
+    """The task region below the band a hand keeps off when the top is only kept untouched (hanging's rim).
+
+    The critic takes a side grasp under such a top only with its centre at least
+    ``RuleCriticConfig.touch_only_clearance_m`` below it (half the pad and the lip band). Region
+    points higher up seed grasps it would reject, and the proposer's duplicate removal (3 cm)
+    keeps those in place of their lower neighbours; so they are left out of the region. When
+    too few points are left the region is kept whole (recorded).
+    """
+    clearance = cfg.rule_critic.touch_only_clearance_m
+    if clearance <= 0 or not region.any():
+        return region
+    pixels, points = observation.points_cam(region)
+    heights = transform_points(observation.T_base_from_cam, points)[:, 2] - table_z_m
+    low = heights <= object_height_m - clearance
+    if low.sum() < cfg.parts.min_part_points:
+        slot.fall_back(f"no region point lies {clearance * 100:.0f} cm below the top, which is only to be kept "
+                       "untouched; the region is kept whole")
+        return region
+    below = np.zeros_like(region)
+    below[pixels[low, 0], pixels[low, 1]] = True
+    result: PartsResult = slot.result
+    slot.result = dataclasses.replace(result, task_region=result.task_region + (
+        f", at least {clearance * 100:.0f} cm below the top"))
+    return below
+
+
 def _propose(slot: _Slot, observation: Observation, scene: _SceneObjects, grounding: _Grounding,
              cfg: PipelineConfig) -> GraspSet:
     """Stage 5: grasps in the camera frame, seeded in the task region."""
@@ -902,15 +937,17 @@ def _filter(slot: _Slot, observation: Observation, grasps_cam: GraspSet, scene: 
     else:
         region_note = "no task region; region filter skipped"
     too_close = 0
-    avoid = grounding.clear_mask
-    if cfg.region.avoid_clearance_m > 0 and avoid is not None and avoid.any() and len(grasps_cam):
-        clearance = hand_clearance(grasps_cam, observation, avoid, gripper_preset(cfg.gripper))
-        clear = clearance >= cfg.region.avoid_clearance_m
-        too_close = int((~clear).sum())
+    for avoid, least, what in ((grounding.clear_mask, cfg.region.avoid_clearance_m, "a part to keep free"),
+                               (grounding.clear_part_mask, cfg.region.avoid_part_clearance_m,
+                                "a handle, spout or tool part to keep free")):
+        if least <= 0 or avoid is None or not avoid.any() or not len(grasps_cam):
+            continue
+        clear = hand_clearance(grasps_cam, observation, avoid, gripper_preset(cfg.gripper)) >= least
+        dropped = int((~clear).sum())
         grasps_cam = grasps_cam.subset(np.flatnonzero(clear))
-        if too_close:
-            region_note += (f"; {too_close} dropped: the hand comes within {cfg.region.avoid_clearance_m * 100:g} cm "
-                            f"of a part to keep free")
+        too_close += dropped
+        if dropped:
+            region_note += f"; {dropped} dropped: the hand comes within {least * 100:g} cm of {what}"
     grasps_base = grasps_cam.transformed(observation.T_base_from_cam, observation.base_frame)
     reachable, gate = apply_gate(grasps_base, _gate_config(cfg))
     rejected = [r for r in gate.reasons if r is not None]

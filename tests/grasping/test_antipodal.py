@@ -201,10 +201,21 @@ def test_a_body_near_the_stroke_is_taken_with_the_hand_fully_open(overhead):
     # 7.6 cm across: with 4 mm a jaw it needs 8.4 cm, more than the 8 cm stroke; fully open leaves 2 mm a jaw
     cylinder = Cylinder((0.0, 0.0), 0.038, 0.12)
     obs = overhead([cylinder])
+
+    def across_the_axis(grasps):  # top-down, the jaws closing on a line within 5 mm of the axis (a diameter)
+        closing = grasps.closing[:, :2] / np.linalg.norm(grasps.closing[:, :2], axis=1, keepdims=True)
+        centre = grasps.centers[:, :2]
+        offset = np.abs(closing[:, 0] * centre[:, 1] - closing[:, 1] * centre[:, 0])
+        return _vertical(grasps) & (offset < 0.005)
+
     wide = _world(propose_antipodal(obs), obs)
-    assert len(wide) and np.allclose(wide.widths_m[_vertical(wide)], FRANKA.max_width_m)
+    assert across_the_axis(wide).any()
+    assert np.allclose(wide.widths_m[across_the_axis(wide)], FRANKA.max_width_m)
     strict = propose_antipodal(obs, None, AntipodalConfig(min_jaw_margin_m=AntipodalConfig().jaw_margin_m))
-    assert not _vertical(_world(strict, obs)).any()  # the old rule: never closed across the body from above
+    assert not across_the_axis(_world(strict, obs)).any()  # the old rule: never closed across the body from above
+    # a chord off the axis is shorter than the stroke: seen whole with the completed back, it may be taken
+    chords = _vertical(wide) & ~across_the_axis(wide)
+    assert np.all(wide.widths_m[chords] <= FRANKA.max_width_m)
 
 
 # ------------------------------------------------------------------- settings (found by the fuzz suite, bench fuzz)
@@ -277,9 +288,9 @@ def test_an_out_of_range_setting_is_a_config_error(name, value):
 
 
 def test_too_many_hand_frames_per_seed_are_refused():
-    many = tuple(float(a) for a in range(0, 180, 10))  # 18 closing angles: (3 + 1) * 18 * (3 + 1) = 288 rows
+    many = tuple(float(a) for a in range(0, 180, 10))  # 18 closing angles: (3 + 1 + 2) * 18 * (3 + 1) = 432 rows
     assert AntipodalConfig(closing_angles_deg=many).closing_angles_deg == many
-    with pytest.raises(ConfigError, match="at most 4096 .* got 6156 rows"):
+    with pytest.raises(ConfigError, match="at most 4096 .* got 6804 rows"):
         AntipodalConfig(tilt_angles_deg=tuple(float(a) for a in range(-85, 90, 10)), closing_angles_deg=many,
                         insertion_depths_m=tuple(0.004 * k for k in range(1, 18)))
 

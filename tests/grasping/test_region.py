@@ -153,7 +153,8 @@ def test_hand_clearance_measures_the_open_and_closed_fingers_to_the_kept_free_po
 @pytest.mark.parametrize(("field", "value"), [
     ("mode", "everywhere"), ("policy", "widen"), ("dilation_px", -1), ("dilation_px", 2.5), ("dilation_px", True),
     ("dilation_step_px", 0), ("max_dilation_px", -3), ("min_survivors", -1), ("near_distance_m", float("nan")),
-    ("avoid_clearance_m", -0.01), ("slice_margin_m", 2.0), ("depth_extension_m", "5 cm"),
+    ("avoid_clearance_m", -0.01), ("avoid_part_clearance_m", 1.5), ("slice_margin_m", 2.0),
+    ("depth_extension_m", "5 cm"),
 ])
 def test_bad_region_filter_settings_are_refused_with_the_field_and_its_default(field, value):
     from tograsp.core.errors import ConfigError

@@ -313,7 +313,8 @@ class FilterResult:
         near distance of a part to keep free (never kept).
     avoid_too_close : int
         Grasps in the region whose hand comes within ``RegionFilterConfig.avoid_clearance_m``
-        of a part to keep free (dropped).
+        of a part to keep free, or within ``avoid_part_clearance_m`` of one that is the part
+        itself (a handle, a spout, a blade; not a band of a body) (dropped).
     """
 
     region: str = ""

@@ -6,9 +6,13 @@ optionally a task-region mask) it:
 1. back-projects valid depth and averages it in voxels;
 2. fits the table plane (RANSAC) and keeps it as an analytic obstacle;
 3. clusters the points above the table (objects) and estimates normals facing the camera;
+   a cluster whose horizontal sections are circles about one vertical axis (a cup, a can,
+   a kettle's body) gets its hidden back completed (:mod:`tograsp.grasping.completion`),
+   and a cluster touching that completed back (a handle whose join is hidden) joins it;
 4. samples seeds by farthest-point sampling (inside the region in mask-guided mode);
 5. builds candidate hand frames per seed: approach along the inward normal, tilted about
-   the surface's major axis, plus a straight top-down approach, each at several closing
+   the surface's major axis, plus a straight top-down approach (and, on a completed round
+   body, straight towards its axis, level and pitched down), each at several closing
    angles and insertion depths; the jaws centre on the object slice between them
    (local-frame candidates, so a single-view surface whose back is hidden still gets
    grasps);
@@ -48,6 +52,7 @@ from tograsp.core.pointcloud import (
     fit_plane_ransac,
     voxel_downsample,
 )
+from tograsp.grasping.completion import RoundBody, RoundBodyConfig, completion_points, fit_round_bodies
 from tograsp.grasping.nms import grasp_nms
 
 __all__ = ["AntipodalConfig", "ProposalResult", "AntipodalProposer", "propose_antipodal"]
@@ -124,8 +129,9 @@ class AntipodalConfig:
         Free space required beyond each fingertip along the approach (a finger may not
         rest its tip on a surface that continues under it).
     collision_margin_m : float
-        Fingers and palm are inflated by this much in the point collision check (the
-        cloud is sampled every ``voxel_size_m``, so a box can slip between points).
+        Fingers and palm (its sides and the face the fingers stand on) are inflated by this
+        much in the point collision check (the cloud is sampled every ``voxel_size_m``, so a
+        box can slip between points).
     approach_corridor_m : float
         Length of the straight approach (pre-grasp retreat) swept by fingers and palm.
     table_clearance_m : float
@@ -160,7 +166,20 @@ class AntipodalConfig:
     occlusion_tolerance_m : float
         Space behind an observed surface is taken as occupied: a finger or palm sample
         point that lies more than this behind the depth image at its pixel is a collision
-        (single-view free-space check; the hidden inside of an object is not sensed).
+        (single-view free-space check; the hidden inside of an object is not sensed), unless the
+        surface hiding it is a completed round body and the sample lies outside that body.
+    complete_round_bodies : bool
+        Complete the hidden back of clusters that are bodies of revolution standing on the
+        table (:mod:`tograsp.grasping.completion`): their unseen arc is added as points for the
+        width, collision and contact checks, so a side grasp may close across the body from any
+        direction, not only facing the camera (a cup held on the side away from its handle).
+    round_body : RoundBodyConfig
+        The tests that decide what is round (scale-free; see :class:`RoundBodyConfig`).
+    round_body_pitches_deg : tuple of float
+        A seed on a completed round body also gets approaches straight towards the body's axis,
+        pitched down from horizontal by each of these angles: 0 (a side grasp) and 20 degrees,
+        which lifts the palm (``finger_length_m`` and more behind the tips) about 2.7 cm for the
+        Franka, so a short cup can be held low without the palm reaching the table.
     min_support_points : int
         Fewest object points between the jaws.
     friction_coefficient : float
@@ -237,6 +256,9 @@ class AntipodalConfig:
     flat_tip_height_m: float = 0.0005
     max_view_angle_deg: float = 100.0
     occlusion_tolerance_m: float = 0.012
+    complete_round_bodies: bool = True
+    round_body: RoundBodyConfig = field(default_factory=RoundBodyConfig)
+    round_body_pitches_deg: tuple[float, ...] = (0.0, 20.0)
     min_support_points: int = 6
     friction_coefficient: float = 0.4
     visible_contact_slack_deg: float = 10.0
@@ -294,24 +316,29 @@ class AntipodalConfig:
             if not (number(value) and (low < value if open_low else low <= value) and value <= high):
                 interval = f"{'(' if open_low else '['}{low:g}, {high:g}]"
                 raise refuse(name, f"a finite number in {interval}{' ' + unit if unit else ''}", value)
-        for name in ("top_down", "table_limited_depth"):
+        if not isinstance(self.round_body, RoundBodyConfig):
+            raise refuse("round_body", "a RoundBodyConfig", self.round_body, "Pass RoundBodyConfig(...)")
+        for name in ("top_down", "table_limited_depth", "complete_round_bodies"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise refuse(name, "true or false", getattr(self, name), "Write true or false")
         for name, first, last, unit in (("tilt_angles_deg", -180.0, 180.0, "degrees"),
+                                        ("round_body_pitches_deg", -90.0, 90.0, "degrees"),
                                         ("closing_angles_deg", -360.0, 360.0, "degrees"),
                                         ("insertion_depths_m", 0.0, 0.5, "m")):
             value = getattr(self, name)
             if not (isinstance(value, (tuple, list)) and value
                     and all(number(v) and first <= v <= last for v in value)):
                 raise refuse(name, f"a non-empty array of finite numbers in [{first:g}, {last:g}] {unit}", value)
-        rows = ((len(self.tilt_angles_deg) + bool(self.top_down)) * len(self.closing_angles_deg)
+        rows = ((len(self.tilt_angles_deg) + bool(self.top_down)
+                 + (len(self.round_body_pitches_deg) if self.complete_round_bodies else 0))
+                * len(self.closing_angles_deg)
                 * (len(self.insertion_depths_m) + bool(self.table_limited_depth)))
         if rows > 4096:
             raise ConfigError(describe(
                 "AntipodalConfig.tilt_angles_deg, closing_angles_deg, insertion_depths_m",
-                "at most 4096 (hand frame, insertion depth) rows per seed ((tilts + top_down) * closing angles * "
-                "(depths + table_limited_depth))", f"{rows} rows",
-                "Use fewer angles or depths (the defaults give 64)."))
+                "at most 4096 (hand frame, insertion depth) rows per seed ((tilts + top_down + round bodies) * "
+                "closing angles * (depths + table_limited_depth))", f"{rows} rows",
+                "Use fewer angles or depths (the defaults give 96)."))
         weights = self.score_weights
         if not (isinstance(weights, (tuple, list)) and len(weights) == 6
                 and all(number(v) and 0.0 <= v <= 1e6 for v in weights) and sum(weights) > 0):
@@ -357,12 +384,19 @@ def _rotate(v: NDArray[np.float64], axis: NDArray[np.float64], angles: NDArray[n
     return v * cos + _cross(axis, v) * sin + axis * dot * (1 - cos)
 
 
-def _hand_frames(normal, major, down, config: AntipodalConfig) -> NDArray[np.float64]:
-    """(O, 3, 3) rotations with columns (approach, closing, approach x closing) for one seed."""
+def _hand_frames(normal, major, down, config: AntipodalConfig,
+                 extra_approach: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    """(O, 3, 3) rotations with columns (approach, closing, approach x closing) for one seed.
+
+    ``extra_approach``, a unit vector, is one more approach direction (towards a round body's
+    axis, see :func:`_evaluate_seeds`).
+    """
     tilts = np.deg2rad(np.asarray(config.tilt_angles_deg, dtype=float))
     approaches = _rotate(np.tile(-normal, (len(tilts), 1)), np.tile(major, (len(tilts), 1)), tilts)
     if config.top_down and down is not None:
         approaches = np.vstack([approaches, down])
+    if extra_approach is not None:
+        approaches = np.vstack([approaches, extra_approach])
     approaches = _unit(approaches)
     c0 = _cross(approaches, major)
     degenerate = np.linalg.norm(c0, axis=1) < 1e-6
@@ -466,10 +500,27 @@ def propose_antipodal(
 
     labels = euclidean_clusters(obstacles, cfg.cluster_tolerance_m, cfg.min_cluster_points)
     normals = estimate_normals(obstacles, cfg.normal_neighbours)
+    bodies: list[RoundBody] = []
+    if cfg.complete_round_bodies and table is not None:
+        bodies = fit_round_bodies(obstacles, labels, table, voxel, cfg.round_body, normals)
+        added = [completion_points(body, voxel) for body in bodies]
+        counts = [len(p) for p, _ in added]
+        if sum(counts):
+            labels, joined = _join_touching_clusters(obstacles, labels, bodies, [p for p, _ in added],
+                                                     cfg.cluster_tolerance_m)
+            obstacles = np.vstack([obstacles] + [p for p, _ in added])
+            normals = np.vstack([normals] + [n for _, n in added])
+            labels = np.concatenate([labels] + [np.full(c, b.label) for b, c in zip(bodies, counts, strict=True)])
+            obstacle_region = np.concatenate([obstacle_region, np.zeros(sum(counts), bool)])
+            if joined:
+                stats["clusters_joined_to_round_bodies"] = joined
+        stats["round_bodies"] = len(bodies)
+        stats["completion_points"] = int(sum(counts))
     n_clusters = int(labels.max()) + 1 if (labels >= 0).any() else 0
-    centroids = np.array([obstacles[labels == c].mean(axis=0) for c in range(n_clusters)]).reshape(-1, 3)
+    centroids = np.array([obstacles[labels == c].mean(axis=0) if (labels == c).any() else np.zeros(3)
+                          for c in range(n_clusters)]).reshape(-1, 3)  # a label joined to a round body is empty
     seedable = np.flatnonzero(obstacle_region & (labels >= 0))
-    stats["clusters"] = n_clusters
+    stats["clusters"] = int(len(np.unique(labels[labels >= 0])))
     if seedable.size == 0:
         stats["seconds"] = time.perf_counter() - started
         return ProposalResult(empty, table, _finish_stats(stats))
@@ -491,7 +542,8 @@ def propose_antipodal(
         batch = all_seeds[used:used + cfg.num_seeds]
         evaluated = _evaluate_seeds(batch, obstacles, normals, labels, centroids, tree, reach, down, table,
                                     observation, gripper, cfg, stats["rejected"], (poses, widths, depths, scores,
-                                                                                   objects), deadline)
+                                                                                   objects), deadline,
+                                    {body.label: body for body in bodies})
         used += evaluated
         more = used < len(all_seeds) and sum(len(x) for x in scores) < cfg.min_candidates
         if evaluated < len(batch) or (more and deadline is not None and time.perf_counter() > deadline):
@@ -515,9 +567,10 @@ def propose_antipodal(
 
 def _evaluate_seeds(seeds, obstacles, normals, labels, centroids, tree, reach, down, table, observation,
                     gripper: GripperGeometry, cfg: AntipodalConfig, rejected: Counter, out: tuple,
-                    deadline: float | None = None) -> int:
+                    deadline: float | None = None, bodies: dict[int, RoundBody] | None = None) -> int:
     """Evaluate the hand frames of a batch of seeds; append valid grasps to the lists in ``out``.
 
+    ``bodies`` maps a cluster label to its completed round body (see :mod:`tograsp.grasping.completion`).
     Returns how many seeds were evaluated: all of them, or, past ``deadline`` (a
     ``time.perf_counter`` value), those evaluated by then (at least one).
     """
@@ -534,16 +587,56 @@ def _evaluate_seeds(seeds, obstacles, normals, labels, centroids, tree, reach, d
             continue
         center = obstacles[seed_index]
         normal, major = _local_frame(obstacles[loc], center)
-        frames = _hand_frames(normal, major, down, cfg)
+        body = (bodies or {}).get(int(labels[seed_index]))
+        frames = _hand_frames(normal, major, down, cfg,
+                              None if body is None else _towards_axis(body, center, cfg.round_body_pitches_deg))
         nbr = np.asarray(nbr)
         result = _evaluate_frames(center, frames, obstacles[nbr], normals[nbr], labels[nbr] == labels[seed_index],
-                                  centroids[labels[seed_index]], table, observation, gripper, cfg, rejected)
+                                  centroids[labels[seed_index]], table, observation, gripper, cfg, rejected, body)
         if result is not None:
             for name, store in zip(("poses", "widths", "depths", "scores"), (poses, widths, depths, scores),
                                    strict=True):
                 store.append(result[name])
             objects.append(np.full(len(result["scores"]), labels[seed_index]))
     return evaluated
+
+
+def _join_touching_clusters(points: NDArray[np.float64], labels: NDArray[np.int64], bodies: list[RoundBody],
+                            completions: list[NDArray[np.float64]], tolerance_m: float
+                            ) -> tuple[NDArray[np.int64], int]:
+    """Labels with every cluster that touches a round body's completed back relabelled as that body.
+
+    A handle whose join to the wall is hidden is seen as a cluster of its own; within
+    ``tolerance_m`` of the completed wall it is part of the same object (else a grasp on it
+    would "squeeze" the wall as a neighbour). Returns the labels and how many clusters were joined.
+    """
+    result = labels.copy()
+    joined = 0
+    for body, added in zip(bodies, completions, strict=True):
+        if not len(added):
+            continue
+        near, _ = cKDTree(added).query(points, distance_upper_bound=tolerance_m)
+        touching = np.isfinite(near) & (result >= 0) & (result != body.label)
+        for other in np.unique(result[touching]):
+            result[result == other] = body.label
+            joined += 1
+    return result, joined
+
+
+def _towards_axis(body: RoundBody, point: NDArray[np.float64], pitches_deg: tuple[float, ...]
+                  ) -> NDArray[np.float64] | None:
+    """(P, 3) unit approaches from ``point`` towards ``body``'s axis, pitched down by each angle (None on the axis).
+
+    A round body's surface normal is radial; the normal estimated from a few voxels at its
+    silhouette is not, so a seed on the body also gets these straight side approaches.
+    """
+    rel = body.axis_point - point
+    horizontal = rel - (rel @ body.up) * body.up
+    length = float(np.linalg.norm(horizontal))
+    if length <= 1e-6 or not pitches_deg:
+        return None
+    pitch = np.deg2rad(np.asarray(pitches_deg, dtype=float))[:, None]
+    return np.cos(pitch) * (horizontal / length) - np.sin(pitch) * body.up
 
 
 def _finish_stats(stats: dict) -> dict:
@@ -564,6 +657,7 @@ def _evaluate_frames(
     gripper: GripperGeometry,
     cfg: AntipodalConfig,
     rejected: Counter,
+    body: RoundBody | None = None,
 ) -> dict | None:
     """Evaluate every hand frame at one seed and every insertion depth; return the valid grasps."""
     ft = gripper.finger_thickness_m
@@ -595,12 +689,12 @@ def _evaluate_frames(
     w.update(x=x[f], y=y[f], z=z[f], slab=slab[f], palm_slab=palm_slab[f])
     w["x_tip"] = x0[f] + w["depth"]
     return _check_rows(w, frames, center, x0, x_deep, same_object, local_normals, centroid, table,
-                       observation, gripper, cfg, rejected)
+                       observation, gripper, cfg, rejected, body)
 
 
 def _check_rows(w: dict, frames, center, x0, x_deep, same_object, local_normals, centroid, table: Plane | None,
                 observation: Observation, gripper: GripperGeometry, cfg: AntipodalConfig,
-                rejected: Counter) -> dict | None:
+                rejected: Counter, body: RoundBody | None = None) -> dict | None:
     """Run the collision, support and contact checks on candidate rows (frame, depth) and score the survivors.
 
     ``w`` holds per-row arrays (``row`` = frame index, ``depth``, the hand-axis coordinates
@@ -651,7 +745,7 @@ def _check_rows(w: dict, frames, center, x0, x_deep, same_object, local_normals,
         return None
     X, Y, x_tip, yc = w["x"], w["y"], w["x_tip"], w["yc"]
     palm_x = (X >= (x_tip - fl - gripper.palm_depth_m - cfg.approach_corridor_m)[:, None]) & (
-        X < (x_tip - fl)[:, None])
+        X < (x_tip - fl + inflate)[:, None])  # the palm's face inflated too: a rim beside the fingers' roots
     palm_hit = (w["palm_slab"] & palm_x & (np.abs(Y - yc[:, None]) < gripper.palm_span_m / 2 + inflate)
                 ).any(axis=1)
     if not keep("palm_collision", ~palm_hit):
@@ -659,7 +753,7 @@ def _check_rows(w: dict, frames, center, x0, x_deep, same_object, local_normals,
     rows = w["row"]
     hand_widths = np.clip(w["width"], 0.0, gripper.max_width_m)
     occluded = _behind_surface(center, frames[rows], w["x_tip"], w["yc"], hand_widths, observation, gripper,
-                               cfg.occlusion_tolerance_m)
+                               cfg.occlusion_tolerance_m, body, 2 * cfg.voxel_size_m)
     if not keep("inside_occluded_space", ~occluded):
         return None
     rows = w["row"]
@@ -768,8 +862,13 @@ def _to_hand_axes(vectors: NDArray[np.float64], frames: NDArray[np.float64]) -> 
 
 
 def _behind_surface(center, frames, x_tip, yc, widths, observation: Observation, gripper: GripperGeometry,
-                    tolerance_m: float) -> NDArray[np.bool_]:
-    """(O,) True where a finger or palm-face sample lies more than ``tolerance_m`` behind the depth image."""
+                    tolerance_m: float, body: RoundBody | None = None, body_tolerance_m: float = 0.01
+                    ) -> NDArray[np.bool_]:
+    """(O,) True where a finger or palm-face sample lies more than ``tolerance_m`` behind the depth image.
+
+    With a completed round ``body``, a sample hidden by that body (its pixel's surface lies on
+    the body within ``body_tolerance_m``) but outside it is in the body's shadow, not behind it.
+    """
     fl, ft, fw = gripper.finger_length_m, gripper.finger_thickness_m, gripper.finger_width_m
     xs = np.array([-fl, -fl / 2, -0.002])
     zs = np.array([-0.4 * fw, 0.4 * fw])
@@ -795,7 +894,16 @@ def _behind_surface(center, frames, x_tip, yc, widths, observation: Observation,
     vi = np.where(inside, v, 0).astype(np.int64)
     surface = observation.depth_m[vi, ui]
     known = inside & np.isfinite(surface) & (surface > 0)
-    return (known & (z - surface > tolerance_m)).any(axis=1)
+    behind = known & (z - surface > tolerance_m)
+    if body is not None and behind.any():
+        hidden = np.flatnonzero(behind.ravel())
+        flat_points = points.reshape(-1, 3)[hidden]
+        seen = flat_points * (surface.ravel()[hidden] / flat_points[:, 2])[:, None]  # the surface on the same ray
+        shadow = body.shadows(flat_points, seen, body_tolerance_m)
+        flags = behind.reshape(-1).copy()
+        flags[hidden[shadow]] = False
+        behind = flags.reshape(behind.shape)
+    return behind.any(axis=1)
 
 
 def _hand_corners(gripper: GripperGeometry, widths: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -855,7 +963,8 @@ def _contact_alignment(local_normals, held, y, z, y_min, y_max, voxel):
         with np.errstate(divide="ignore", invalid="ignore"):
             slope = (n * (zs * ys).sum(axis=1) - sz * sy) / var
         fitted = (n >= 4) & (z_range >= 2 * voxel) & (var > 0)
-        q_contour = np.where(fitted, 1.0 / np.sqrt(1.0 + np.nan_to_num(slope) ** 2), np.nan)
+        slope = np.clip(np.nan_to_num(slope), -1e6, 1e6)  # a vertical contour: cosine ~0, without overflow
+        q_contour = np.where(fitted, 1.0 / np.sqrt(1.0 + slope ** 2), np.nan)
         result.append(np.where(q_normal > _VISIBLE_CONTACT_COS, q_normal, q_contour))
         with np.errstate(divide="ignore", invalid="ignore"):
             offset = np.maximum(offset, np.abs(np.where(n > 0, sz / n, 0.0)))

@@ -79,6 +79,11 @@ class RegionFilterConfig:
         and 1 cm, 5/20 at 2 cm): the parts to keep free are the part candidates' cue bands (a
         "top" band), wider than the parts themselves, so 2 cm from them is more than the S1
         protocol's 2 cm from the part.
+    avoid_part_clearance_m : float
+        The same for part candidates that are the part itself, not a height band of a body (a
+        handle, a spout, a tool's blade or head; the pipeline tells them apart by the
+        candidates' cue labels, :data:`~tograsp.perception.parts.BAND_CUES`): the S1 protocol's
+        2 cm from the part, a stated choice, not fitted. 0 turns it off.
     """
 
     mode: Literal["mask", "slice_bounds", "near_points"] = "near_points"
@@ -91,6 +96,7 @@ class RegionFilterConfig:
     dilation_step_px: int = 4
     max_dilation_px: int = 24
     avoid_clearance_m: float = 0.01
+    avoid_part_clearance_m: float = 0.02
 
     def __post_init__(self) -> None:
         def refuse(name: str, expected: str) -> ConfigError:
@@ -106,7 +112,8 @@ class RegionFilterConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
                 raise refuse(name, f"an integer in [{low}, {high}]")
-        for name in ("slice_margin_m", "depth_extension_m", "near_distance_m", "avoid_clearance_m"):
+        for name in ("slice_margin_m", "depth_extension_m", "near_distance_m", "avoid_clearance_m",
+                     "avoid_part_clearance_m"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not 0 <= value <= 1.0:
                 raise refuse(name, "a distance in [0, 1] metres")  # NaN fails the comparison too

@@ -83,9 +83,14 @@ from tograsp.core.observation import Observation
 from tograsp.core.records import Candidates
 
 __all__ = ["GeometricPartProposer", "PartsConfig", "PartCue", "GeometricParts", "ObjectGeometry", "ShapeReading",
-           "measure_object", "read_shape", "geometric_parts", "clear_of"]
+           "measure_object", "read_shape", "geometric_parts", "clear_of", "BAND_CUES"]
 
 Shape = Literal["elongated", "upright"]
+
+#: Cue labels of candidates that are height bands of an upright body (its lower and upper halves, its top, the
+#: inside seen through its opening), wider than the part a task names: a "top" band holds a lid and the wall
+#: below it. Every other candidate (a protrusion, an arch, a tool's segment) is the part itself.
+BAND_CUES: tuple[str, ...] = ("lower body", "upper body", "top", "inside")
 
 
 @dataclass(frozen=True)
