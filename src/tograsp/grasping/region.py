@@ -78,7 +78,9 @@ class RegionFilterConfig:
         and the robosuite development set (the can handed over with its top clear: 12/20 at 0
         and 1 cm, 5/20 at 2 cm): the parts to keep free are the part candidates' cue bands (a
         "top" band), wider than the parts themselves, so 2 cm from them is more than the S1
-        protocol's 2 cm from the part.
+        protocol's 2 cm from the part. Measured again with round bodies completed (the proposer's
+        ``complete_round_bodies``): tune 151/180 at 1, 1.5 and 2 cm; robosuite 126/160 at 1 cm,
+        116/160 at 2 cm (the can 20/20 -> 10/20); 1 cm kept.
     avoid_part_clearance_m : float
         The same for part candidates that are the part itself, not a height band of a body (a
         handle, a spout, a tool's blade or head; the pipeline tells them apart by the

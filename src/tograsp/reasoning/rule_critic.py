@@ -49,8 +49,10 @@ __all__ = ["RuleCriticConfig", "CandidateAudit", "RuleCriticResult", "rule_criti
 
 #: Height of the lid or rim band a hand must stay below to keep a container's top free: travel-mug and
 #: tumbler sip lids are 20-35 mm tall, a mug's or cup's rim band (where the lips go) 10-20 mm (drinkware
-#: catalogues); 25 mm, the lower half of the lids' range.
-LID_BAND_M = 0.025
+#: catalogues); 35 mm, the tallest lid, since a lid flush with the body is not measured (the parts stage
+#: finds a lid by a step in the section). On the own tune split 25 mm gave 151 of 180 task-valid, 35 mm 152
+#: (a 26 mm travel-mug lid approached within 18 mm at 25); robosuite 126 of 160 with either.
+LID_BAND_M = 0.035
 #: Margin between the hand and the lid band: the region clearance the pipeline keeps from parts to avoid
 #: (``PipelineConfig.region_clearance_m``, 5 cm) less the Franka palm's half height (3 cm) it covers.
 TOP_MARGIN_M = 0.02
@@ -92,12 +94,14 @@ class RuleCriticConfig:
     top_clearance_m : float
         For tasks that keep the top clear: least distance from the grasp centre down to it from
         the object's top. Default, from the Franka preset: the lid band :data:`LID_BAND_M`
-        (2.5 cm) + the hand's reach above a side grasp's centre, half its palm height
+        (3.5 cm) + the hand's reach above a side grasp's centre, half its palm height
         (``GRIPPER_PRESETS["franka"].palm_height_m / 2`` = 3 cm) + :data:`TOP_MARGIN_M` (2 cm) =
-        7.5 cm. :meth:`for_gripper` derives it for another hand.
+        8.5 cm. :meth:`for_gripper` derives it for another hand.
     top_clearance_fraction : float
         ... but never more than this fraction of the object's height: a short cup (6-8 cm) can only
-        be held below its middle; a stated design choice (half), not fitted.
+        be held below its middle; a stated design choice (half), not fitted. Letting the clearance
+        shrink only to a level side grasp's floor (half the palm + half the pad, 4 cm) instead was
+        tried: own tune 152/180 either way, robosuite 126 -> 124/160 (the milk carton), so not kept.
     touch_only_clearance_m : float
         ... and when the tops the task keeps free are only kept untouched (hanging's rim, see
         ``ActionKnowledge.touch_only``), the hand may reach up beside them: the centre then lies
