@@ -45,6 +45,8 @@ if .venv/bin/python -c "import cgn_pytorch" 2> /dev/null; then
 else
   echo "benchmarks/run.sh: proposers_widened_generator skipped: cgn_pytorch is not installed" >&2
 fi
+# the offline default alone (runs without the cgn extra)
+run proposers_antipodal_only bench proposers --scenes 40 --json --proposers antipodal
 run fuzz_1000 bench fuzz --cases 1000 --json
 # on the docs page without a committed file
 run segmentation bench segmentation --scenes 22 --json --per-trial

@@ -6,7 +6,8 @@ must carry, in order, the file's ``k/n`` counts for that row: per group for the 
 benchmark (``task_valid_counts``), task-valid then held for an object-set benchmark
 (``per_task``); for the clutter benchmark, the rows "before" and "after" (instances found,
 then chose, correct and ceiling of the target choice) and one row per task (correct before,
-then after). Other rows are free text.
+then after); for the proposers benchmark, one row per proposer (top-1 held of the scenes).
+Other rows are free text.
 """
 
 from __future__ import annotations
@@ -40,6 +41,8 @@ def expected_rows(data: dict) -> dict[str, list[str]]:
                 for v in data["instances"]}
         rows.update({task: [row[v]["correct"] for v in data["instances"]] for task, row in data["by_task"].items()})
         return rows
+    if "proposers" in data and isinstance(data["proposers"], dict):
+        return {name: [f"{row['top1_successes']}/{row['scenes']}"] for name, row in data["proposers"].items()}
     raise AssertionError(f"unknown results file kind: {sorted(data)}")
 
 
@@ -83,7 +86,8 @@ def test_every_marked_table_matches_its_results_file():
     assert tables, "docs/benchmarks.md marks no result table"
     for path, rows in tables:
         assert (ROOT / path).is_file(), f"{path} is named in the docs but not committed"
-        assert check_table(path, rows) >= 2, f"{path}: fewer than two rows of its table could be checked"
+        least = min(2, len(expected_rows(json.loads((ROOT / path).read_text()))))  # a one-proposer run has one row
+        assert check_table(path, rows) >= least, f"{path}: fewer than {least} rows of its table could be checked"
 
 
 def test_a_table_that_disagrees_with_its_file_is_caught(tmp_path):
