@@ -832,10 +832,8 @@ def _keep_clear(slot: _Slot, observation: Observation, region: NDArray[np.bool_]
                                                  else 0.0)
 
     def top_of(mask: NDArray[np.bool_]) -> float:
-        _, points = observation.points_cam(mask)
-        if not len(points):
-            return 0.0
-        return float(np.percentile(transform_points(observation.T_base_from_cam, points)[:, 2], 95)) - table_z_m
+        _, heights = _heights_above_table(observation, mask, table_z_m)
+        return float(np.percentile(heights, 95)) if len(heights) else 0.0
 
     clearance = cfg.region_clearance_m
     top = top_of(cleared)
@@ -863,6 +861,13 @@ def _keep_clear(slot: _Slot, observation: Observation, region: NDArray[np.bool_]
     return region
 
 
+def _heights_above_table(observation: Observation, mask: NDArray[np.bool_], table_z_m: float
+                         ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """(row, column) of the mask's pixels with valid depth, and their heights above the table in metres."""
+    pixels, points = observation.points_cam(mask)
+    return pixels, transform_points(observation.T_base_from_cam, points)[:, 2] - table_z_m
+
+
 def _below_untouched_top(slot: _Slot, observation: Observation, region: NDArray[np.bool_], object_height_m: float,
                          cfg: PipelineConfig, table_z_m: float) -> NDArray[np.bool_]:
     """The task region below the band a hand keeps off when the top is only kept untouched (hanging's rim).
@@ -876,8 +881,7 @@ def _below_untouched_top(slot: _Slot, observation: Observation, region: NDArray[
     clearance = cfg.rule_critic.touch_only_clearance_m
     if clearance <= 0 or not region.any():
         return region
-    pixels, points = observation.points_cam(region)
-    heights = transform_points(observation.T_base_from_cam, points)[:, 2] - table_z_m
+    pixels, heights = _heights_above_table(observation, region, table_z_m)
     low = heights <= object_height_m - clearance
     if low.sum() < cfg.parts.min_part_points:
         slot.fall_back(f"no region point lies {clearance * 100:.0f} cm below the top, which is only to be kept "

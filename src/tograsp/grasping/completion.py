@@ -145,6 +145,11 @@ class RoundBody:
     top_m: float = 0.0
 
     @property
+    def highest_m(self) -> float:
+        """The body's height: its cluster's top, or the last round slice's upper edge if that is higher."""
+        return max(self.top_m, float(self.heights_m[-1]) + self.slice_height_m / 2)
+
+    @property
     def plane_axes(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Two unit vectors spanning the horizontal plane (the angles' 0 and 90 degrees)."""
         return _plane_axes(self.up)
@@ -159,7 +164,7 @@ class RoundBody:
     def radius_at(self, height_m: NDArray[np.float64]) -> NDArray[np.float64]:
         """The radius at each height: the nearest round slice's beyond them, NaN below the table or above the top."""
         h = np.asarray(height_m, dtype=np.float64)
-        top = max(self.top_m, self.heights_m[-1] + self.slice_height_m / 2)
+        top = self.highest_m
         inside = (h >= 0.0) & (h <= top)
         radius = np.interp(h, self.heights_m, self.radii_m)
         return np.where(inside, radius, np.nan)
@@ -175,7 +180,7 @@ class RoundBody:
         below the body): the space behind a round body and outside it.
         """
         radial_o, height_o = self.cylindrical(occluders)
-        top = max(self.top_m, self.heights_m[-1] + self.slice_height_m / 2)
+        top = self.highest_m
         within = (height_o >= -tolerance_m) & (height_o <= top + tolerance_m)
         on_body = within & (radial_o <= self.radius_at(np.clip(height_o, 0.0, top)) + tolerance_m)
         radial_s, height_s = self.cylindrical(samples)
