@@ -108,6 +108,35 @@ def test_top_clearance_follows_the_config():
     assert {a.id for a in result.audits if a.level == 2} == {1}
 
 
+def test_on_a_short_container_grasps_keeping_the_full_top_clearance_rank_first():
+    # 15 cm travel mug: the height fraction shortens the clearance to 7.5 cm, so a level grasp 7.6 cm below the top
+    # passes, but its palm reaches 3 cm above it, into a lid the depth may not separate; the lower ones rank first
+    cfg = RuleCriticConfig()
+    height = 0.15
+    level_high = desc(1, score=0.9, tilt=90.0, z=height - 0.076)
+    level_low = desc(2, score=0.6, tilt=90.0, z=0.04, tag="lower")
+    tilted_mid = desc(3, score=0.7, tilt=70.0, z=0.056)  # 9.4 cm below, but its palm edge rises 4.7 cm
+    result = rule_critic(POUR, [level_high, level_low, tilted_mid], cfg, object_height_m=height)
+    assert [audit_of(result, i).level for i in (1, 2, 3)] == [3, 3, 3]  # nothing is rejected for it
+    assert audit_of(result, 1).near_top and audit_of(result, 3).near_top and not audit_of(result, 2).near_top
+    assert "less than 8.5 cm" in audit_of(result, 1).reason
+    assert result.decision.ranked_ids == (2, 1, 3)
+    # a tall container keeps the full clearance for everything accepted: the score alone orders them
+    tall = rule_critic(POUR, [dataclasses.replace(d, z_m=d.z_m) for d in (level_low, tilted_mid)], cfg,
+                       object_height_m=0.30)
+    assert not any(a.near_top for a in tall.audits) and tall.decision.ranked_ids == (3, 2)
+
+
+def test_the_palm_rise_follows_the_gripper():
+    short_fingers = RuleCriticConfig(palm_offset_m=0.0)
+    d = desc(3, tilt=70.0, z=0.056)
+    assert audit_of(rule_critic(POUR, [d], RuleCriticConfig(), object_height_m=0.15), 3).near_top
+    assert not audit_of(rule_critic(POUR, [d], short_fingers, object_height_m=0.15), 3).near_top
+    robotiq = RuleCriticConfig.for_gripper("robotiq_2f85")
+    from tograsp.core.gripper import gripper_preset
+    assert robotiq.palm_offset_m == gripper_preset("robotiq_2f85").finger_length_m
+
+
 def test_top_clearance_only_applies_to_side_tasks():
     result = rule_critic(HAMMER, [desc(1, z=0.02, tag="upper")], object_height_m=0.03)
     assert audit_of(result, 1).level == 3

@@ -13,7 +13,10 @@ the paper's hierarchy in order:
    cover the opening, and grasps whose centre lies within ``min(top_clearance_m,
    top_clearance_fraction * height)`` of the object's top (the hand body would reach
    up to the lid). Grasps on the task's most preferred grasp part rank first, then
-   those on its other grasp parts, then those whose part is unknown or neutral.
+   those on its other grasp parts, then those whose part is unknown or neutral; within
+   each, when the height fraction shortened the top clearance (a short container),
+   grasps that keep the full ``top_clearance_m`` below the top rank before those that
+   keep only the shortened one (the hand's palm may reach a lid the depth did not find).
 3. **Optimisation**: within a tier, rank by proposal score plus small bonuses for the
    task's preferred height tags and for an outward-facing arm alignment.
 
@@ -33,6 +36,7 @@ sizes, or a stated design choice where no measurement decides them.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -131,6 +135,13 @@ class RuleCriticConfig:
         Whether the ``"fallback"`` policy may take a grasp whose centre lies on a part the task
         keeps free, or that covers the top when the part kept free is the top (off: such a grasp
         is never executed; if nothing else passed safety, abstain).
+    palm_offset_m, palm_half_height_m : float
+        Where the palm's front lies behind the grasp centre along the approach (the finger
+        length) and half its height (the Franka preset's; :meth:`for_gripper` derives them):
+        the palm's front edge then rises ``palm_offset_m cos t + palm_half_height_m sin t``
+        above the centre of an approach tilted ``t`` from straight down. Ranking only: a grasp
+        whose palm edge comes nearer the top than :data:`LID_BAND_M` + :data:`TOP_MARGIN_M`
+        ranks after those of its tier that keep that distance (``CandidateAudit.near_top``).
     """
 
     max_tilt_deg: float = 110.0
@@ -145,6 +156,8 @@ class RuleCriticConfig:
     clearance_scale_m: float = gripper_preset("franka").palm_height_m / 2 + TOP_MARGIN_M
     when_none_valid: Literal["fallback", "abstain"] = "fallback"
     fallback_on_avoided: bool = False
+    palm_offset_m: float = gripper_preset("franka").finger_length_m
+    palm_half_height_m: float = gripper_preset("franka").palm_height_m / 2
 
     @classmethod
     def for_gripper(cls, gripper: str | GripperGeometry, **overrides: Any) -> RuleCriticConfig:
@@ -159,6 +172,8 @@ class RuleCriticConfig:
         return dataclasses.replace(cls(), **{"top_clearance_m": _top_clearance(geometry),
                                              "touch_only_clearance_m": _touch_only_clearance(geometry),
                                              "clearance_scale_m": geometry.palm_height_m / 2 + TOP_MARGIN_M,
+                                             "palm_offset_m": geometry.finger_length_m,
+                                             "palm_half_height_m": geometry.palm_height_m / 2,
                                              **overrides})
 
     def __post_init__(self) -> None:
@@ -202,6 +217,10 @@ class CandidateAudit:
         Score plus bonuses (accepted candidates only).
     reason : str
         The verdict in words.
+    near_top : bool
+        Accepted with the top clearance shortened by ``top_clearance_fraction`` only (its centre
+        is less than ``top_clearance_m`` below the top): ranked after the candidates of its tier
+        that keep the full clearance.
     """
 
     id: int
@@ -209,6 +228,7 @@ class CandidateAudit:
     tier: int
     utility: float
     reason: str
+    near_top: bool = False
 
 
 @dataclass(frozen=True)
@@ -297,8 +317,26 @@ def _audit(d: Descriptor, task: TaskSpec, role: str, side_only: bool, heights: t
     on_grasp_part = role.startswith("grasp:") and role[6:] in task.grasp_parts
     tier = task.grasp_parts.index(role[6:]) if on_grasp_part else len(task.grasp_parts)
     what = f"on the {role[6:]} ({d.part_label})" if on_grasp_part else where
+    near_top = _within_full_top_clearance(d, task, side_only, object_height_m, cfg)
     return CandidateAudit(d.id, 3, tier, utility, f"{what}, tilt {d.approach_tilt_deg:.0f} deg, {d.z_tag} third, "
-                                                  f"{d.arm_alignment.replace('_', ' ')}")
+                                                  f"{d.arm_alignment.replace('_', ' ')}"
+                          + (f", {(object_height_m or 0.0) * 100 - d.z_m * 100:.1f} cm below the top (less than "
+                             f"{cfg.top_clearance_m * 100:.1f} cm)" if near_top else ""), near_top)
+
+
+def _within_full_top_clearance(d: Descriptor, task: TaskSpec, side_only: bool, object_height_m: float | None,
+                               cfg: RuleCriticConfig) -> bool:
+    """Whether an accepted grasp keeps only the top clearance the height fraction shortened (see the module docs)."""
+    if not side_only or object_height_m is None:
+        return False
+    kept_tops = [p for p in task.avoid_parts if p in TOP_PARTS]
+    if not kept_tops or only_untouched(task.action, task.target_object, kept_tops):
+        return False
+    # the palm's front edge rises above the centre by its offset along a downward-tilted approach plus its half
+    # height across it; level (90 deg) that is the half height that top_clearance_m already holds
+    tilt = math.radians(min(max(d.approach_tilt_deg, 0.0), 90.0))
+    rise = cfg.palm_offset_m * math.cos(tilt) + cfg.palm_half_height_m * math.sin(tilt)
+    return object_height_m - d.z_m < cfg.top_clearance_m - cfg.palm_half_height_m + rise
 
 
 def rule_critic(task: TaskSpec, descriptors: Sequence[Descriptor], config: RuleCriticConfig | None = None,
@@ -329,7 +367,7 @@ def rule_critic(task: TaskSpec, descriptors: Sequence[Descriptor], config: RuleC
     ordered = sorted(descriptors, key=lambda d: d.id)
     audits = tuple(_audit(d, task, roles.get(d.part_label or "", "other"), side_only, heights, object_height_m,
                           cfg) for d in ordered)
-    accepted = sorted((a for a in audits if a.level == 3), key=lambda a: (a.tier, -a.utility, a.id))
+    accepted = sorted((a for a in audits if a.level == 3), key=lambda a: (a.tier, a.near_top, -a.utility, a.id))
     keep = list(task.avoid_parts)
     constraint = (f"keep the {', '.join(keep)} of the {task.target_object} free" if keep
                   else f"hold the {task.target_object} stably")
