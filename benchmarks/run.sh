@@ -7,7 +7,8 @@
 #   ONLY="protocol_test_split object_set_own_test" bash benchmarks/run.sh   # a subset, by file name
 #
 # Run on an otherwise idle machine: some results report wall-clock times. The whole set takes
-# about an hour and a half on one core (the object sets ~5 min each, the protocol ~7, s2 ~25, clutter ~3 a split).
+# about an hour and forty minutes on one core (the object sets ~5 min each, the protocol ~7, s2 ~25, the s2
+# threshold sweep ~10, clutter ~3 a split).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export OPENBLAS_NUM_THREADS=1 MUJOCO_GL=${MUJOCO_GL:-egl}
@@ -34,6 +35,7 @@ run protocol_test_split bench protocol --split test --trials 20 --json --per-tri
 run protocol_test_split_panda bench protocol --split test --trials 20 --arm panda --json
 run task_regions bench task-regions --scenes-per-task 10 --json
 run s2_test bench s2 --split test --trials 20 --json --per-trial
+run s2_sweep bench s2-sweep --trials 10 --json
 run clutter_test bench clutter --split test --taught-views 1 --taught-embedder efficientnet-lite0 --json --per-trial
 run clutter_tune bench clutter --split tune --taught-views 1 --taught-embedder efficientnet-lite0 --json --per-trial
 run image_retrieval bench image-retrieval --gallery-views 10 --query-views 10 --json

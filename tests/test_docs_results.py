@@ -6,8 +6,10 @@ must carry, in order, the file's ``k/n`` counts for that row: per group for the 
 benchmark (``task_valid_counts``), task-valid then held for an object-set benchmark
 (``per_task``); for the clutter benchmark, the rows "before" and "after" (instances found,
 then chose, correct and ceiling of the target choice) and one row per task (correct before,
-then after); for the proposers benchmark, one row per proposer (top-1 held of the scenes).
-Other rows are free text.
+then after); for the proposers benchmark, one row per proposer (top-1 held of the scenes); for
+the threshold sweep (``tograsp bench s2-sweep``), one row per setting, named as the file names it
+("text 0.7 image 0.6 instance 0.5", "gate 0.35", and "without memory"), with its segmentation
+successes per split in the file's order (tune, then test). Other rows are free text.
 """
 
 from __future__ import annotations
@@ -41,6 +43,12 @@ def expected_rows(data: dict) -> dict[str, list[str]]:
                 for v in data["instances"]}
         rows.update({task: [row[v]["correct"] for v in data["instances"]] for task, row in data["by_task"].items()})
         return rows
+    if "retrieval_grid" in data and "gate_sweep" in data:
+        splits = data["config"]["splits"]
+        rows = {row["name"]: [row[split]["ssr"] for split in splits]
+                for row in [*data["retrieval_grid"], *data["gate_sweep"]]}
+        rows["without memory"] = [data["without_memory"][split]["ssr"] for split in splits]
+        return rows
     if "proposers" in data and isinstance(data["proposers"], dict):
         return {name: [f"{row['top1_successes']}/{row['scenes']}"] for name, row in data["proposers"].items()}
     raise AssertionError(f"unknown results file kind: {sorted(data)}")
@@ -67,7 +75,11 @@ def checked_tables(text: str) -> list[tuple[str, list[list[str]]]]:
 
 
 def check_table(path: str, rows: list[list[str]]) -> int:
-    data = json.loads((ROOT / path).read_text())
+    return check_rows(path, json.loads((ROOT / path).read_text()), rows)
+
+
+def check_rows(path: str, data: dict, rows: list[list[str]]) -> int:
+    """How many of ``rows`` name a row of ``data`` (each must show its counts); ``path`` names it in errors."""
     expected = expected_rows(data)
     compared = 0
     for cells in rows:
@@ -101,3 +113,29 @@ def test_a_table_that_disagrees_with_its_file_is_caught(tmp_path):
     wrong = [[task, f"{(k + 1) % (n + 1)}/{n}", data["per_task"][task]["held"]]]
     with pytest.raises(AssertionError, match="the file says"):
         check_table(path, wrong)
+
+
+def _sweep_row(name: str, tune: str, test: str, **keys: float) -> dict:
+    return {"name": name, **keys, "tune": {"ssr": tune, "mIoU": 0.5}, "test": {"ssr": test, "mIoU": 0.4}}
+
+
+def test_a_threshold_sweep_table_is_read_by_setting_name():
+    data = {"config": {"splits": ["tune", "test"]},
+            "retrieval_grid": [_sweep_row("text 0.7 image 0.6 instance 0.5", "12/80", "10/80", text=0.7, image=0.6,
+                                          instance=0.5),
+                               _sweep_row("text 0.8 image 0.7 instance 0.25", "9/80", "11/80", text=0.8, image=0.7,
+                                          instance=0.25)],
+            "gate_sweep": [_sweep_row("gate 0.35", "12/80", "10/80", gate=0.35)],
+            "without_memory": {"tune": {"ssr": "8/80"}, "test": {"ssr": "9/80"}}}
+    assert expected_rows(data) == {"text 0.7 image 0.6 instance 0.5": ["12/80", "10/80"],
+                                   "text 0.8 image 0.7 instance 0.25": ["9/80", "11/80"],
+                                   "gate 0.35": ["12/80", "10/80"], "without memory": ["8/80", "9/80"]}
+    table = [["setting", "tune SSR", "test SSR", "tune mIoU"],
+             ["**text 0.7 image 0.6 instance 0.5**", "12/80 (15%)", "10/80 (13%)", "0.50"],
+             ["gate 0.35", "12/80", "10/80 (activated 40/80)", "0.50"], ["without memory", "8/80", "9/80", "0.4"],
+             ["a free-text row", "1/2", "", ""]]
+    assert check_rows("synthetic.json", data, table) == 3
+    with pytest.raises(AssertionError, match="the file says"):  # tune and test swapped
+        check_rows("synthetic.json", data, [["text 0.8 image 0.7 instance 0.25", "11/80", "9/80"]])
+    test_only = {**data, "config": {"splits": ["test"]}}
+    assert expected_rows(test_only)["gate 0.35"] == ["10/80"]

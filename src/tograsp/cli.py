@@ -610,6 +610,31 @@ def _cmd_bench_s2(args: argparse.Namespace) -> int:
     return _bench_report(args, result, args.per_trial, lines)
 
 
+def _cmd_bench_s2_sweep(args: argparse.Namespace) -> int:
+    from tograsp.bench.s2 import S2_TASKS
+    from tograsp.bench.s2_sweep import S2SweepConfig, run_s2_sweep
+
+    tasks = tuple(args.tasks.split(",")) if args.tasks else S2_TASKS
+    result = run_s2_sweep(S2SweepConfig(tasks=tasks, trials=args.trials, splits=tuple(args.splits.split(",")),
+                                        per_trial=args.per_trial))
+    splits = result["config"]["splits"]
+
+    def cells(row: dict[str, Any]) -> str:
+        return "   ".join(f"{split} SSR {row[split]['ssr']} (mIoU {row[split]['mIoU']:.3f}"
+                           + (f", activated {row[split]['activated']})" if "activated" in row[split] else ")")
+                           for split in splits)
+
+    lines = [f"{row['name']:<32} {cells(row)}" for row in [*result["retrieval_grid"], *result["gate_sweep"]]]
+    lines.append(f"{'without memory':<32} {cells(result['without_memory'])}")
+    chosen = result["chosen"]
+    if chosen is None:
+        lines.append("chosen: none (no tune split)")
+    else:
+        lines += [f"chosen on tune: {row['name']}{' (the default)' if row['is_default'] else ''}: {cells(row)}"
+                  for row in (chosen["retrieval"], chosen["gate"])]
+    return _bench_report(args, result, args.per_trial, lines)
+
+
 def _cmd_bench_sentences(args: argparse.Namespace) -> int:
     from tograsp.bench.sentences import SentenceBenchConfig, run_sentence_benchmark
     from tograsp.reasoning.parse import ParseConfig
@@ -919,6 +944,16 @@ def build_parser() -> argparse.ArgumentParser:
     s2.add_argument("--per-trial", action="store_true", help="include every trial in the output")
     s2.add_argument("--json", action="store_true")
     s2.set_defaults(handler=_cmd_bench_s2)
+    sweep = bench.add_parser("s2-sweep", help="Hi-RAGrasp's threshold sensitivity (Tables 2-4): the task region's "
+                                              "SSR and mIoU over a grid of retrieval thresholds and the gate, on "
+                                              "the S2 clutter scenes")
+    sweep.add_argument("--trials", type=_positive, default=20, help="scenes per task and split (default 20)")
+    sweep.add_argument("--tasks", default=None, help="comma-separated tasks (default: the paper's 8)")
+    sweep.add_argument("--splits", default="tune,test",
+                       help="comma-separated generator splits (default tune,test: tune chooses, test reports)")
+    sweep.add_argument("--per-trial", action="store_true", help="include every scene's outcomes in the output")
+    sweep.add_argument("--json", action="store_true")
+    sweep.set_defaults(handler=_cmd_bench_s2_sweep)
     sentences = bench.add_parser("sentences", help="the offline instruction parser on its paraphrase suite")
     sentences.add_argument("--split", default="test", choices=("tune", "test", "all"))
     sentences.add_argument("--similarity", default="default", choices=("default", "minilm"),

@@ -49,12 +49,12 @@ from tograsp.bench.stats import rate
 from tograsp.bench.tasks import TaskDefinition, task_definition
 from tograsp.core.errors import InputError, ToGraspError, describe
 from tograsp.core.stage_results import RecallResult
-from tograsp.memory.embedders import ColourShapeImageEmbedder, text_embedder
+from tograsp.memory.embedders import ColourShapeImageEmbedder, ImageEmbedder, TextEmbedder, text_embedder
 from tograsp.memory.retrieval import Recaller, RetrievalConfig
 from tograsp.memory.store import ExperienceStore
 from tograsp.pipeline import PipelineConfig, execute_selection, select_grasp
 
-__all__ = ["S2_TASKS", "S2_METHODS", "PAPER", "S2BenchConfig", "run_s2_benchmark"]
+__all__ = ["S2_TASKS", "S2_METHODS", "PAPER", "S2BenchConfig", "make_corrections", "method_config", "run_s2_benchmark"]
 
 logger = logging.getLogger(__name__)
 
@@ -133,10 +133,67 @@ class S2BenchConfig:
             raise InputError(describe("S2BenchConfig.success_iou", "an IoU in (0, 1)", repr(self.success_iou)))
 
 
-def _method_config(base: PipelineConfig, method: str) -> PipelineConfig:
+def method_config(base: PipelineConfig, method: str) -> PipelineConfig:
+    """The pipeline settings of one method of :data:`S2_METHODS`: ``base`` with the method's switches.
+
+    Parameters
+    ----------
+    base : PipelineConfig
+        Settings shared by every method (proposer, gripper, ...).
+    method : str
+        A key of :data:`S2_METHODS`.
+
+    Returns
+    -------
+    PipelineConfig
+        ``object_mask``: semantic isolation on, part isolation, critic and memory off; the other
+        two: semantic and part isolation and the critic on, memory on for ``with_memory`` only.
+    """
     if method == "object_mask":
         return replace(base, semantic_isolation=True, part_isolation=False, critic=False, memory=False)
     return replace(base, semantic_isolation=True, part_isolation=True, critic=True, memory=method == "with_memory")
+
+
+def make_corrections(store: ExperienceStore, tasks: tuple[str, ...], seeds: tuple[int, ...], camera: str,
+                     pipeline: PipelineConfig, texts: TextEmbedder, images: ImageEmbedder) -> list[dict[str, Any]]:
+    """The oracle's corrections of ``without_memory`` on tune single-object scenes, stored in ``store``.
+
+    For every task and seed, :func:`tograsp.bench.memory.oracle_correction` renders the seeded
+    single-object scene of the **tune** split, runs the pipeline without memory and stores the
+    oracle's choice of part candidates as an experience.
+
+    Parameters
+    ----------
+    store : ExperienceStore
+        Where the experiences go.
+    tasks : tuple of str
+        Rows of the task table.
+    seeds : tuple of int
+        Tune-split seeds, one correction each per task.
+    camera : str
+        Simulated camera.
+    pipeline : PipelineConfig
+        Base settings (the ``without_memory`` switches are set here, :func:`method_config`).
+    texts, images : TextEmbedder, ImageEmbedder
+        Embedders of the experiences.
+
+    Returns
+    -------
+    list of dict
+        One row per stored correction (``task``, ``seed``, ``part_cue``, ``chosen``, ``iou`` rounded
+        to 4 places), in task then seed order; a scene without part candidates stores nothing.
+    """
+    from tograsp.sim.world import SceneConfig
+
+    corrections: list[dict[str, Any]] = []
+    for name in tasks:
+        task = task_definition(name)
+        for seed in seeds:
+            made = oracle_correction(store, task, seed, SceneConfig(family=task.family, split="tune"), camera,
+                                     method_config(pipeline, "without_memory"), texts, images)
+            if made is not None:
+                corrections.append({**made, "iou": round(made["iou"], 4)})
+    return corrections
 
 
 def _trial(task: TaskDefinition, seed: int, scene: Any, method: str, cfg: S2BenchConfig,
@@ -153,7 +210,7 @@ def _trial(task: TaskDefinition, seed: int, scene: Any, method: str, cfg: S2Benc
         row["task_possible"] = all(part in world.objects[0].part_roles for part in task.required_parts)
         rendered = world.render(cfg.camera)
         observation, truth = rendered.observation, rendered.ground_truth
-        pipeline = _method_config(cfg.pipeline, method)
+        pipeline = method_config(cfg.pipeline, method)
         pipeline = replace(pipeline, reachability=replace(pipeline.reachability, base_frame=observation.base_frame))
         try:
             selection = select_grasp(observation, task.instruction, pipeline,
@@ -207,8 +264,6 @@ def run_s2_benchmark(config: S2BenchConfig | None = None) -> dict[str, Any]:
     BackendUnavailableError
         Without MuJoCo (``pip install 'tograsp[sim]'``).
     """
-    from tograsp.sim.world import SceneConfig
-
     cfg = config or S2BenchConfig()
     started = time.perf_counter()
     texts, images = text_embedder(cfg.text_embedder), ColourShapeImageEmbedder()
@@ -218,14 +273,8 @@ def run_s2_benchmark(config: S2BenchConfig | None = None) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as folder, ExperienceStore(Path(folder) / "memory.db") as store:
         recaller = None
         if "with_memory" in cfg.methods:
-            for name in cfg.tasks:
-                task = task_definition(name)
-                for seed in cfg.correction_seeds:
-                    made = oracle_correction(store, task, seed, SceneConfig(family=task.family, split="tune"),
-                                             cfg.camera, _method_config(cfg.pipeline, "without_memory"), texts,
-                                             images)
-                    if made is not None:
-                        corrections.append({**made, "iou": round(made["iou"], 4)})
+            corrections = make_corrections(store, cfg.tasks, cfg.correction_seeds, cfg.camera, cfg.pipeline, texts,
+                                           images)
             recaller = Recaller(store, texts, images, cfg.retrieval)
         for seed, task, scene in scenes:
             for method in cfg.methods:
