@@ -12,7 +12,14 @@ pytest.importorskip("mujoco")
 
 from tograsp.bench.memory import allowed_parts_mask  # noqa: E402
 from tograsp.bench.s2 import method_config  # noqa: E402
-from tograsp.bench.s2_sweep import S2SweepConfig, _sweep_scene, gate_name, grid_name, run_s2_sweep  # noqa: E402
+from tograsp.bench.s2_sweep import (  # noqa: E402
+    S2SweepConfig,
+    _sweep_scene,
+    gate_name,
+    grid_name,
+    paraphrases,
+    run_s2_sweep,
+)
 from tograsp.bench.segmentation import mask_iou  # noqa: E402
 from tograsp.bench.tasks import task_definition  # noqa: E402
 from tograsp.memory.retrieval import Recaller, RetrievalConfig  # noqa: E402
@@ -72,6 +79,9 @@ def test_a_tiny_sweep_has_every_row_and_its_counts_come_from_the_scenes(small):
         none = [next(o["iou"] for o in t["outcomes"] if o["experience_id"] is None)
                 for t in trials if t["split"] == split]
         assert small["without_memory"][split]["ssr"] == f"{sum(iou > 0.5 for iou in none)}/{len(none)}"
+    # each scene is told a paraphrase of its own split, not necessarily the corrected sentence
+    for trial in trials:
+        assert trial["instruction"] in paraphrases("scoop", trial["split"], "spoon")
     chosen = small["chosen"]
     assert chosen["retrieval"]["name"] in [r["name"] for r in small["retrieval_grid"]]
     best = max(r["tune"]["ssr_rate"]["successes"] for r in small["retrieval_grid"])
@@ -152,7 +162,21 @@ def test_every_setting_gets_the_iou_of_its_own_decision(tmp_path):
         assert [o["iou"] for o in alone["outcomes"]] == [o["iou"] for o in outcomes]
 
 
+def test_the_paraphrases_come_from_the_suite_split_by_split():
+    from tograsp.bench.sentences import load_sentence_suite
+
+    suite = {case.sentence: case for case in load_sentence_suite()}
+    for split in ("tune", "test"):
+        found = paraphrases("hang_cup", split, "cup")
+        assert found and all(suite[s].split == split and suite[s].task == "hang_cup" and suite[s].expect == "spec"
+                             and suite[s].target_object == "cup" for s in found)
+    assert not set(paraphrases("cut", "tune")) & set(paraphrases("cut", "test"))
+    with pytest.raises(InputError, match="paraphrases"):
+        paraphrases("cut", "tune", "teapot")
+
+
 @pytest.mark.parametrize(("kwargs", "match"), [
+    ({"instructions": "random"}, "instructions"),
     ({"text_thresholds": ()}, "text_thresholds"), ({"gate_thresholds": ()}, "gate_thresholds"),
     ({"instance_thresholds": (-0.1, 0.5)}, "instance_thresholds"), ({"gate_thresholds": (-1.0,)}, "gate"),
     ({"image_thresholds": (1.5,)}, "image_thresholds"), ({"text_thresholds": (0.7, 0.7)}, "distinct"),

@@ -68,7 +68,7 @@ from tograsp.memory.retrieval import Recall, Recaller, RetrievalConfig
 from tograsp.memory.store import ExperienceStore
 from tograsp.pipeline import PipelineConfig, select_grasp
 
-__all__ = ["S2_SWEEP_SPLITS", "S2SweepConfig", "grid_name", "gate_name", "run_s2_sweep"]
+__all__ = ["S2_SWEEP_SPLITS", "S2SweepConfig", "grid_name", "gate_name", "paraphrases", "run_s2_sweep"]
 
 logger = logging.getLogger(__name__)
 
@@ -109,6 +109,12 @@ class S2SweepConfig:
     gate_thresholds : tuple of float
         Values of ``RetrievalConfig.gate_threshold`` (tau_PCA), swept with retrieval at its
         defaults, each finite and >= 0.
+    instructions : {"paraphrases", "table"}
+        What each scene is told: ``"paraphrases"`` (the default), the task's sentences of the
+        paraphrase suite (:func:`tograsp.bench.sentences.load_sentence_suite`, specs that name
+        their object) of the scene's own split, in turn, so the instruction differs from the
+        corrected one (the table's sentence) and the text level has something to decide;
+        ``"table"``, the task table's sentence, the one the corrections were made with.
     per_trial : bool
         Include one row per scene (``trials`` of the result).
     """
@@ -126,6 +132,7 @@ class S2SweepConfig:
     image_thresholds: tuple[float, ...] = (0.6, 0.7)
     instance_thresholds: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
     gate_thresholds: tuple[float, ...] = (0.0, 0.1, 0.2, 0.3, 0.35, 0.4, 0.5, 0.75)
+    instructions: str = "paraphrases"
     per_trial: bool = False
 
     def __post_init__(self) -> None:
@@ -148,6 +155,9 @@ class S2SweepConfig:
                                       repr(self.correction_seeds)))
         if not 0.0 < self.success_iou < 1.0:
             raise InputError(describe("S2SweepConfig.success_iou", "an IoU in (0, 1)", repr(self.success_iou)))
+        if self.instructions not in ("paraphrases", "table"):
+            raise InputError(describe("S2SweepConfig.instructions", "'paraphrases' or 'table'",
+                                      repr(self.instructions)))
         for name, largest in (("text_thresholds", 1.0), ("image_thresholds", 1.0), ("instance_thresholds", math.inf),
                               ("gate_thresholds", math.inf)):
             values = getattr(self, name)
@@ -225,9 +235,11 @@ def _same_arguments(a: tuple[Any, ...], b: tuple[Any, ...]) -> bool:
 
 
 def _sweep_scene(observation: Any, truth: Any, task: TaskDefinition, cfg: S2SweepConfig, store: ExperienceStore,
-                 texts: TextEmbedder, images: ImageEmbedder, settings: list[RetrievalConfig]
-                 ) -> dict[str, Any]:
+                 texts: TextEmbedder, images: ImageEmbedder, settings: list[RetrievalConfig],
+                 instruction: str | None = None) -> dict[str, Any]:
     """The region IoU of every setting on one rendered scene, with as few decisions as are needed.
+
+    ``instruction`` is what the scene is told (default: the task table's sentence).
 
     Returns
     -------
@@ -239,13 +251,14 @@ def _sweep_scene(observation: Any, truth: Any, task: TaskDefinition, cfg: S2Swee
         ``settings``, the index of its outcome) and ``pipeline_runs``.
     """
     allowed = allowed_parts_mask(truth, task.grasp_parts)
+    told = task.instruction if instruction is None else instruction
 
     def decide(method: str, retrieval: RetrievalConfig | None) -> tuple[float, str | None, _CapturingRecaller | None]:
         pipeline = method_config(cfg.pipeline, method)
         pipeline = replace(pipeline, reachability=replace(pipeline.reachability, base_frame=observation.base_frame))
         recaller = None if retrieval is None else _CapturingRecaller(store, texts, images, retrieval)
         try:
-            selection = select_grasp(observation, task.instruction, pipeline, recaller=recaller)
+            selection = select_grasp(observation, told, pipeline, recaller=recaller)
         except ToGraspError as exc:  # a failed decision scores 0, as in the S2 benchmark
             return 0.0, f"{type(exc).__name__}: {exc}", recaller
         region = selection.part_region_mask if selection.part_region_mask is not None else selection.object_mask
@@ -298,6 +311,27 @@ def _sweep_scene(observation: Any, truth: Any, task: TaskDefinition, cfg: S2Swee
         index[None] = len(outcomes)
         outcomes.append({"experience_id": None, "iou": iou, "computed_with": "without memory", "error": error})
     return {"recalled": True, "recall": recall, "outcomes": outcomes, "settings": chosen, "pipeline_runs": runs}
+
+
+def paraphrases(task: str, split: str, target: str | None = None) -> tuple[str, ...]:
+    """The paraphrase suite's sentences that pose ``task`` on ``split`` and name their object, in suite order.
+
+    With ``target``, only those whose object is it (the hang task's sentences name a cup or a mug).
+
+    Raises
+    ------
+    InputError
+        When the suite has none for that task and split.
+    """
+    from tograsp.bench.sentences import load_sentence_suite
+
+    found = tuple(case.sentence for case in load_sentence_suite()
+                  if case.task == task and case.split == split and case.expect == "spec"
+                  and case.objects_on_table is None and (target is None or case.target_object == target))
+    if not found:
+        raise InputError(describe(f"paraphrases of {task!r} on the {split} split", "at least one sentence",
+                                  "none", "Use S2SweepConfig(instructions='table')."))
+    return found
 
 
 def _finite(value: float | None) -> float | None:
@@ -365,13 +399,21 @@ def run_s2_sweep(config: S2SweepConfig | None = None) -> dict[str, Any]:
         corrections = make_corrections(store, cfg.tasks, cfg.correction_seeds, cfg.camera, cfg.pipeline, texts,
                                        images)
         for split, listed in scenes.items():
+            told_so_far: dict[str, int] = {}
             for seed, task, scene in listed:
                 scene_started = time.perf_counter()
+                instruction = task.instruction
+                if cfg.instructions == "paraphrases":  # the task's sentences of this split, in turn
+                    sentences = paraphrases(task.name, split, task.family.replace("_", " "))
+                    turn = told_so_far.get(task.name, 0)
+                    told_so_far[task.name] = turn + 1
+                    instruction = sentences[turn % len(sentences)]
                 with SimWorld.from_seed(seed, task.family, scene=scene) as world:
                     rendered = world.render(cfg.camera)
                 swept = _sweep_scene(rendered.observation, rendered.ground_truth, task, cfg, store, texts, images,
-                                     grid + gates)
-                row = {"task": task.name, "seed": seed, "split": split, "recalled": swept["recalled"],
+                                     grid + gates, instruction)
+                row = {"task": task.name, "seed": seed, "split": split, "instruction": instruction,
+                       "recalled": swept["recalled"],
                        "recall": swept["recall"], "outcomes": swept["outcomes"], "grid": swept["settings"][:len(grid)],
                        "gates": swept["settings"][len(grid):], "pipeline_runs": swept["pipeline_runs"],
                        "seconds": round(time.perf_counter() - scene_started, 2)}
@@ -422,7 +464,7 @@ def run_s2_sweep(config: S2SweepConfig | None = None) -> dict[str, Any]:
                    "proposer": cfg.pipeline.proposer, "text_thresholds": list(cfg.text_thresholds),
                    "image_thresholds": list(cfg.image_thresholds),
                    "instance_thresholds": list(cfg.instance_thresholds),
-                   "gate_thresholds": list(cfg.gate_thresholds),
+                   "gate_thresholds": list(cfg.gate_thresholds), "instructions": cfg.instructions,
                    "retrieval_defaults": dataclasses.asdict(defaults),
                    "seeds": {split: [seed for seed, _, _ in listed] for split, listed in scenes.items()},
                    "per_trial": cfg.per_trial},
