@@ -26,7 +26,8 @@ from tograsp.memory.retrieval import Recaller, RetrievalConfig  # noqa: E402
 from tograsp.pipeline import PipelineConfig, select_grasp  # noqa: E402
 
 SMALL = {"tasks": ("scoop",), "trials": 1, "text_thresholds": (0.7, 0.95), "image_thresholds": (0.6, 0.9),
-         "instance_thresholds": (0.05, 0.5), "gate_thresholds": (0.0, 0.35), "per_trial": True}
+         "instance_thresholds": (0.05, 0.5), "gate_thresholds": (0.0, 0.35), "per_trial": True,
+         "correction_seeds": (0,), "corrections_per_task": None}  # S2's one correction: no search for failures
 
 
 @pytest.fixture(scope="module")
@@ -175,8 +176,26 @@ def test_the_paraphrases_come_from_the_suite_split_by_split():
         paraphrases("cut", "tune", "teapot")
 
 
+def test_by_default_only_failures_the_correction_fixes_are_corrected(tmp_path):
+    """Tune knife 18 (its blade unseen) is a failure the oracle fixes; knife 17 is one no choice of candidates fixes."""
+    from tograsp.bench.s2 import make_corrections
+    from tograsp.memory.embedders import ColourShapeImageEmbedder, text_embedder
+    from tograsp.memory.store import ExperienceStore
+
+    assert S2SweepConfig().corrections_per_task == 2 and len(S2SweepConfig().correction_seeds) == 40
+    texts, images = text_embedder("hashing"), ColourShapeImageEmbedder()
+    with ExperienceStore(tmp_path / "memory.db") as store:
+        made = make_corrections(store, ("cut",), (17, 18), "angled", PipelineConfig(), texts, images,
+                                failures_per_task=1)
+        assert [row["seed"] for row in made] == [18] and len(store) == 1
+        assert made[0]["baseline_iou"] <= 0.5 < made[0]["iou"]
+    with ExperienceStore(tmp_path / "every.db") as store:  # without the search every view is corrected
+        made = make_corrections(store, ("cut",), (17, 18), "angled", PipelineConfig(), texts, images)
+        assert [row["seed"] for row in made] == [17, 18] and made[0]["iou"] <= 0.5
+
+
 @pytest.mark.parametrize(("kwargs", "match"), [
-    ({"instructions": "random"}, "instructions"),
+    ({"instructions": "random"}, "instructions"), ({"corrections_per_task": 0}, "corrections_per_task"),
     ({"text_thresholds": ()}, "text_thresholds"), ({"gate_thresholds": ()}, "gate_thresholds"),
     ({"instance_thresholds": (-0.1, 0.5)}, "instance_thresholds"), ({"gate_thresholds": (-1.0,)}, "gate"),
     ({"image_thresholds": (1.5,)}, "image_thresholds"), ({"text_thresholds": (0.7, 0.7)}, "distinct"),

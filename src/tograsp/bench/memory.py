@@ -135,17 +135,23 @@ def oracle_part_choice(parts, allowed) -> tuple[list[int], float]:
 
 
 def oracle_correction(store: ExperienceStore, task: TaskDefinition, seed: int, scene: Any, camera: str,
-                      pipeline: PipelineConfig, texts: Any, images: Any) -> dict[str, Any] | None:
+                      pipeline: PipelineConfig, texts: Any, images: Any,
+                      only_fixing_iou: float | None = None) -> dict[str, Any] | None:
     """Render the seeded single-object scene, run ``pipeline`` and store the oracle's correction of it.
 
     The oracle (:func:`oracle_part_choice`) names the part candidates that best match the parts
     ``task`` allows; the correction is stored in ``store`` as an experience with the object's crop.
+    With ``only_fixing_iou``, only where the correction fixes a failure: the pipeline's own task
+    region has at most that IoU with the allowed parts and the oracle's choice more (Hi-RAGrasp
+    built its experience base from corrections of typical baseline failures).
 
     Returns
     -------
     dict or None
-        ``task``, ``seed``, ``part_cue``, ``chosen`` (candidate IDs) and ``iou`` (of their union with
-        the allowed parts); None when the pipeline found no part candidates (nothing is stored).
+        ``task``, ``seed``, ``part_cue``, ``chosen`` (candidate IDs), ``iou`` (of their union with
+        the allowed parts) and ``baseline_iou`` (of the pipeline's own region); None when the
+        pipeline found no part candidates, or, with ``only_fixing_iou``, the correction would fix no
+        failure (nothing is stored).
     """
     from tograsp.sim.world import SimWorld
 
@@ -156,7 +162,12 @@ def oracle_correction(store: ExperienceStore, task: TaskDefinition, seed: int, s
     selection = select_grasp(observation, task.instruction, pipeline)
     if selection.parts is None or not len(selection.parts):
         return None
-    chosen, best = oracle_part_choice(selection.parts, allowed_parts_mask(truth, task.grasp_parts))
+    allowed = allowed_parts_mask(truth, task.grasp_parts)
+    own = selection.part_region_mask if selection.part_region_mask is not None else selection.object_mask
+    baseline = mask_iou(own, allowed)
+    chosen, best = oracle_part_choice(selection.parts, allowed)
+    if only_fixing_iou is not None and not baseline <= only_fixing_iou < best:
+        return None
     parts_out: PartsResult = selection.record.result("parts")
     parsed: ParseResult = selection.record.result("parse")
     target = selection.target_mask if selection.target_mask is not None else selection.object_mask
@@ -166,7 +177,8 @@ def oracle_correction(store: ExperienceStore, task: TaskDefinition, seed: int, s
         parts_out.elongation or 1.0, texts, images,
         f"oracle: candidates {chosen} match {list(task.grasp_parts)} with IoU {best:.2f}", source="oracle:simulator")
     store.add(experience, object_crop(observation.rgb, target))
-    return {"task": task.name, "seed": seed, "part_cue": experience.part_cue, "chosen": chosen, "iou": best}
+    return {"task": task.name, "seed": seed, "part_cue": experience.part_cue, "chosen": chosen, "iou": best,
+            "baseline_iou": baseline}
 
 
 def run_memory_benchmark(config: MemoryBenchConfig | None = None) -> dict[str, Any]:

@@ -155,12 +155,17 @@ def method_config(base: PipelineConfig, method: str) -> PipelineConfig:
 
 
 def make_corrections(store: ExperienceStore, tasks: tuple[str, ...], seeds: tuple[int, ...], camera: str,
-                     pipeline: PipelineConfig, texts: TextEmbedder, images: ImageEmbedder) -> list[dict[str, Any]]:
+                     pipeline: PipelineConfig, texts: TextEmbedder, images: ImageEmbedder, *,
+                     failures_per_task: int | None = None, success_iou: float = 0.5) -> list[dict[str, Any]]:
     """The oracle's corrections of ``without_memory`` on tune single-object scenes, stored in ``store``.
 
     For every task and seed, :func:`tograsp.bench.memory.oracle_correction` renders the seeded
     single-object scene of the **tune** split, runs the pipeline without memory and stores the
-    oracle's choice of part candidates as an experience.
+    oracle's choice of part candidates as an experience. With ``failures_per_task``, the seeds are
+    searched in order and only views whose own task region is not a segmentation success (IoU at
+    most ``success_iou``) while the oracle's choice is one are corrected, up to that many per task:
+    Hi-RAGrasp's experience base holds corrections of typical baseline failures (S2 3.1), not of
+    views the rules already get (nor of views no choice of candidates fixes).
 
     Parameters
     ----------
@@ -169,30 +174,41 @@ def make_corrections(store: ExperienceStore, tasks: tuple[str, ...], seeds: tupl
     tasks : tuple of str
         Rows of the task table.
     seeds : tuple of int
-        Tune-split seeds, one correction each per task.
+        Tune-split seeds, one correction each per task (with ``failures_per_task``: the seeds searched).
     camera : str
         Simulated camera.
     pipeline : PipelineConfig
         Base settings (the ``without_memory`` switches are set here, :func:`method_config`).
     texts, images : TextEmbedder, ImageEmbedder
         Embedders of the experiences.
+    failures_per_task : int, optional
+        Correct baseline failures only, at most this many per task (None: every seed).
+    success_iou : float
+        The IoU above which the baseline's region is a success (not corrected).
 
     Returns
     -------
     list of dict
-        One row per stored correction (``task``, ``seed``, ``part_cue``, ``chosen``, ``iou`` rounded
-        to 4 places), in task then seed order; a scene without part candidates stores nothing.
+        One row per stored correction (``task``, ``seed``, ``part_cue``, ``chosen``, ``iou`` and
+        ``baseline_iou`` rounded to 4 places), in task then seed order; a scene without part
+        candidates stores nothing, nor, with ``failures_per_task``, a view the correction does not fix.
     """
     from tograsp.sim.world import SceneConfig
 
     corrections: list[dict[str, Any]] = []
     for name in tasks:
         task = task_definition(name)
+        stored = 0
         for seed in seeds:
+            if failures_per_task is not None and stored >= failures_per_task:
+                break
             made = oracle_correction(store, task, seed, SceneConfig(family=task.family, split="tune"), camera,
-                                     method_config(pipeline, "without_memory"), texts, images)
+                                     method_config(pipeline, "without_memory"), texts, images,
+                                     only_fixing_iou=success_iou if failures_per_task is not None else None)
             if made is not None:
-                corrections.append({**made, "iou": round(made["iou"], 4)})
+                stored += 1
+                corrections.append({**made, "iou": round(made["iou"], 4),
+                                    "baseline_iou": round(made["baseline_iou"], 4)})
     return corrections
 
 

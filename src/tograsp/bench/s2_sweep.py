@@ -13,9 +13,12 @@ Protocol:
    (:func:`tograsp.bench.clutter.clutter_scenes`: ``trials`` per task, 4-6 objects of at least
    ``min_categories`` families, the task's object first). The **tune** split chooses the
    thresholds, the **test** split reports them.
-2. **Corrections.** As :mod:`tograsp.bench.s2`: the oracle corrects the pipeline without memory
-   on ``correction_seeds`` single-object scenes of the tune split, one experience each
-   (:func:`tograsp.bench.s2.make_corrections`); the store is then fixed for every setting.
+2. **Corrections.** As :mod:`tograsp.bench.s2`, the oracle corrects the pipeline without memory
+   on single-object scenes of the tune split (:func:`tograsp.bench.s2.make_corrections`), but by
+   default only where it fails, as the paper built its experience base from typical baseline
+   failures: the first ``corrections_per_task`` tune views among ``correction_seeds`` whose own
+   task region is not a segmentation success and the oracle's choice of candidates is. The store
+   is then fixed for every setting.
 3. **Settings.** The grid ``text_thresholds`` x ``image_thresholds`` x ``instance_thresholds``
    (the gate at its default), and ``gate_thresholds`` one by one (retrieval at its defaults, as
    the paper's Table 4 fixes retrieval at its chosen values). Every other field of
@@ -32,14 +35,14 @@ default settings, through a recaller that keeps the arguments of its ``recall`` 
 is then replayed under every setting (a few milliseconds each), and each setting is keyed by its
 outcome: the activated experience, or none. The pipeline runs once more per outcome not yet
 decided, and every setting of one outcome shares its IoU (see :func:`_sweep_scene` for why that
-is exact). With one correction per task there are two outcomes at most (that experience
-activated, or none), so a scene costs a render and two or three decisions, whatever the grid.
+is exact). With k corrections per task there are k + 1 outcomes at most (one of them activated,
+or none), so a scene costs a render and a few decisions, whatever the grid.
 
-Cost: with the default grids, 2-6 s a scene (3-4 s on average) on one core of the development
-machine: a render, one decision of 1.5-2 s, a second where an experience is activated, and the
-replays (the instruction is embedded once). ``tograsp bench s2-sweep --trials 10`` (8 tasks x 10
-scenes x 2 splits = 160 scenes, as in ``benchmarks/run.sh``) takes about 10 minutes, the default
-20 trials twice that.
+Cost: with the default grids, 2-6 s a scene on one core of the development machine: a render,
+one decision of 1.5-2 s, another per further outcome, and the replays (the instruction is embedded
+once); the search for failures to correct adds 1-2 s per tune view searched. ``tograsp bench
+s2-sweep --trials 10`` (8 tasks x 10 scenes x 2 splits = 160 scenes, as in ``benchmarks/run.sh``)
+takes some 10 minutes, the default 20 trials twice that.
 """
 
 from __future__ import annotations
@@ -91,7 +94,15 @@ class S2SweepConfig:
     min_categories : int
         Fewest object families in a scene.
     correction_seeds : tuple of int
-        Tune-split single-object scenes per task on which the corrections are made.
+        Tune-split single-object scenes per task on which the corrections are made (with
+        ``corrections_per_task``: the scenes searched, in order, for baseline failures).
+    corrections_per_task : int or None
+        Correct only views where the pipeline without memory fails (its task region's IoU at
+        most ``success_iou``) and the oracle's choice succeeds, at most this many per task, as
+        the paper built its experience base from typical baseline failures (S2 3.1); None
+        corrects every seed of
+        ``correction_seeds`` (the S2 benchmark's protocol, which teaches what the rules already
+        choose).
     camera : str
         Simulated camera.
     text_embedder : str
@@ -123,7 +134,8 @@ class S2SweepConfig:
     trials: int = 20
     splits: tuple[str, ...] = S2_SWEEP_SPLITS
     min_categories: int = 3
-    correction_seeds: tuple[int, ...] = (0,)
+    correction_seeds: tuple[int, ...] = tuple(range(40))
+    corrections_per_task: int | None = 2
     camera: str = "angled"
     text_embedder: str = "auto"
     success_iou: float = 0.5
@@ -153,6 +165,11 @@ class S2SweepConfig:
                                             for s in self.correction_seeds):
             raise InputError(describe("S2SweepConfig.correction_seeds", "at least one tune seed (integers)",
                                       repr(self.correction_seeds)))
+        if self.corrections_per_task is not None and (
+                isinstance(self.corrections_per_task, bool) or not isinstance(self.corrections_per_task, int)
+                or self.corrections_per_task < 1):
+            raise InputError(describe("S2SweepConfig.corrections_per_task", "an integer >= 1, or None",
+                                      repr(self.corrections_per_task)))
         if not 0.0 < self.success_iou < 1.0:
             raise InputError(describe("S2SweepConfig.success_iou", "an IoU in (0, 1)", repr(self.success_iou)))
         if self.instructions not in ("paraphrases", "table"):
@@ -397,7 +414,8 @@ def run_s2_sweep(config: S2SweepConfig | None = None) -> dict[str, Any]:
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as folder, ExperienceStore(Path(folder) / "memory.db") as store:
         corrections = make_corrections(store, cfg.tasks, cfg.correction_seeds, cfg.camera, cfg.pipeline, texts,
-                                       images)
+                                       images, failures_per_task=cfg.corrections_per_task,
+                                       success_iou=cfg.success_iou)
         for split, listed in scenes.items():
             told_so_far: dict[str, int] = {}
             for seed, task, scene in listed:
@@ -459,6 +477,8 @@ def run_s2_sweep(config: S2SweepConfig | None = None) -> dict[str, Any]:
     result: dict[str, Any] = {
         "config": {"tasks": list(cfg.tasks), "trials": cfg.trials, "splits": list(cfg.splits),
                    "min_categories": cfg.min_categories, "correction_seeds": list(cfg.correction_seeds),
+                   "corrections_per_task": cfg.corrections_per_task,
+                   "corrections_of": "baseline failures" if cfg.corrections_per_task is not None else "every seed",
                    "corrections_split": "tune", "camera": cfg.camera, "text_embedder": texts.name,
                    "image_embedder": images.name, "success_iou": cfg.success_iou, "method": "with_memory",
                    "proposer": cfg.pipeline.proposer, "text_thresholds": list(cfg.text_thresholds),
