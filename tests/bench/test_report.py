@@ -33,6 +33,7 @@ RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results"
 PROTOCOL = RESULTS / "protocol_test_split.json"
 OBJECT_SET = RESULTS / "object_set_own_test.json"
 CLUTTER = RESULTS / "clutter_test.json"
+SWEEP = RESULTS / "s2_sweep.json"
 HOSTILE = "<script>alert(1)</script>"
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -182,6 +183,7 @@ def test_every_committed_results_file_gets_its_section_and_kind():
     assert kinds["object_set_own_test.json"] == kinds["object_set_robosuite.json"] == "object_set"
     assert kinds["proposers_widened_generator.json"] == "generic"
     assert kinds["clutter_test.json"] == kinds["clutter_tune.json"] == "clutter"
+    assert kinds["s2_sweep.json"] == "threshold_sweep"
     assert [s["data-kind"] for s in page.sections] == [kinds[p.name] for p in paths]
     assert set(kinds.values()) <= set(KINDS)
     assert page.title == "tograsp benchmark report"
@@ -206,6 +208,23 @@ def test_clutter_tables_equal_the_json():
     assert len(page.trials) == len(data["trials"])
     valid = {(t["data-task"], t["data-seed"]) for t in page.trials if t["data-outcome"] == "valid"}
     assert valid == {(r["task"], str(r["seed"])) for r in data["trials"] if r["before"]["correct"]}
+
+
+def test_threshold_sweep_table_equals_the_json():
+    data = _load(SWEEP)
+    page = Page(build_report([data], ["s2 sweep"], ReportConfig(charts="never")))
+    header, *rows = page.table("sweep")
+    assert header[:3] == ["setting", "tune SSR", "tune trials"] and "test mIoU" in header
+    settings = [*data["retrieval_grid"], *data["gate_sweep"]]
+    assert [r[0] for r in rows] == [row["name"] for row in settings] + ["without memory"]
+    for row, setting in zip(rows, [*settings, {"name": "without memory", **data["without_memory"]}], strict=True):
+        for split, offset in (("tune", 1), ("test", 8)):
+            k, n = (int(v) for v in setting[split]["ssr"].split("/"))
+            expected = rate(k, n)
+            assert row[offset:offset + 6] == [str(k), str(n), _pct(expected.share), _pct(expected.low),
+                                              _pct(expected.high), str(setting[split]["mIoU"])]
+    chosen = dict(page.table("sweep-chosen")[1:])
+    assert chosen == {"retrieval": data["chosen"]["retrieval"]["name"], "gate": data["chosen"]["gate"]["name"]}
 
 
 def test_object_set_table_equals_the_json():

@@ -53,7 +53,7 @@ logger = logging.getLogger(__name__)
 CHARTS_INSTALL = "pip install 'tograsp[sim]'"
 
 #: The benchmark kinds the report recognises; any other file is shown as ``"generic"``.
-KINDS = ("protocol", "object_set", "clutter", "generic")
+KINDS = ("protocol", "object_set", "clutter", "threshold_sweep", "generic")
 
 _CHART_MODES = ("auto", "always", "never")
 
@@ -209,7 +209,8 @@ def detect_kind(result: Mapping[str, Any]) -> str:
 
     ``"protocol"``: it has ``task_valid_counts`` or ``rates`` with ``config.groups``;
     ``"object_set"``: ``per_task`` with ``config.object_set``; ``"clutter"``: ``instances`` and
-    ``by_task`` (``tograsp bench clutter``); else ``"generic"``.
+    ``by_task`` (``tograsp bench clutter``); ``"threshold_sweep"``: ``retrieval_grid`` and
+    ``gate_sweep`` (``tograsp bench s2-sweep``); else ``"generic"``.
     """
     config = result.get("config")
     config = config if isinstance(config, Mapping) else {}
@@ -219,6 +220,8 @@ def detect_kind(result: Mapping[str, Any]) -> str:
         return "object_set"
     if "instances" in result and "by_task" in result:
         return "clutter"
+    if "retrieval_grid" in result and "gate_sweep" in result:
+        return "threshold_sweep"
     return "generic"
 
 
@@ -689,6 +692,53 @@ def _clutter(result: Mapping[str, Any], ctx: _Context) -> str:
     return "".join(parts)
 
 
+def _threshold_sweep(result: Mapping[str, Any], ctx: _Context) -> str:
+    """The threshold sweep: per setting and split, the task region's SSR with its interval, mIoU, activations."""
+    where = ctx.where
+    splits = [str(s) for s in _names(_get(_mapping(_get(result, "config", where), f"{where}: config"), "splits",
+                                          f"{where}: config"), f"{where}: config.splits")]
+    header = ["setting"] + [f"{split} {h}" for split in splits
+                            for h in ("SSR", "trials", "rate", f"Wilson {ctx.cfg.confidence * 100:g}% low",
+                                      f"Wilson {ctx.cfg.confidence * 100:g}% high", "mIoU", "activated")]
+
+    def cells(row: Mapping[str, Any], at: str, activated: bool = True) -> list[object]:
+        out: list[object] = []
+        for split in splits:
+            figures = _mapping(_get(row, split, at), f"{at}.{split}")
+            k, n = _pair(_get(figures, "ssr", f"{at}.{split}"), f"{at}.{split}.ssr")
+            out += [*_rate_cells(rate(k, n, ctx.cfg.confidence)), figures.get("mIoU", ""),
+                    figures.get("activated", "") if activated else "-"]
+        return out
+
+    rows: list[list[object]] = []
+    defaults: list[int] = []
+    for key in ("retrieval_grid", "gate_sweep"):
+        listed = _get(result, key, where)
+        if not isinstance(listed, list):
+            raise _bad(f"{where}: {key}", "a list of settings", type(listed).__name__, quote=False)
+        for i, row_json in enumerate(listed):
+            row = _mapping(row_json, f"{where}: {key}[{i}]")
+            if row.get("is_default"):
+                defaults.append(len(rows))
+            rows.append([str(_get(row, "name", f"{where}: {key}[{i}]")), *cells(row, f"{where}: {key}[{i}]")])
+    without = result.get("without_memory")
+    if isinstance(without, Mapping):
+        rows.append(["without memory", *cells(without, f"{where}: without_memory", activated=False)])
+    parts = [_config_table(result, ctx), "<h3>Settings</h3>",
+             '<p class="explain">The task region of the with-memory pipeline per retrieval setting (the grid, '
+             "then the gate alone) and split: segmentation successes (IoU > the configured threshold) with "
+             "their Wilson interval, the mean IoU, and the scenes where an experience was activated. The "
+             "defaults are emphasised.</p>",
+             _table("sweep", "Per setting", header, rows, numeric=range(1, len(header)), total_rows=defaults)]
+    chosen = result.get("chosen")
+    if isinstance(chosen, Mapping):
+        picked = [[what, _mapping(chosen.get(what), f"{where}: chosen.{what}").get("name", "")]
+                  for what in ("retrieval", "gate") if isinstance(chosen.get(what), Mapping)]
+        parts.append(_table("sweep-chosen", f"Chosen on tune ({chosen.get('by', '')})", ["sweep", "setting"],
+                            picked))
+    return "".join(parts)
+
+
 def _generic(result: Mapping[str, Any], ctx: _Context) -> str:
     rows: list[list[object]] = []
     for key, value in result.items():
@@ -839,6 +889,8 @@ def _heading(result: Mapping[str, Any], kind: str) -> str:
         return f"Object-set benchmark: {config.get('object_set', '?')} set{suffix}"
     if kind == "clutter":
         return f"Clutter benchmark: instances and target choice{suffix}"
+    if kind == "threshold_sweep":
+        return "Threshold sweep: the task region per retrieval setting, tune and test splits"
     return "Benchmark results (kind not recognised)"
 
 
@@ -896,7 +948,7 @@ def build_report(results: Sequence[Mapping[str, Any]], titles: Sequence[str] | N
         kind = detect_kind(result)
         ctx = _Context(cfg, charts, str(label), folder, page_dir)
         body = {"protocol": _protocol, "object_set": _object_set, "clutter": _clutter,
-                "generic": _generic}[kind](result, ctx)
+                "threshold_sweep": _threshold_sweep, "generic": _generic}[kind](result, ctx)
         heading = _heading(result, kind)
         anchor = f"result-{i + 1}"
         nav.append(f'<li><a href="#{anchor}">{_e(heading)}</a> <span class="source">{_e(label)}</span></li>')
