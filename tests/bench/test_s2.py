@@ -19,7 +19,11 @@ def test_the_paper_tasks_and_methods():
 
 
 def test_one_scene_per_method_is_decided_executed_judged_and_scored():
-    result = run_s2_benchmark(S2BenchConfig(tasks=("scoop",), trials=1))
+    # one correction on tune view 0 whatever the baseline did (the default searches 40 views for failures to fix,
+    # which tests/bench/test_s2_sweep.py covers through make_corrections)
+    result = run_s2_benchmark(S2BenchConfig(tasks=("scoop",), trials=1, correction_seeds=(0,),
+                                            corrections_per_task=None))
+    assert S2BenchConfig().corrections_per_task == 2 and len(S2BenchConfig().correction_seeds) == 40
     rows = result["trials"]
     assert [r["method"] for r in rows] == list(S2_METHODS)
     assert len({r["seed"] for r in rows}) == 1 and rows[0]["seed"] >= 1000  # one test-split scene for all three
@@ -55,7 +59,7 @@ def test_the_object_mask_method_grounds_the_whole_target():
 @pytest.mark.parametrize(("kwargs", "match"), [
     ({"methods": ("anygrasp",)}, "methods"), ({"methods": ()}, "methods"), ({"tasks": ("juggle",)}, "one of"),
     ({"trials": 0}, "trials"), ({"split": "all"}, "split"), ({"correction_seeds": ()}, "correction_seeds"),
-    ({"success_iou": 1.0}, "success_iou"),
+    ({"success_iou": 1.0}, "success_iou"), ({"corrections_per_task": 0}, "corrections_per_task"),
 ])
 def test_bad_settings_are_refused(kwargs, match):
     with pytest.raises(InputError, match=match):

@@ -8,9 +8,13 @@ Protocol:
    task's object among distractors in random poses (:func:`tograsp.bench.clutter.clutter_scenes`,
    seeds of ``split``; object 1 is the target).
 2. **Corrections** (for the memory method only). For every task, a simulated person corrects the
-   pipeline on ``correction_seeds`` single-object scenes of the **tune** split: the oracle of
+   pipeline without memory on single-object scenes of the **tune** split: the oracle of
    :mod:`tograsp.bench.memory` names the part candidates that best match the parts the task table
-   allows, stored as experiences. The test scenes never provide a correction.
+   allows, stored as experiences. As the paper built its experience base from typical baseline
+   failures, only views where the pipeline's own task region fails and the oracle's choice
+   succeeds are corrected, the first ``corrections_per_task`` of ``correction_seeds``
+   (:func:`make_corrections`); ``corrections_per_task=None`` corrects every seed given. The test
+   scenes never provide a correction.
 3. **Methods**, all on one grasp proposer (the configured one, antipodal by default), one
    decision and **one attempt** per scene:
 
@@ -90,7 +94,10 @@ class S2BenchConfig:
     methods : tuple of str
         Keys of :data:`S2_METHODS`.
     correction_seeds : tuple of int
-        Tune-split single-object scenes per task on which the corrections are made.
+        Tune-split single-object scenes per task searched, in order, for the corrections.
+    corrections_per_task : int or None
+        Most corrections per task, of baseline failures the oracle fixes (None: every seed of
+        ``correction_seeds`` is corrected, whatever the baseline did).
     camera : str
         Simulated camera.
     text_embedder : str
@@ -108,7 +115,8 @@ class S2BenchConfig:
     split: str = "test"
     min_categories: int = 3
     methods: tuple[str, ...] = tuple(S2_METHODS)
-    correction_seeds: tuple[int, ...] = (0,)
+    correction_seeds: tuple[int, ...] = tuple(range(40))
+    corrections_per_task: int | None = 2
     camera: str = "angled"
     text_embedder: str = "auto"
     retrieval: RetrievalConfig = field(default_factory=RetrievalConfig)
@@ -126,6 +134,11 @@ class S2BenchConfig:
             raise InputError(describe("S2BenchConfig.trials", "an integer >= 1", repr(self.trials)))
         if self.split not in ("tune", "test"):
             raise InputError(describe("S2BenchConfig.split", "'tune' or 'test'", repr(self.split)))
+        if self.corrections_per_task is not None and (
+                isinstance(self.corrections_per_task, bool) or not isinstance(self.corrections_per_task, int)
+                or self.corrections_per_task < 1):
+            raise InputError(describe("S2BenchConfig.corrections_per_task", "an integer >= 1, or None",
+                                      repr(self.corrections_per_task)))
         if "with_memory" in self.methods and not self.correction_seeds:
             raise InputError(describe("S2BenchConfig.correction_seeds", "at least one tune seed for with_memory",
                                       repr(self.correction_seeds)))
@@ -290,7 +303,8 @@ def run_s2_benchmark(config: S2BenchConfig | None = None) -> dict[str, Any]:
         recaller = None
         if "with_memory" in cfg.methods:
             corrections = make_corrections(store, cfg.tasks, cfg.correction_seeds, cfg.camera, cfg.pipeline, texts,
-                                           images)
+                                           images, failures_per_task=cfg.corrections_per_task,
+                                           success_iou=cfg.success_iou)
             recaller = Recaller(store, texts, images, cfg.retrieval)
         for seed, task, scene in scenes:
             for method in cfg.methods:
@@ -302,6 +316,8 @@ def run_s2_benchmark(config: S2BenchConfig | None = None) -> dict[str, Any]:
         "config": {"tasks": list(cfg.tasks), "trials": cfg.trials, "split": cfg.split,
                    "min_categories": cfg.min_categories, "methods": list(cfg.methods),
                    "correction_seeds": list(cfg.correction_seeds), "corrections_split": "tune",
+                   "corrections_per_task": cfg.corrections_per_task,
+                   "corrections_of": "baseline failures" if cfg.corrections_per_task is not None else "every seed",
                    "camera": cfg.camera, "text_embedder": texts.name, "image_embedder": images.name,
                    "success_iou": cfg.success_iou, "max_attempts": 1, "proposer": cfg.pipeline.proposer,
                    "seeds": [seed for seed, _, _ in scenes]},
