@@ -191,6 +191,31 @@ def test_hammer_head_is_avoided_and_handle_preferred():
     assert result.decision.ranked_ids == (2,)
 
 
+HANG = parse_instruction("Hang the cup on the rack by its handle.")
+_BLADE = part_cue("knife", "blade")
+
+
+@pytest.mark.parametrize(("task", "candidate", "height", "rule", "numbers"), [
+    (HAMMER, desc(1, tilt=120.0), None, "safety:max_tilt_deg", ("120 deg", "max_tilt_deg 110")),
+    (HAMMER, desc(1, z=0.0002), None, "safety:min_height_m", ("0.2 mm", "min_height_m 0.5 mm")),
+    (parse_instruction("Cut with the knife"), desc(1, part=f"narrow {_BLADE}"), None, "task:avoid_part",
+     ("blade to keep free",)),
+    (POUR, desc(1, tilt=30.0, tag="upper"), None, "task:top_down_tilt_deg", ("30 deg", "top_down_tilt_deg 45")),
+    (POUR, desc(1, z=0.14), 0.2, "task:top_clearance",
+     ("6.0 cm below the top", "8.5 cm = min(top_clearance_m 8.5 cm, top_clearance_fraction 0.5 x height 20.0 cm)")),
+    (HANG, desc(1, z=0.07), 0.08, "task:touch_only_clearance_m", ("1.0 cm below the top", "touch_only_clearance_m")),
+    (parse_instruction("Hand me the can."), desc(1, tilt=10.0), None, "task:body_from_above",
+     ("10 deg", "top_down_tilt_deg 45")),
+])
+def test_every_rejection_names_its_rule_and_its_numbers(task, candidate, height, rule, numbers):
+    audit = audit_of(rule_critic(task, [candidate], RuleCriticConfig(), object_height_m=height), candidate.id)
+    assert audit.level == (1 if rule.startswith("safety:") else 2) and audit.rule == rule, audit
+    for text in numbers:
+        assert text in audit.reason, (text, audit.reason)
+    accepted = audit_of(rule_critic(HAMMER, [desc(2, part="narrow thick end")]), 2)
+    assert accepted.level == 3 and accepted.rule == ""
+
+
 def test_top_down_in_the_upper_third_is_only_rejected_when_steep():
     cfg = RuleCriticConfig()
     ds = [desc(1, tilt=cfg.top_down_tilt_deg - 1, tag="upper"), desc(2, tilt=cfg.top_down_tilt_deg, tag="upper"),

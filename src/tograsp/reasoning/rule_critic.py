@@ -221,6 +221,11 @@ class CandidateAudit:
         Accepted with the top clearance shortened by ``top_clearance_fraction`` only (its centre
         is less than ``top_clearance_m`` below the top): ranked after the candidates of its tier
         that keep the full clearance.
+    rule : str
+        The rule that rejected it, ``"<level>:<name>"`` (``"safety:max_tilt_deg"``,
+        ``"safety:min_height_m"``, ``"task:avoid_part"``, ``"task:top_down_tilt_deg"``,
+        ``"task:top_clearance"``, ``"task:touch_only_clearance_m"``, ``"task:body_from_above"``);
+        ``""`` when accepted. The reason gives the numbers and the limit that decided it.
     """
 
     id: int
@@ -229,6 +234,7 @@ class CandidateAudit:
     utility: float
     reason: str
     near_top: bool = False
+    rule: str = ""
 
 
 @dataclass(frozen=True)
@@ -265,30 +271,36 @@ def _body_from_above(d: Descriptor, task: TaskSpec, role: str, cfg: RuleCriticCo
     """Why a steep grasp on the body passes a top the task keeps free (see :func:`_body_below_kept_top`), or None."""
     on_body = role == "grasp:body" or (not role.startswith("grasp:") and task.grasp_parts == ("body",))
     if on_body and _body_below_kept_top(task) and d.approach_tilt_deg < cfg.top_down_tilt_deg:
-        return (f"top-down ({d.approach_tilt_deg:.0f} deg) on the body: the fingers pass the top on the way down, "
+        return (f"top-down ({d.approach_tilt_deg:.0f} deg, steeper than top_down_tilt_deg "
+                f"{cfg.top_down_tilt_deg:g}) on the body: the fingers pass the top on the way down, "
                 f"which the {task.action} task needs clear")
     return None
 
 
 def _covers_top(d: Descriptor, task: TaskSpec, side_only: bool, object_height_m: float | None,
-                cfg: RuleCriticConfig) -> str | None:
-    """Why the grasp would cover the top a side-only task needs clear, or None."""
+                cfg: RuleCriticConfig) -> tuple[str, str] | None:
+    """(rule, why) the grasp would cover the top a side-only task needs clear, or None."""
     if not side_only:
         return None
     if d.z_tag == "upper" and d.approach_tilt_deg < cfg.top_down_tilt_deg:
-        return (f"top-down ({d.approach_tilt_deg:.0f} deg) over the upper third would cover the top, which the "
-                f"{task.action} task needs clear")
+        return "task:top_down_tilt_deg", (
+            f"top-down ({d.approach_tilt_deg:.0f} deg, steeper than top_down_tilt_deg {cfg.top_down_tilt_deg:g}) "
+            f"over the upper third would cover the top, which the {task.action} task needs clear")
 
     if object_height_m is None:
         return None
     kept_tops = [p for p in task.avoid_parts if p in TOP_PARTS]
     if only_untouched(task.action, task.target_object, kept_tops):  # a rim kept untouched, not clear (hanging)
         clearance = cfg.touch_only_clearance_m
+        rule, limit = "task:touch_only_clearance_m", f"touch_only_clearance_m {clearance * 100:.1f} cm"
     else:
         clearance = min(cfg.top_clearance_m, cfg.top_clearance_fraction * object_height_m)
+        rule, limit = "task:top_clearance", (
+            f"{clearance * 100:.1f} cm = min(top_clearance_m {cfg.top_clearance_m * 100:.1f} cm, "
+            f"top_clearance_fraction {cfg.top_clearance_fraction:g} x height {object_height_m * 100:.1f} cm)")
     if object_height_m - d.z_m < clearance:
-        return (f"{(object_height_m - d.z_m) * 100:.1f} cm below the top: the hand would reach the top, which the "
-                f"{task.action} task needs clear")
+        return rule, (f"{(object_height_m - d.z_m) * 100:.1f} cm below the top, less than {limit}: the hand would "
+                      f"reach the top, which the {task.action} task needs clear")
     return None
 
 
@@ -296,17 +308,20 @@ def _audit(d: Descriptor, task: TaskSpec, role: str, side_only: bool, heights: t
            object_height_m: float | None, cfg: RuleCriticConfig) -> CandidateAudit:
     where = f"on the {d.part_label}" if d.part_label else "part unknown"
     if d.approach_tilt_deg > cfg.max_tilt_deg:
-        return CandidateAudit(d.id, 1, 0, 0.0, f"approaches from below ({d.approach_tilt_deg:.0f} deg)")
+        return CandidateAudit(d.id, 1, 0, 0.0, f"approaches from below ({d.approach_tilt_deg:.0f} deg, more than "
+                                              f"max_tilt_deg {cfg.max_tilt_deg:g})", rule="safety:max_tilt_deg")
     if d.z_m < cfg.min_height_m:
-        return CandidateAudit(d.id, 1, 0, 0.0, f"{d.z_m * 100:.1f} cm above the table: tabletop contact risk")
+        return CandidateAudit(d.id, 1, 0, 0.0, f"{d.z_m * 1000:.1f} mm above the table, less than min_height_m "
+                                              f"{cfg.min_height_m * 1000:g} mm: tabletop contact risk",
+                              rule="safety:min_height_m")
     if role.startswith("avoid:"):
-        return CandidateAudit(d.id, 2, 0, 0.0, f"{where}, which is the {role[6:]} to keep free")
+        return CandidateAudit(d.id, 2, 0, 0.0, f"{where}, which is the {role[6:]} to keep free", rule="task:avoid_part")
     covers = _covers_top(d, task, side_only, object_height_m, cfg)
     if covers is not None:
-        return CandidateAudit(d.id, 2, 0, 0.0, covers)
+        return CandidateAudit(d.id, 2, 0, 0.0, covers[1], rule=covers[0])
     from_above = _body_from_above(d, task, role, cfg)
     if from_above is not None:
-        return CandidateAudit(d.id, 2, 0, 0.0, from_above)
+        return CandidateAudit(d.id, 2, 0, 0.0, from_above, rule="task:body_from_above")
     utility = d.score
     if heights and d.z_tag in heights:
         utility += cfg.height_bonus * (1.0 if d.z_tag == heights[0] else 0.5)
