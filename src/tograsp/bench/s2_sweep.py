@@ -12,13 +12,15 @@ Protocol:
 1. **Scenes.** For each split of ``splits``, the S2 benchmark's cluttered scenes
    (:func:`tograsp.bench.clutter.clutter_scenes`: ``trials`` per task, 4-6 objects of at least
    ``min_categories`` families, the task's object first). The **tune** split chooses the
-   thresholds, the **test** split reports them.
-2. **Corrections.** As :mod:`tograsp.bench.s2`, the oracle corrects the pipeline without memory
-   on single-object scenes of the tune split (:func:`tograsp.bench.s2.make_corrections`), but by
-   default only where it fails, as the paper built its experience base from typical baseline
-   failures: the first ``corrections_per_task`` tune views among ``correction_seeds`` whose own
-   task region is not a segmentation success and the oracle's choice of candidates is. The store
-   is then fixed for every setting.
+   thresholds, the **test** split reports them. Each scene is told one of its task's sentences
+   of the paraphrase suite, of its own split, in turn (``instructions``), so the instruction
+   differs from the corrected one.
+2. **Corrections.** As :mod:`tograsp.bench.s2`: the oracle corrects the pipeline without memory
+   on single-object scenes of the tune split (:func:`tograsp.bench.s2.make_corrections`), only
+   where it fails, as the paper built its experience base from typical baseline failures: the
+   first ``corrections_per_task`` tune views among ``correction_seeds`` whose own task region is
+   not a segmentation success and the oracle's choice of candidates is. The store is then fixed
+   for every setting.
 3. **Settings.** The grid ``text_thresholds`` x ``image_thresholds`` x ``instance_thresholds``
    (the gate at its default), and ``gate_thresholds`` one by one (retrieval at its defaults, as
    the paper's Table 4 fixes retrieval at its chosen values). Every other field of
