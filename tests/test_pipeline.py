@@ -52,6 +52,12 @@ def test_nothing_outside_the_workspace_leaves(box_observation):
     assert selection.ranked == () and selection.final_grasp is None
     assert selection.record.fallbacks["critic"].startswith("no reachable candidate")
     assert selection.record.stage("filter").output["reachable"] == 0
+    # the reason counts the proposals by the check that dropped them: here all by the gate
+    proposed = selection.record.stage("propose").output["grasps"]
+    in_region = selection.record.stage("filter").output["in_region"]
+    assert proposed > 0 and in_region > 0
+    assert f"none of the {proposed} proposed grasps is left: " in selection.record.fallbacks["critic"]
+    assert f"{in_region} rejected by the reachability gate" in selection.record.fallbacks["critic"]
 
 
 def test_a_proposer_that_runs_out_of_time_says_so_in_the_record(box_observation):

@@ -495,6 +495,8 @@ def _decide(observation: Observation, instruction: str, cfg: PipelineConfig, rea
 
     with recorder.stage("filter", "region+reachability") as slot:
         reachable = _filter(slot, observation, grasps_cam, scene, grounding, cfg)
+        filtered = slot.result if isinstance(slot.result, FilterResult) else None
+    passed_gate = len(reachable)
 
     if cfg.arm is not None:
         with recorder.stage("arm_feasibility", cfg.arm) as slot:
@@ -504,7 +506,7 @@ def _decide(observation: Observation, instruction: str, cfg: PipelineConfig, rea
     with recorder.stage("describe", "descriptors") as slot:
         described = _describe(slot, observation, candidates, scene, grounding, gripper, cfg)
 
-    why_empty = _why_no_candidate(scene, grounding, grasps_cam, reachable)
+    why_empty = _why_no_candidate(scene, grounding, grasps_cam, reachable, filtered, passed_gate)
     with recorder.stage("critic", critic.name if critic is not None else "geometric:best-score") as slot:
         decision = _criticise(slot, task, instruction, described, scene, critic, why_empty)
 
@@ -1010,8 +1012,14 @@ def _describe(slot: _Slot, observation: Observation, candidates: GraspSet, scene
     return _Described(descriptors, table, image, crop)
 
 
-def _why_no_candidate(scene: _SceneObjects, grounding: _Grounding, proposed: GraspSet, reachable: GraspSet) -> str:
-    """Which stage left no candidate, in words (empty when candidates remain)."""
+def _why_no_candidate(scene: _SceneObjects, grounding: _Grounding, proposed: GraspSet, reachable: GraspSet,
+                      filtered: FilterResult | None = None, passed_gate: int | None = None) -> str:
+    """Which stage left no candidate, in words (empty when candidates remain).
+
+    When every proposal was dropped after the proposer, the words count them by the check that
+    dropped them (from the filter stage's result ``filtered``; ``passed_gate`` is how many passed
+    the reachability gate, before the arm's check).
+    """
     if len(reachable):
         return ""
     if not scene.object_mask.any():
@@ -1020,8 +1028,17 @@ def _why_no_candidate(scene: _SceneObjects, grounding: _Grounding, proposed: Gra
         return f"the parts stage declined: {grounding.declined}"
     if not len(proposed):
         return "the proposer found no grasp in the task region"
-    return (f"none of the {len(proposed)} proposed grasps passed the region filter, the hand's clearance from the "
-            "parts to keep free and the reachability gate (see the filter stage)")
+    if filtered is None:
+        return (f"none of the {len(proposed)} proposed grasps passed the region filter, the hand's clearance from "
+                "the parts to keep free and the reachability gate (see the filter stage)")
+    counts = ((len(proposed) - filtered.in_region - filtered.avoid_too_close, "outside the task region"),
+              (filtered.avoid_too_close, "with the hand too near a part to keep free"),
+              (filtered.in_region - filtered.reachable, "rejected by the reachability gate"),
+              (passed_gate or 0, "kinematically infeasible for the arm"))  # all that passed the gate, when none is left
+    said = [f"{n} {what}" for n, what in counts if n > 0]
+    if not said:  # nothing counted (a filter stage without counts): the old wording
+        said = ["none passed the region filter, the hand's clearance and the reachability gate"]
+    return f"none of the {len(proposed)} proposed grasps is left: {', '.join(said)} (see the filter stage)"
 
 
 def _criticise(slot: _Slot, task: TaskSpec | None, instruction: str, described: _Described, scene: _SceneObjects,

@@ -299,7 +299,7 @@ class FilterResult:
     region : str
         What the region filter did.
     in_region : int
-        Grasps left after the region filter.
+        Grasps left after the region filter and the hand's clearance checks.
     reachable : int
         Grasps that passed the gate.
     gate_rejections : tuple of str
