@@ -1035,9 +1035,7 @@ def _why_no_candidate(scene: _SceneObjects, grounding: _Grounding, proposed: Gra
               (filtered.avoid_too_close, "with the hand too near a part to keep free"),
               (filtered.in_region - filtered.reachable, "rejected by the reachability gate"),
               (passed_gate or 0, "kinematically infeasible for the arm"))  # all that passed the gate, when none is left
-    said = [f"{n} {what}" for n, what in counts if n > 0]
-    if not said:  # nothing counted (a filter stage without counts): the old wording
-        said = ["none passed the region filter, the hand's clearance and the reachability gate"]
+    said = [f"{n} {what}" for n, what in counts if n > 0]  # they add up to the proposals
     return f"none of the {len(proposed)} proposed grasps is left: {', '.join(said)} (see the filter stage)"
 
 

@@ -346,6 +346,7 @@ def test_cup_pour_takes_the_handle_first():
     ({"max_tilt_deg": 80.0}, "max_tilt_deg in \\[90, 180\\]"),
     ({"max_tilt_deg": 181.0}, "max_tilt_deg"),
     ({"max_tilt_deg": float("nan")}, "max_tilt_deg"),
+    ({"palm_offset_m": -0.01}, "palm_offset_m"), ({"palm_half_height_m": float("nan")}, "palm_half_height_m"),
 ])
 def test_bad_config_is_rejected(kwargs, match):
     with pytest.raises(ConfigError, match=match):

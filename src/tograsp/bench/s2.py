@@ -58,7 +58,8 @@ from tograsp.memory.retrieval import Recaller, RetrievalConfig
 from tograsp.memory.store import ExperienceStore
 from tograsp.pipeline import PipelineConfig, execute_selection, select_grasp
 
-__all__ = ["S2_TASKS", "S2_METHODS", "PAPER", "S2BenchConfig", "make_corrections", "method_config", "run_s2_benchmark"]
+__all__ = ["S2_TASKS", "S2_METHODS", "PAPER", "S2BenchConfig", "check_corrections_per_task", "make_corrections",
+           "method_config", "run_s2_benchmark"]
 
 logger = logging.getLogger(__name__)
 
@@ -134,16 +135,18 @@ class S2BenchConfig:
             raise InputError(describe("S2BenchConfig.trials", "an integer >= 1", repr(self.trials)))
         if self.split not in ("tune", "test"):
             raise InputError(describe("S2BenchConfig.split", "'tune' or 'test'", repr(self.split)))
-        if self.corrections_per_task is not None and (
-                isinstance(self.corrections_per_task, bool) or not isinstance(self.corrections_per_task, int)
-                or self.corrections_per_task < 1):
-            raise InputError(describe("S2BenchConfig.corrections_per_task", "an integer >= 1, or None",
-                                      repr(self.corrections_per_task)))
+        check_corrections_per_task("S2BenchConfig", self.corrections_per_task)
         if "with_memory" in self.methods and not self.correction_seeds:
             raise InputError(describe("S2BenchConfig.correction_seeds", "at least one tune seed for with_memory",
                                       repr(self.correction_seeds)))
         if not 0.0 < self.success_iou < 1.0:
             raise InputError(describe("S2BenchConfig.success_iou", "an IoU in (0, 1)", repr(self.success_iou)))
+
+
+def check_corrections_per_task(owner: str, value: object) -> None:
+    """Refuse a ``corrections_per_task`` that is neither None nor an integer >= 1 (``owner`` names the config)."""
+    if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+        raise InputError(describe(f"{owner}.corrections_per_task", "an integer >= 1, or None", repr(value)))
 
 
 def method_config(base: PipelineConfig, method: str) -> PipelineConfig:

@@ -63,7 +63,7 @@ from numpy.typing import NDArray
 
 from tograsp.bench.clutter import clutter_scenes
 from tograsp.bench.memory import allowed_parts_mask
-from tograsp.bench.s2 import S2_TASKS, make_corrections, method_config
+from tograsp.bench.s2 import S2_TASKS, check_corrections_per_task, make_corrections, method_config
 from tograsp.bench.segmentation import mask_iou
 from tograsp.bench.stats import rate
 from tograsp.bench.tasks import TaskDefinition, task_definition
@@ -167,11 +167,7 @@ class S2SweepConfig:
                                             for s in self.correction_seeds):
             raise InputError(describe("S2SweepConfig.correction_seeds", "at least one tune seed (integers)",
                                       repr(self.correction_seeds)))
-        if self.corrections_per_task is not None and (
-                isinstance(self.corrections_per_task, bool) or not isinstance(self.corrections_per_task, int)
-                or self.corrections_per_task < 1):
-            raise InputError(describe("S2SweepConfig.corrections_per_task", "an integer >= 1, or None",
-                                      repr(self.corrections_per_task)))
+        check_corrections_per_task("S2SweepConfig", self.corrections_per_task)
         if not 0.0 < self.success_iou < 1.0:
             raise InputError(describe("S2SweepConfig.success_iou", "an IoU in (0, 1)", repr(self.success_iou)))
         if self.instructions not in ("paraphrases", "table"):
@@ -353,6 +349,20 @@ def paraphrases(task: str, split: str, target: str | None = None) -> tuple[str, 
     return found
 
 
+def _instructions(listed: list[tuple[int, TaskDefinition, Any]], split: str, kind: str) -> list[str]:
+    """What each scene of ``listed`` is told: its task's table sentence, or its paraphrases of ``split`` in turn."""
+    if kind == "table":
+        return [task.instruction for _, task, _ in listed]
+    suites = {task.name: paraphrases(task.name, split, task.family.replace("_", " ")) for _, task, _ in listed}
+    told: dict[str, int] = {}
+    out = []
+    for _, task, _ in listed:
+        turn = told.get(task.name, 0)
+        told[task.name] = turn + 1
+        out.append(suites[task.name][turn % len(suites[task.name])])
+    return out
+
+
 def _finite(value: float | None) -> float | None:
     """``value`` rounded for JSON (None for None and infinite distances)."""
     return None if value is None or not math.isfinite(value) else round(float(value), 4)
@@ -419,15 +429,9 @@ def run_s2_sweep(config: S2SweepConfig | None = None) -> dict[str, Any]:
                                        images, failures_per_task=cfg.corrections_per_task,
                                        success_iou=cfg.success_iou)
         for split, listed in scenes.items():
-            told_so_far: dict[str, int] = {}
-            for seed, task, scene in listed:
+            for (seed, task, scene), instruction in zip(listed, _instructions(listed, split, cfg.instructions),
+                                                        strict=True):
                 scene_started = time.perf_counter()
-                instruction = task.instruction
-                if cfg.instructions == "paraphrases":  # the task's sentences of this split, in turn
-                    sentences = paraphrases(task.name, split, task.family.replace("_", " "))
-                    turn = told_so_far.get(task.name, 0)
-                    told_so_far[task.name] = turn + 1
-                    instruction = sentences[turn % len(sentences)]
                 with SimWorld.from_seed(seed, task.family, scene=scene) as world:
                     rendered = world.render(cfg.camera)
                 swept = _sweep_scene(rendered.observation, rendered.ground_truth, task, cfg, store, texts, images,

@@ -188,7 +188,7 @@ class RuleCriticConfig:
             raise ConfigError(describe("RuleCriticConfig.clearance_scale_m", "a distance > 0 in metres",
                                        self.clearance_scale_m))
         for name in ("min_height_m", "top_clearance_m", "touch_only_clearance_m", "height_bonus", "outward_bonus",
-                     "clearance_bonus"):
+                     "clearance_bonus", "palm_offset_m", "palm_half_height_m"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not value >= 0:
                 raise ConfigError(describe(f"RuleCriticConfig.{name}", "a number >= 0", value))
@@ -218,9 +218,9 @@ class CandidateAudit:
     reason : str
         The verdict in words.
     near_top : bool
-        Accepted with the top clearance shortened by ``top_clearance_fraction`` only (its centre
-        is less than ``top_clearance_m`` below the top): ranked after the candidates of its tier
-        that keep the full clearance.
+        Accepted on a container whose top clearance ``top_clearance_fraction`` shortened, with the
+        palm's front edge (see ``RuleCriticConfig.palm_offset_m``) nearer the top than the full
+        ``top_clearance_m`` allows: ranked after the candidates of its tier that keep it.
     rule : str
         The rule that rejected it, ``"<level>:<name>"`` (``"safety:max_tilt_deg"``,
         ``"safety:min_height_m"``, ``"task:avoid_part"``, ``"task:top_down_tilt_deg"``,
@@ -256,6 +256,11 @@ class RuleCriticResult:
 TOP_PARTS = ("top", "opening", "lid", "cap", "rim", "mouth", "neck")
 
 
+def _kept_tops(task: TaskSpec) -> list[str]:
+    """The parts at the object's top (an opening, a lid) that the task keeps free."""
+    return [p for p in task.avoid_parts if p in TOP_PARTS]
+
+
 def _body_below_kept_top(task: TaskSpec) -> bool:
     """True when the task may take the body and keeps the top free (a tin handed over by its body, its top clear).
 
@@ -264,7 +269,7 @@ def _body_below_kept_top(task: TaskSpec) -> bool:
     knowledge's approach says for the object; a grasp on a handle (a mug's, a kettle's) is
     not: the handle stands beside the top.
     """
-    return "body" in task.grasp_parts and any(p in TOP_PARTS for p in task.avoid_parts)
+    return "body" in task.grasp_parts and bool(_kept_tops(task))
 
 
 def _body_from_above(d: Descriptor, task: TaskSpec, role: str, cfg: RuleCriticConfig) -> str | None:
@@ -289,7 +294,7 @@ def _covers_top(d: Descriptor, task: TaskSpec, side_only: bool, object_height_m:
 
     if object_height_m is None:
         return None
-    kept_tops = [p for p in task.avoid_parts if p in TOP_PARTS]
+    kept_tops = _kept_tops(task)
     if only_untouched(task.action, task.target_object, kept_tops):  # a rim kept untouched, not clear (hanging)
         clearance = cfg.touch_only_clearance_m
         rule, limit = "task:touch_only_clearance_m", f"touch_only_clearance_m {clearance * 100:.1f} cm"
@@ -332,19 +337,19 @@ def _audit(d: Descriptor, task: TaskSpec, role: str, side_only: bool, heights: t
     on_grasp_part = role.startswith("grasp:") and role[6:] in task.grasp_parts
     tier = task.grasp_parts.index(role[6:]) if on_grasp_part else len(task.grasp_parts)
     what = f"on the {role[6:]} ({d.part_label})" if on_grasp_part else where
-    near_top = _within_full_top_clearance(d, task, side_only, object_height_m, cfg)
+    near_top = _near_top(d, task, side_only, object_height_m, cfg)
     return CandidateAudit(d.id, 3, tier, utility, f"{what}, tilt {d.approach_tilt_deg:.0f} deg, {d.z_tag} third, "
                                                   f"{d.arm_alignment.replace('_', ' ')}"
                           + (f", {(object_height_m or 0.0) * 100 - d.z_m * 100:.1f} cm below the top (less than "
                              f"{cfg.top_clearance_m * 100:.1f} cm)" if near_top else ""), near_top)
 
 
-def _within_full_top_clearance(d: Descriptor, task: TaskSpec, side_only: bool, object_height_m: float | None,
-                               cfg: RuleCriticConfig) -> bool:
-    """Whether an accepted grasp keeps only the top clearance the height fraction shortened (see the module docs)."""
+def _near_top(d: Descriptor, task: TaskSpec, side_only: bool, object_height_m: float | None,
+              cfg: RuleCriticConfig) -> bool:
+    """Whether an accepted grasp's palm edge comes nearer a top kept clear than the full clearance allows."""
     if not side_only or object_height_m is None:
         return False
-    kept_tops = [p for p in task.avoid_parts if p in TOP_PARTS]
+    kept_tops = _kept_tops(task)
     if not kept_tops or only_untouched(task.action, task.target_object, kept_tops):
         return False
     # the palm's front edge rises above the centre by its offset along a downward-tilted approach plus its half
