@@ -140,6 +140,34 @@ def test_semantic_isolation_keeps_grasps_on_the_handle(hammer_scene):
     assert selection.record.stage("propose").output["seed_region"] == "task region"
 
 
+def test_the_hold_model_finds_the_hammers_centre_of_mass_and_judges_every_candidate():
+    from tograsp.sim.world import SceneConfig, SimWorld
+
+    with SimWorld.from_seed(0, "hammer", scene=SceneConfig(family="hammer", split="tune")) as world:
+        observation = world.render("angled").observation
+        body = world.object_body[1]
+        true_com, true_mass = world.data.xipos[body].copy(), float(world.model.body_subtreemass[body])
+    selection = select_grasp(observation, "Hammer a nail with the hammer.", _config(observation,
+                                                                                    semantic_isolation=True))
+    model = selection.record.stage("describe").output["mass_model"]
+    assert "head 7850 kg/m3" in model["how"]  # the steel head weighs more than the handle
+    # base frame = world frame here; the hidden underside and the height field cost about a centimetre
+    assert np.linalg.norm(np.asarray(model["com_m"][:2]) - true_com[:2]) < 0.03
+    assert 0.2 <= model["mass_kg"] <= 1.0 and 0.2 <= true_mass <= 1.0  # within the catalogue range
+    rows = selection.record.stage("describe").output["candidates"]
+    assert rows and all(isinstance(r["predicted_hold"], bool) and r["hold_margin"] >= 0 for r in rows)
+    for d in selection.descriptors:  # the distance is the grasp centre's to the recorded centre of mass
+        grasp = next(g for g in selection.ranked if g.candidate_id == d.id) if any(
+            g.candidate_id == d.id for g in selection.ranked) else None
+        if grasp is not None:
+            assert d.com_offset_m == pytest.approx(np.linalg.norm(grasp.T_base_from_grasp[:3, 3] - model["com_m"]),
+                                                   abs=1e-3)
+    off = select_grasp(observation, "Hammer a nail with the hammer.", _config(observation, semantic_isolation=True,
+                                                                              hold_model=False))
+    assert off.record.stage("describe").output["mass_model"] is None
+    assert all(d.predicted_hold is None for d in off.descriptors)
+
+
 def test_without_part_isolation_the_task_region_is_the_whole_target(hammer_scene):
     observation, _ = hammer_scene
     sentence = "Hammer a nail with the hammer."

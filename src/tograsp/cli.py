@@ -593,6 +593,10 @@ def _cmd_bench_protocol(args: argparse.Namespace) -> int:
     lines += [f"arm {result['config']['arm']} {g}: {a['rejected']} of {a['checked']} candidates out of reach, "
               f"{a['trials_with_none_feasible']} trials with none in reach"
               for g, a in result.get("arm_feasibility", {}).items()]
+    hold = result.get("hold_confusion", {}).get("all")
+    if hold and hold["executed"]:
+        lines.append(f"hold model on {hold['executed']} first executions: predicted hold {hold['predicted_hold']}, "
+                     f"predicted slip {hold['predicted_slip']}, agreement {hold['agreement'] * 100:.0f}%")
     return _bench_report(args, result, args.per_trial, lines)
 
 

@@ -70,6 +70,7 @@ from tograsp.core.stage_results import (
 )
 from tograsp.grasping.antipodal import AntipodalConfig
 from tograsp.grasping.descriptors import DescriptorConfig, describe_grasps, descriptor_table
+from tograsp.grasping.hold import HoldConfig, MassEstimate, target_hold_model
 from tograsp.grasping.kinematics import ArmFeasibilityConfig, arm_preset, check_arm_feasibility
 from tograsp.grasping.overlay import draw_candidate_overlay, overlay_crop_box
 from tograsp.grasping.reachability import ReachabilityConfig, apply_gate, check_reachable
@@ -82,7 +83,7 @@ from tograsp.reasoning.knowledge import ACTIONS, part_cue, touch_only_cues
 from tograsp.reasoning.objects import ObjectChoice, ObjectSize
 from tograsp.reasoning.reasoners import Critic, Reasoner
 from tograsp.reasoning.rule_critic import RuleCriticConfig
-from tograsp.reasoning.select import label_matches
+from tograsp.reasoning.select import label_matches, part_roles_by_label
 from tograsp.reasoning.vlm_client import ChatClient, start_decision
 
 if TYPE_CHECKING:
@@ -168,6 +169,12 @@ class PipelineConfig:
         IK settings.
     descriptors : DescriptorConfig
         Descriptor thresholds.
+    hold_model : bool
+        Run the hold model (:mod:`tograsp.grasping.hold`) on the candidates: its verdict, margin and
+        centre-of-mass distance join each descriptor (and the table the critic reads), and the mass
+        estimate is recorded in the ``describe`` stage.
+    hold : HoldConfig
+        The hold model's parameters.
     min_task_confidence : float
         When a stage needs the task (semantic isolation or a task-aware critic), a parsed
         task with less confidence is declined (:class:`~tograsp.core.errors.InstructionError`,
@@ -206,6 +213,8 @@ class PipelineConfig:
     arm: str | None = None
     arm_feasibility: ArmFeasibilityConfig = field(default_factory=ArmFeasibilityConfig)
     descriptors: DescriptorConfig = field(default_factory=DescriptorConfig)
+    hold_model: bool = True
+    hold: HoldConfig = field(default_factory=HoldConfig)
     min_task_confidence: float = 0.6
     max_candidates: int = 10
     pregrasp_offset_m: float = 0.10
@@ -504,7 +513,7 @@ def _decide(observation: Observation, instruction: str, cfg: PipelineConfig, rea
 
     candidates = reachable.subset(np.arange(min(len(reachable), cfg.max_candidates)))
     with recorder.stage("describe", "descriptors") as slot:
-        described = _describe(slot, observation, candidates, scene, grounding, gripper, cfg)
+        described = _describe(slot, observation, candidates, scene, grounding, gripper, cfg, task)
 
     why_empty = _why_no_candidate(scene, grounding, grasps_cam, reachable, filtered, passed_gate)
     with recorder.stage("critic", critic.name if critic is not None else "geometric:best-score") as slot:
@@ -989,10 +998,25 @@ class _Described:
 
 
 def _describe(slot: _Slot, observation: Observation, candidates: GraspSet, scene: _SceneObjects,
-              grounding: _Grounding, gripper: GripperGeometry, cfg: PipelineConfig) -> _Described:
-    """Stage 7: descriptors and the numbered overlay the critic reads."""
+              grounding: _Grounding, gripper: GripperGeometry, cfg: PipelineConfig, task: TaskSpec | None = None
+              ) -> _Described:
+    """Stage 7: descriptors (with the hold model's verdicts) and the numbered overlay the critic reads."""
     descriptors = describe_grasps(candidates, observation, scene.table_z_m, scene.top_z_m, grounding.parts,
                                   cfg.descriptors)
+    mass: MassEstimate | None = None
+    if cfg.hold_model and descriptors:
+        parts = grounding.parts
+        roles = part_roles_by_label(task, parts.labels) if parts is not None and task is not None else {}
+        names = {k: (roles.get(label, "other").split(":", 1)[1] if ":" in roles.get(label, "other") else None)
+                 for k, label in enumerate(parts.labels)} if parts is not None else {}
+        model = target_hold_model(observation, scene.target_mask, parts, names,
+                                  task.target_object if task is not None else None, scene.table_z_m, candidates,
+                                  gripper, cfg.hold)
+        if model is not None:
+            mass, holds = model
+            descriptors = tuple(dataclasses.replace(d, predicted_hold=h.holds, hold_margin=min(h.margin, 1000.0),
+                                                    hold_limiting=h.limiting, com_offset_m=h.com_offset_m)
+                                for d, h in zip(descriptors, holds, strict=True))
     clear = grounding.clear_mask
     if clear is not None and clear.any() and descriptors:
         T_cam_from_base = invert_transform(observation.T_base_from_cam)
@@ -1008,7 +1032,10 @@ def _describe(slot: _Slot, observation: Observation, candidates: GraspSet, scene
     table = descriptor_table(descriptors)
     image = draw_candidate_overlay(observation, candidates, descriptors, gripper, None, crop=crop)
     slot.result = DescribeResult(scene.table_z_m, scene.top_z_m, tuple(table),
-                                 None if crop is None else tuple(int(c) for c in crop))
+                                 None if crop is None else tuple(int(c) for c in crop),
+                                 None if mass is None else {"mass_kg": round(mass.mass_kg, 4),
+                                                            "com_m": [round(c, 4) for c in mass.com_m],
+                                                            "volume_m3": mass.volume_m3, "how": mass.how})
     return _Described(descriptors, table, image, crop)
 
 

@@ -36,6 +36,24 @@ def test_counts_match_the_trials():
     assert 0.0 <= result["tests"]["D_vs_A"]["p_value"] <= 1.0
     for row in rows:  # one attempt counts; the retry row continues the same executions
         assert row["attempts"] <= 1 and (not row["task_valid"] or row["task_valid_with_retry"])
+    executed = [r for r in rows if r.get("first_held") is not None]
+    confusion = result["hold_confusion"]["all"]  # the hold model's verdict on each first execution, tallied
+    assert confusion["executed"] == len(executed) > 0
+    assert confusion["predicted_hold"]["held"] == sum(r["predicted_hold"] and r["first_held"] for r in executed)
+    assert sum(confusion["predicted_hold"].values()) + sum(confusion["predicted_slip"].values()) == len(executed)
+
+
+def test_the_hold_confusion_table_counts_each_cell():
+    from tograsp.bench.protocol import hold_confusion
+
+    rows = [{"predicted_hold": True, "first_held": True}, {"predicted_hold": True, "first_held": False},
+            {"predicted_hold": False, "first_held": False}, {"predicted_hold": False, "first_held": False},
+            {"predicted_hold": None, "first_held": True}, {"predicted_hold": True}]
+    table = hold_confusion(rows)
+    assert table["predicted_hold"] == {"held": 1, "dropped": 1}
+    assert table["predicted_slip"] == {"held": 0, "dropped": 2}
+    assert table["executed"] == 4 and table["agreement"] == 0.75
+    assert hold_confusion([])["agreement"] is None
 
 
 def test_wilson_and_fisher_match_known_values():

@@ -287,6 +287,14 @@ def test_protocol_tables_equal_the_json_and_its_intervals():
     outcomes = Counter(cell["data-outcome"] for cell in page.trials)
     assert outcomes["valid"] == sum(t["task_valid"] for t in data["trials"])
     assert len(page.trials) == len(data["trials"])
+    header, *rows = page.table("hold-confusion")  # the hold model against the simulated outcome
+    assert header[0] == "group" and [r[0] for r in rows] == list(data["hold_confusion"])
+    for name, *cells in rows:
+        stored = data["hold_confusion"][name]
+        assert [int(c) for c in cells[:5]] == [stored["predicted_hold"]["held"], stored["predicted_hold"]["dropped"],
+                                               stored["predicted_slip"]["held"], stored["predicted_slip"]["dropped"],
+                                               stored["executed"]]
+        assert cells[5] == f"{stored['agreement'] * 100:.0f}%"
 
 
 def test_a_hand_made_protocol_with_count_strings_only():

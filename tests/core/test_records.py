@@ -66,6 +66,13 @@ def test_descriptor_validation():
     for bad in (-0.01, float("nan"), float("inf")):
         with pytest.raises(InputError, match="keep_free_clearance_m"):
             Descriptor(1, (1, 2), 0.5, 10.0, "neutral", 0.1, "upper", keep_free_clearance_m=bad)
+    held = Descriptor(1, (1, 2), 0.5, 10.0, "neutral", 0.1, "upper", predicted_hold=True, hold_margin=2.5,
+                      hold_limiting="torsion", com_offset_m=0.04)
+    assert (held.predicted_hold, held.hold_margin, held.hold_limiting, held.com_offset_m) == (True, 2.5, "torsion",
+                                                                                             0.04)
+    for name, bad in (("hold_margin", -1.0), ("com_offset_m", float("nan")), ("hold_limiting", "gravity")):
+        with pytest.raises(InputError, match=name):
+            Descriptor(1, (1, 2), 0.5, 10.0, "neutral", 0.1, "upper", **{name: bad})
 
 
 def test_decision_rules():

@@ -485,3 +485,38 @@ def test_the_clearance_bonus_prefers_the_grasp_farther_from_what_is_kept_free():
     with pytest.raises(ConfigError, match="clearance_scale_m"):
         RuleCriticConfig(clearance_scale_m=0.0)
     assert RuleCriticConfig.for_gripper("robotiq_2f85").clearance_scale_m == pytest.approx(0.035 + 0.02)
+
+
+def test_a_grasp_predicted_to_slip_ranks_after_every_grasp_predicted_to_hold_with_its_numbers():
+    strong = dataclasses.replace(desc(1, score=0.9, tilt=0, z=0.015, part="narrow end"), predicted_hold=False,
+                                 hold_margin=0.62, hold_limiting="torsion", com_offset_m=0.14)
+    weak = dataclasses.replace(desc(2, score=0.3, tilt=0, z=0.015, part="narrow end"), predicted_hold=True,
+                               hold_margin=3.1, hold_limiting="torsion", com_offset_m=0.04)
+    result = rule_critic(HAMMER, [strong, weak])
+    assert result.decision.ranked_ids == (2, 1)  # the slip stays in the list, last, for a retry
+    slip = audit_of(result, 1)
+    assert slip.slips and slip.level == 3 and slip.rule == "hold:slip_margin"
+    assert "0.62" in slip.reason and "torsion" in slip.reason and "14.0 cm" in slip.reason
+    assert "rejected (hold)" in result.decision.kinematic_analysis
+    assert "1 of them predicted not to hold" in result.decision.reasoning
+    off = rule_critic(HAMMER, [strong, weak], RuleCriticConfig(hold_rule=False))
+    assert off.decision.ranked_ids == (1, 2) and not audit_of(off, 1).slips
+
+
+def test_when_no_grasp_is_predicted_to_hold_the_ranking_is_kept_and_the_decision_says_so():
+    rows = [dataclasses.replace(desc(i, score=s, tilt=0, z=0.015, part="narrow end"), predicted_hold=False,
+                                hold_margin=0.0, hold_limiting="contact", com_offset_m=0.05)
+            for i, s in ((1, 0.4), (2, 0.8))]
+    result = rule_critic(HAMMER, rows)
+    assert result.decision.ranked_ids == (2, 1) and result.decision.source == "rule"
+    assert all(a.rule == "hold:contact" for a in result.audits)
+    assert "none is predicted to hold" in result.decision.reasoning
+
+
+def test_the_centre_of_mass_bonus_prefers_the_grasp_nearer_the_centre_of_mass():
+    far = dataclasses.replace(desc(1, score=0.55, tilt=0, z=0.015, part="narrow end"), com_offset_m=0.09)
+    near = dataclasses.replace(desc(2, score=0.5, tilt=0, z=0.015, part="narrow end"), com_offset_m=0.01)
+    assert rule_critic(HAMMER, [far, near]).decision.ranked_ids == (1, 2)  # off by default
+    assert rule_critic(HAMMER, [far, near], RuleCriticConfig(com_bonus=0.2)).decision.ranked_ids == (2, 1)
+    with pytest.raises(ConfigError):
+        RuleCriticConfig(com_scale_m=0.0)

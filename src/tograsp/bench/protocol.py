@@ -156,9 +156,11 @@ def run_protocol(config: ProtocolConfig | None = None) -> dict[str, Any]:
                                            "decision_source": selection.decision.source, "attempts": 0,
                                            "held": False, "task_valid": False, "reasons": ["no reachable candidate"],
                                            "task_valid_with_retry": False}
+                    row.update(_predicted_hold(selection))
                     if selection.ranked:
                         robot = SimRobot(world)
                         report = execute_ranked(robot, selection.ranked, budget)
+                        row["first_held"] = bool(robot.outcomes[0].held) if robot.outcomes else None
                         held, valid, reasons = _within(robot.outcomes, task_name, cfg.max_attempts)
                         _, valid_retry, _ = _within(robot.outcomes, task_name, max(cfg.retry_attempts, 1))
                         row.update(attempts=min(len(report.attempts), cfg.max_attempts), held=held, task_valid=valid,
@@ -170,6 +172,32 @@ def run_protocol(config: ProtocolConfig | None = None) -> dict[str, Any]:
                 logger.info("%s group %s seed %d: held %s, task-valid %s", task_name, group, seed, row["held"],
                             row["task_valid"])
     return _summarise(cfg, rows, time.perf_counter() - started)
+
+
+def _predicted_hold(selection: Any) -> dict[str, Any]:
+    """The hold model's verdict on the first grasp of the ranking: ``predicted_hold`` (None: nothing ranked, or no
+    model), ``hold_margin`` and ``hold_limited_by``."""
+    first = selection.ranked[0].candidate_id if selection.ranked else None
+    d = next((d for d in selection.descriptors if d.id == first), None)
+    return {"predicted_hold": None if d is None else d.predicted_hold,
+            "hold_margin": None if d is None or d.hold_margin is None else round(d.hold_margin, 3),
+            "hold_limited_by": None if d is None else d.hold_limiting}
+
+
+def hold_confusion(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Predicted hold / slip against held / dropped, over the rows whose first grasp was executed and judged.
+
+    Returns
+    -------
+    dict
+        ``{"predicted_hold": {"held": n, "dropped": n}, "predicted_slip": {...}, "executed": n,
+        "agreement": share or None}``.
+    """
+    judged = [r for r in rows if r.get("first_held") is not None and r.get("predicted_hold") is not None]
+    table = {f"predicted_{p}": {o: sum((r["predicted_hold"] is (p == "hold")) and (r["first_held"] is (o == "held"))
+                                       for r in judged) for o in ("held", "dropped")} for p in ("hold", "slip")}
+    agree = table["predicted_hold"]["held"] + table["predicted_slip"]["dropped"]
+    return {**table, "executed": len(judged), "agreement": agree / len(judged) if judged else None}
 
 
 def _arm_summary(rows: list[dict[str, Any]]) -> dict[str, int]:
@@ -212,4 +240,5 @@ def _summarise(cfg: ProtocolConfig, rows: list[dict[str, Any]], total_s: float) 
             tests[f"D_vs_{other}"] = {"p_value": fisher_p(d.successes, d.trials, o.successes, o.trials),
                                       "test": "Fisher's exact, two-sided"}
     result["tests"] = tests
+    result["hold_confusion"] = {"all": hold_confusion(rows), **{g: hold_confusion(of(None, g)) for g in cfg.groups}}
     return result

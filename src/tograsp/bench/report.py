@@ -526,6 +526,25 @@ def _protocol(result: Mapping[str, Any], ctx: _Context) -> str:
         parts.append("<h3>Failure modes</h3>")
         parts.append(_table("failure-modes", "Failure modes per group (trials)", ["failure mode", *groups], rows,
                             numeric=range(1, len(groups) + 1)))
+    confusion = result.get("hold_confusion")
+    if isinstance(confusion, Mapping) and confusion:
+        rows = []
+        for name, cell in confusion.items():
+            cell = _mapping(cell, f"{where}: hold_confusion.{name}")
+            hold = _mapping(_get(cell, "predicted_hold", f"{where}: hold_confusion.{name}"),
+                            f"{where}: hold_confusion.{name}.predicted_hold")
+            slip = _mapping(_get(cell, "predicted_slip", f"{where}: hold_confusion.{name}"),
+                            f"{where}: hold_confusion.{name}.predicted_slip")
+            counts = [_count(table.get(o, 0), f"{where}: hold_confusion.{name}") for table in (hold, slip)
+                      for o in ("held", "dropped")]
+            executed = sum(counts)
+            agreement = f"{(counts[0] + counts[3]) / executed * 100:.0f}%" if executed else "-"
+            rows.append([str(name), *counts, executed, agreement])
+        parts.append("<h3>Hold model against the simulator</h3>")
+        parts.append(_table("hold-confusion", "Predicted hold or slip of the first executed grasp against the "
+                            "simulated outcome (executions)",
+                            ["group", "predicted hold, held", "predicted hold, dropped", "predicted slip, held",
+                             "predicted slip, dropped", "executed", "agreement"], rows, numeric=range(1, 7)))
     parts.append(_failures_from_trials(result, ctx, tasks, "group"))
     return "".join(parts)
 

@@ -34,6 +34,7 @@ ArmAlignment = Literal["facing_outwards", "facing_inwards", "neutral"]
 HeightTag = Literal["upper", "middle", "lower"]
 _ARM_ALIGNMENTS = ("facing_outwards", "facing_inwards", "neutral")
 _HEIGHT_TAGS = ("upper", "middle", "lower")
+_HOLD_LIMITS = ("sliding", "torsion", "tipping", "contact")
 
 
 def _check_text(value: object, name: str, *, allow_empty: bool = True) -> str:
@@ -226,6 +227,15 @@ class Descriptor:
         the seen points of the parts the task keeps free
         (:func:`tograsp.grasping.region.hand_clearance`); None when no part is kept free or
         none is seen.
+    predicted_hold : bool or None
+        The hold model's verdict (:mod:`tograsp.grasping.hold`); None when it did not run.
+    hold_margin : float or None
+        Its smallest capacity/load ratio (>= 0; capped at 1000), None when it did not run.
+    hold_limiting : str or None
+        What sets the margin: ``"sliding"``, ``"torsion"``, ``"tipping"`` or ``"contact"``
+        (too few seen points between the pads).
+    com_offset_m : float or None
+        Distance from the fingertip centre to the estimated centre of mass, metres.
     """
 
     id: int
@@ -237,6 +247,10 @@ class Descriptor:
     z_tag: HeightTag
     part_label: str | None = None
     keep_free_clearance_m: float | None = None
+    predicted_hold: bool | None = None
+    hold_margin: float | None = None
+    hold_limiting: str | None = None
+    com_offset_m: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.id, (int, np.integer)) or self.id < 0:
@@ -259,6 +273,17 @@ class Descriptor:
             if clearance < 0:
                 raise InputError(describe("keep_free_clearance_m", "a distance >= 0 in metres, or None", clearance))
             set_field(self, "keep_free_clearance_m", clearance)
+        if self.predicted_hold is not None:
+            set_field(self, "predicted_hold", bool(self.predicted_hold))
+        for name in ("hold_margin", "com_offset_m"):
+            value = getattr(self, name)
+            if value is not None:
+                number = float(check_finite(value, name, ()))
+                if number < 0:
+                    raise InputError(describe(name, "a number >= 0, or None", number))
+                set_field(self, name, number)
+        if self.hold_limiting not in (None, *_HOLD_LIMITS):
+            raise InputError(describe("hold_limiting", f"one of {_HOLD_LIMITS} or None", repr(self.hold_limiting)))
 
 
 @dataclass(frozen=True)

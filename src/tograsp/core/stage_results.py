@@ -354,12 +354,16 @@ class DescribeResult:
         The descriptor table the critic reads (one row per candidate ID).
     overlay_crop_px : tuple of int or None
         ``(u0, v0, u1, v1)`` of the zoomed overlay in full-image pixels.
+    mass_model : dict or None
+        The hold model's estimate of the target (:class:`tograsp.grasping.hold.MassEstimate`:
+        ``mass_kg``, ``com_m`` in the base frame, ``volume_m3``, ``how``); None when it did not run.
     """
 
     table_z_m: float = 0.0
     object_top_z_m: float = 0.0
     candidates: tuple[JsonRow, ...] = ()
     overlay_crop_px: tuple[int, ...] | None = None
+    mass_model: JsonRow | None = None
 
 
 @dataclass(frozen=True)

@@ -215,6 +215,10 @@ def descriptor_table(descriptors: tuple[Descriptor, ...]) -> list[dict]:
             "part": d.part_label,
             **({} if d.keep_free_clearance_m is None
                else {"keep_free_clearance_cm": round(d.keep_free_clearance_m * 100, 1)}),
+            **({} if d.predicted_hold is None
+               else {"predicted_hold": d.predicted_hold, "hold_margin": round(min(d.hold_margin or 0.0, 1000.0), 2),
+                     "hold_limited_by": d.hold_limiting,
+                     "com_distance_cm": None if d.com_offset_m is None else round(d.com_offset_m * 100, 1)}),
         }
         for d in descriptors
     ]

@@ -43,7 +43,9 @@ Level 2 - Task validity: the task's functional region must stay free. For pourin
   opening, lid and spout stay clear and the gripper must not cover the top from above;
   for tool use, take the handle and leave the working part (head, blade, tines, bowl,
   bristles, teeth) free.
-Level 3 - Optimisation: among the grasps that pass levels 1 and 2, prefer higher
+Level 3 - Hold: a grasp predicted to slip (predicted_hold false) ranks after every grasp
+  predicted to hold; prefer grasps nearer the centre of mass when the task allows it.
+Level 4 - Optimisation: among the grasps that pass levels 1 to 3, prefer higher
   proposal score, a natural approach tilt and arm alignment, and the body height that
   suits the task.
 
@@ -53,7 +55,11 @@ horizontal side grasp); arm_alignment (facing_outwards = the hand points away fr
 the robot base, facing_inwards = towards it); z_height_cm (above the table); z_tag
 (upper, middle or lower third of the object); part (the geometric part cue the grasp
 centre falls in, when known); keep_free_clearance_cm (when parts are kept free: how close
-the hand comes to the nearest of them, fingers and palm; more is safer).
+the hand comes to the nearest of them, fingers and palm; more is safer); predicted_hold,
+hold_margin, hold_limited_by, com_distance_cm (a physical model of the grip at lift: whether
+the pads' friction carries the object's weight and the torque of its estimated centre of mass,
+the smallest capacity/load ratio, what limits it, and how far the centre of mass lies from the
+grasp).
 
 Answer with exactly one JSON object and nothing else:
 {"functional_constraint": "<what the task needs kept free>",

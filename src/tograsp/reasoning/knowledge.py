@@ -27,7 +27,8 @@ from tograsp.core.errors import InputError, describe
 
 __all__ = ["ObjectKnowledge", "ActionKnowledge", "OBJECTS", "ACTIONS", "find_object", "find_action",
            "part_cue", "part_named", "touch_only_cues", "touch_only_parts", "only_untouched", "Approach",
-           "ActionRole", "PART_WORDS", "PLACES", "VERB_SYNONYMS"]
+           "ActionRole", "PART_WORDS", "PLACES", "VERB_SYNONYMS", "MASS_KG", "PART_DENSITIES", "HOLLOW_DENSITY_KG_M3",
+           "SOLID_DENSITY_KG_M3"]
 
 Approach = Literal["side", "top", "any"]
 ActionRole = Literal["task", "transfer", "generic"]
@@ -433,6 +434,37 @@ def _actions() -> dict[str, ActionKnowledge]:
 OBJECTS: Mapping[str, ObjectKnowledge] = _objects()
 #: Canonical action -> knowledge.
 ACTIONS: Mapping[str, ActionKnowledge] = _actions()
+
+#: Catalogue mass ranges (low, high), kilograms, of each object empty, rounded outwards (the hold model clips its
+#: estimate to them, :mod:`tograsp.grasping.hold`). Sources: retail and catalogue listings of each kind -- 16 oz
+#: claw hammers 0.55-0.75 kg, 8 oz to 0.35, 20-24 oz framing hammers to 1 kg; 11 oz ceramic mugs 0.28-0.40 kg;
+#: 350-500 ml stainless tumblers 0.25-0.45 kg; stovetop and electric kettles 0.6-1.6 kg; porcelain teacups
+#: 0.10-0.25 kg, espresso cups 0.08-0.15; stainless table knives 0.05-0.12, chef's knives to 0.3; forks and
+#: spoons 0.02-0.09; combs 0.01-0.04; pastry and paint brushes 0.02-0.15; saucepans and stockpots 0.8-4; frying
+#: pans 0.5-3; turners 0.05-0.2; ladles 0.08-0.3; screwdrivers 0.03-0.3; vacuum flasks 0.3-1.2. Packaged goods
+#: (box, carton, tin, bottle) range from empty to full.
+MASS_KG: Mapping[str, tuple[float, float]] = {
+    "hammer": (0.2, 1.0), "mug": (0.2, 0.55), "travel mug": (0.15, 0.5), "kettle": (0.5, 1.8), "cup": (0.06, 0.4),
+    "knife": (0.03, 0.3), "fork": (0.015, 0.1), "spoon": (0.01, 0.1), "comb": (0.005, 0.05), "brush": (0.015, 0.2),
+    "pot": (0.6, 4.0), "frying pan": (0.4, 3.0), "spatula": (0.04, 0.25), "ladle": (0.06, 0.35),
+    "screwdriver": (0.02, 0.35), "thermos": (0.25, 1.3), "box": (0.02, 1.2), "carton": (0.02, 1.2),
+    "tin": (0.01, 0.5), "bottle": (0.02, 1.7),
+}
+#: Density of solid parts no row below names: between wood (500-750 kg/m3) and plastics (900-1400 kg/m3)
+#: (engineering material tables).
+SOLID_DENSITY_KG_M3 = 800.0
+#: Effective density of an empty vessel's body, its mass over its outer volume: an 11 oz mug 0.33 kg in about
+#: 0.5 l (660), a 16 oz tumbler 0.35 kg in 0.8 l (440), a kettle 1 kg in 2.5 l (400) (the catalogue masses
+#: above over catalogue dimensions); 500 for every upright container.
+HOLLOW_DENSITY_KG_M3 = 500.0
+#: (object, part) -> density, kg/m3, of parts made of metal on most real objects: carbon steel 7850 (hammer heads,
+#: screwdriver shafts), stainless steel 7900-8000 (blades, forks and spoons whole, ladle bowls, turner blades)
+#: (engineering material tables).
+PART_DENSITIES: Mapping[tuple[str, str], float] = {
+    ("hammer", "head"): 7850.0, ("screwdriver", "shaft"): 7850.0, ("screwdriver", "tip"): 7850.0,
+    ("knife", "blade"): 7900.0, ("fork", "tines"): 7900.0, ("fork", "handle"): 7900.0, ("spoon", "bowl"): 7900.0,
+    ("spoon", "handle"): 7900.0, ("ladle", "bowl"): 7900.0, ("spatula", "blade"): 7900.0,
+}
 
 #: General words for parts -> the part names they may mean, tried in order against the object's
 #: parts (an object's own :attr:`ObjectKnowledge.part_words` are tried first).

@@ -17,8 +17,14 @@ the paper's hierarchy in order:
    each, when the height fraction shortened the top clearance (a short container),
    grasps that keep the full ``top_clearance_m`` below the top rank before those that
    keep only the shortened one (the hand's palm may reach a lid the depth did not find).
-3. **Optimisation**: within a tier, rank by proposal score plus small bonuses for the
-   task's preferred height tags and for an outward-facing arm alignment.
+3. **Hold**: a candidate the hold model (:mod:`tograsp.grasping.hold`, the descriptor's
+   ``predicted_hold``) predicts to slip, or to close on too few seen points, is rejected with
+   its margin and what limits it (rule ``"hold:slip_margin"`` or ``"hold:contact"``); it stays
+   in the ranked list after every candidate predicted to hold, so a retry may still take it.
+   When no candidate is predicted to hold, the decision says so.
+4. **Optimisation**: within a tier, rank by proposal score plus small bonuses for the
+   task's preferred height tags, for an outward-facing arm alignment and (``com_bonus``) for a
+   grasp near the estimated centre of mass.
 
 The reply is a :class:`~tograsp.core.records.Decision` with the same fields as the
 VLM's, plus a per-candidate audit. When every candidate is rejected, the configured
@@ -142,6 +148,15 @@ class RuleCriticConfig:
         above the centre of an approach tilted ``t`` from straight down. Ranking only: a grasp
         whose palm edge comes nearer the top than :data:`LID_BAND_M` + :data:`TOP_MARGIN_M`
         ranks after those of its tier that keep that distance (``CandidateAudit.near_top``).
+    hold_rule : bool
+        Apply the hold rule (step 3); off, the hold model's verdict is only reported.
+    com_bonus : float
+        Added, times ``1 - min(com_offset_m / com_scale_m, 1)``, for a grasp near the estimated
+        centre of mass (the descriptor's ``com_offset_m``). Off (0) by default: see the docs'
+        hold section for what was measured.
+    com_scale_m : float
+        The distance from the centre of mass at which the bonus is gone: 10 cm, a third of a
+        claw hammer (a design choice).
     """
 
     max_tilt_deg: float = 110.0
@@ -158,6 +173,9 @@ class RuleCriticConfig:
     fallback_on_avoided: bool = False
     palm_offset_m: float = gripper_preset("franka").finger_length_m
     palm_half_height_m: float = gripper_preset("franka").palm_height_m / 2
+    hold_rule: bool = True
+    com_bonus: float = 0.0
+    com_scale_m: float = 0.1
 
     @classmethod
     def for_gripper(cls, gripper: str | GripperGeometry, **overrides: Any) -> RuleCriticConfig:
@@ -180,6 +198,11 @@ class RuleCriticConfig:
         if self.when_none_valid not in ("fallback", "abstain"):
             raise ConfigError(describe("RuleCriticConfig.when_none_valid", "'fallback' or 'abstain'",
                                        repr(self.when_none_valid)))
+        if not isinstance(self.hold_rule, bool):
+            raise ConfigError(describe("RuleCriticConfig.hold_rule", "true or false", repr(self.hold_rule)))
+        if isinstance(self.com_scale_m, bool) or not isinstance(self.com_scale_m, (int, float)) \
+                or not self.com_scale_m > 0:
+            raise ConfigError(describe("RuleCriticConfig.com_scale_m", "a distance > 0 in metres", self.com_scale_m))
         if not isinstance(self.fallback_on_avoided, bool):
             raise ConfigError(describe("RuleCriticConfig.fallback_on_avoided", "true or false",
                                        repr(self.fallback_on_avoided)))
@@ -188,7 +211,7 @@ class RuleCriticConfig:
             raise ConfigError(describe("RuleCriticConfig.clearance_scale_m", "a distance > 0 in metres",
                                        self.clearance_scale_m))
         for name in ("min_height_m", "top_clearance_m", "touch_only_clearance_m", "height_bonus", "outward_bonus",
-                     "clearance_bonus", "palm_offset_m", "palm_half_height_m"):
+                     "clearance_bonus", "palm_offset_m", "palm_half_height_m", "com_bonus"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not value >= 0:
                 raise ConfigError(describe(f"RuleCriticConfig.{name}", "a number >= 0", value))
@@ -224,8 +247,12 @@ class CandidateAudit:
     rule : str
         The rule that rejected it, ``"<level>:<name>"`` (``"safety:max_tilt_deg"``,
         ``"safety:min_height_m"``, ``"task:avoid_part"``, ``"task:top_down_tilt_deg"``,
-        ``"task:top_clearance"``, ``"task:touch_only_clearance_m"``, ``"task:body_from_above"``);
-        ``""`` when accepted. The reason gives the numbers and the limit that decided it.
+        ``"task:top_clearance"``, ``"task:touch_only_clearance_m"``, ``"task:body_from_above"``), or
+        the hold rule's ``"hold:slip_margin"`` / ``"hold:contact"`` for a candidate that passed safety
+        and task validity (``level`` 3) but is predicted not to hold; ``""`` when accepted. The reason
+        gives the numbers and the limit that decided it.
+    slips : bool
+        Rejected by the hold rule: ranked after every candidate predicted to hold.
     """
 
     id: int
@@ -235,6 +262,7 @@ class CandidateAudit:
     reason: str
     near_top: bool = False
     rule: str = ""
+    slips: bool = False
 
 
 @dataclass(frozen=True)
@@ -334,14 +362,30 @@ def _audit(d: Descriptor, task: TaskSpec, role: str, side_only: bool, heights: t
         utility += cfg.outward_bonus
     if d.keep_free_clearance_m is not None:
         utility += cfg.clearance_bonus * min(d.keep_free_clearance_m / cfg.clearance_scale_m, 1.0)
+    if d.com_offset_m is not None:
+        utility += cfg.com_bonus * (1.0 - min(d.com_offset_m / cfg.com_scale_m, 1.0))
     on_grasp_part = role.startswith("grasp:") and role[6:] in task.grasp_parts
     tier = task.grasp_parts.index(role[6:]) if on_grasp_part else len(task.grasp_parts)
     what = f"on the {role[6:]} ({d.part_label})" if on_grasp_part else where
     near_top = _near_top(d, task, side_only, object_height_m, cfg)
-    return CandidateAudit(d.id, 3, tier, utility, f"{what}, tilt {d.approach_tilt_deg:.0f} deg, {d.z_tag} third, "
-                                                  f"{d.arm_alignment.replace('_', ' ')}"
-                          + (f", {(object_height_m or 0.0) * 100 - d.z_m * 100:.1f} cm below the top (less than "
-                             f"{cfg.top_clearance_m * 100:.1f} cm)" if near_top else ""), near_top)
+    reason = (f"{what}, tilt {d.approach_tilt_deg:.0f} deg, {d.z_tag} third, {d.arm_alignment.replace('_', ' ')}"
+              + (f", {(object_height_m or 0.0) * 100 - d.z_m * 100:.1f} cm below the top (less than "
+                 f"{cfg.top_clearance_m * 100:.1f} cm)" if near_top else ""))
+    slip = _slip(d) if cfg.hold_rule else None
+    if slip is not None:
+        return CandidateAudit(d.id, 3, tier, utility, f"{reason}; {slip[1]}", near_top, slip[0], True)
+    return CandidateAudit(d.id, 3, tier, utility, reason, near_top)
+
+
+def _slip(d: Descriptor) -> tuple[str, str] | None:
+    """(rule, why) the hold model predicts the grasp not to hold, or None (it holds, or did not run)."""
+    if d.predicted_hold is not False:
+        return None
+    com = "" if d.com_offset_m is None else f", centre of mass {d.com_offset_m * 100:.1f} cm away"
+    if d.hold_limiting == "contact":
+        return "hold:contact", f"predicted not to hold: too few seen points between the pads{com}"
+    return "hold:slip_margin", (f"predicted to slip: hold margin {d.hold_margin or 0.0:.2f}, below the hold "
+                                f"model's min_margin ({d.hold_limiting}){com}")
 
 
 def _near_top(d: Descriptor, task: TaskSpec, side_only: bool, object_height_m: float | None,
@@ -387,7 +431,8 @@ def rule_critic(task: TaskSpec, descriptors: Sequence[Descriptor], config: RuleC
     ordered = sorted(descriptors, key=lambda d: d.id)
     audits = tuple(_audit(d, task, roles.get(d.part_label or "", "other"), side_only, heights, object_height_m,
                           cfg) for d in ordered)
-    accepted = sorted((a for a in audits if a.level == 3), key=lambda a: (a.tier, a.near_top, -a.utility, a.id))
+    accepted = sorted((a for a in audits if a.level == 3),
+                      key=lambda a: (a.slips, a.tier, a.near_top, -a.utility, a.id))
     keep = list(task.avoid_parts)
     constraint = (f"keep the {', '.join(keep)} of the {task.target_object} free" if keep
                   else f"hold the {task.target_object} stably")
@@ -396,7 +441,8 @@ def rule_critic(task: TaskSpec, descriptors: Sequence[Descriptor], config: RuleC
     if task.grasp_parts:
         constraint += f"; take it by the {' or '.join(task.grasp_parts)}"
     verdicts = {1: "rejected (safety)", 2: "rejected (task)", 3: "ok"}
-    analysis = "; ".join(f"{a.id}: {verdicts[a.level]} - {a.reason}" for a in audits)
+    analysis = "; ".join(f"{a.id}: {'rejected (hold)' if a.slips else verdicts[a.level]} - {a.reason}"
+                         for a in audits)
     if not accepted:
         reason = "the rule critic rejected every candidate"
         passed = [d for d, a in zip(ordered, audits, strict=True) if a.level > 1]
@@ -424,7 +470,10 @@ def rule_critic(task: TaskSpec, descriptors: Sequence[Descriptor], config: RuleC
         return RuleCriticResult(decision, audits)
     ranked = tuple(a.id for a in accepted)
     best = accepted[0]
-    reasoning = (f"{len(accepted)} of {len(audits)} candidates pass safety and task validity; "
+    slipping = sum(a.slips for a in accepted)
+    held = (f"; {slipping} of them predicted not to hold, ranked last" if slipping and not best.slips
+            else "; none is predicted to hold, so the ranking keeps them for retry" if slipping else "")
+    reasoning = (f"{len(accepted)} of {len(audits)} candidates pass safety and task validity{held}; "
                  f"ID {best.id} is first: {best.reason} (utility {best.utility:.3f}). {task.rationale[:1].upper()}"
                  f"{task.rationale[1:]}".strip())
     return RuleCriticResult(Decision(ranked, ranked[0], constraint, analysis, reasoning, "rule"), audits)

@@ -1,0 +1,408 @@
+"""Will a grasp hold? A quasi-static model of a parallel-jaw grasp at lift.
+
+Per candidate, from the target's seen points and the gripper's datasheet figures (pure
+functions, no simulator):
+
+1. **Mass model** (:func:`estimate_mass`). The target's points (base frame, z up) are binned
+   into vertical columns ``voxel_m`` on a side; each column is taken as solid from the table
+   up to its highest point (a height field: what one view cannot see under a surface is
+   assumed filled). A round body standing on the table is first completed by symmetry
+   (:mod:`tograsp.grasping.completion`), so its hidden back counts. Each column weighs its
+   volume times the density of the part its points belong to
+   (:data:`tograsp.reasoning.knowledge.PART_DENSITIES`: a hammer's steel head, a knife's steel
+   blade, a wooden or plastic handle; a container's body is hollow and gets the effective
+   density of an empty vessel, :data:`~tograsp.reasoning.knowledge.HOLLOW_DENSITY_KG_M3`). The mass is
+   then clipped to the object's catalogue mass range (:data:`~tograsp.reasoning.knowledge.MASS_KG`)
+   when the knowledge has one: the height field over-fills
+   what lies on edge or stands on a raised head. The centre of mass is the columns' weighted
+   centroid.
+2. **Loads at lift** (:func:`predict_holds`). With ``r`` from the fingertip centre to the
+   centre of mass and ``F = (0, 0, -m g)``, the gravity torque ``tau = r x F`` is split into
+   its part about the closing axis (the object turns between the pads: torsion) and its part
+   in the pads' plane (the object tips between them). The load itself, ``m g``, must be
+   carried by the pads' sliding friction.
+3. **Capacities**. Each jaw presses with the gripper's grip force ``N``
+   (``GripperGeometry.grip_force_n``); two pads carry ``2 mu N`` along their faces, resist
+   torsion with ``2 mu_t N`` (the soft-finger model: ``mu_t`` is a length, the torsional friction
+   per newton of normal force; MuJoCo's torsional coefficient), and resist tipping in their plane
+   with opposed friction forces ``w`` apart (a couple ``mu N w``, ``w`` the grasp width) plus the
+   normal force shifted across each contact patch, ``2 N e`` with ``e`` the patch's half extent
+   across the tipping axis (from the seen points between the jaws, at most half the pad).
+4. **Verdict**. The slip margin is the smallest capacity/load ratio; a grasp is predicted to
+   hold when the margin is at least ``min_margin`` and at least ``min_jaw_points`` seen points
+   of the target lie between the pads (jaws closing on nothing hold nothing).
+
+Every quantity is a coarse estimate and says so: the model ranks and explains grasps, it does
+not certify them. Frames and units: base frame (z up, the table's normal), metres, kilograms,
+newtons, newton-metres.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tograsp.core.errors import ConfigError, InputError, describe
+from tograsp.core.geometry import depth_to_points, transform_points
+from tograsp.core.grasps import GraspSet
+from tograsp.core.gripper import GripperGeometry
+from tograsp.core.observation import Observation
+from tograsp.core.records import Candidates
+
+__all__ = ["HoldConfig", "MassEstimate", "HoldPrediction", "estimate_mass", "predict_holds", "densities_for",
+           "target_hold_model", "GRAVITY_M_S2"]
+
+#: Standard gravity, m/s^2.
+GRAVITY_M_S2 = 9.80665
+
+
+@dataclass(frozen=True)
+class HoldConfig:
+    """Parameters of the hold model (see the module docstring).
+
+    Attributes
+    ----------
+    friction_coefficient : float
+        Sliding friction between pad and object. Default 1.2: the simulated pads'
+        (``tograsp.sim.gripper.GripperSimConfig.finger_friction[0]``), inside the 0.5-1.2 of
+        rubber or polyurethane pads on dry plastic, wood and steel (engineering friction tables).
+        Set your robot's pads' figure for a real cell.
+    torsional_friction_m : float
+        Torsional friction per newton of normal force, metres (soft-finger model). Default
+        0.02: the simulated pads' (``finger_friction[1]``). A real 20 mm pad pressed on a
+        handle has a contact patch a few millimetres in radius, ``(2/3) mu a`` = 3-6 mm; the
+        default is the simulator's, so the model predicts the simulated outcome (stated in
+        the benchmark).
+    voxel_m : float
+        Side of the mass model's columns: the depth noise and the proposer's voxel (5 mm).
+    default_density_kg_m3 : float or None
+        Density of a part the knowledge gives none for; None (the default) takes the
+        knowledge's: :data:`~tograsp.reasoning.knowledge.HOLLOW_DENSITY_KG_M3` for an upright
+        container, :data:`~tograsp.reasoning.knowledge.SOLID_DENSITY_KG_M3` otherwise.
+    min_margin : float
+        Least capacity/load ratio predicted to hold: 1 is the balance point of the model, with
+        no allowance for its errors. A stated design choice (not fitted): the benchmark's
+        confusion table measures it.
+    min_jaw_points : int
+        Fewest seen target points between the pads for the jaws to close on the object: a
+        5 mm patch of 3 x 3 points. A stated design choice, measured by the confusion table.
+    """
+
+    friction_coefficient: float = 1.2
+    torsional_friction_m: float = 0.02
+    voxel_m: float = 0.005
+    default_density_kg_m3: float | None = None
+    min_margin: float = 1.0
+    min_jaw_points: int = 9
+
+    def __post_init__(self) -> None:
+        for name in ("friction_coefficient", "torsional_friction_m", "voxel_m", "default_density_kg_m3",
+                     "min_margin"):
+            value = getattr(self, name)
+            if value is None and name == "default_density_kg_m3":
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                    or value <= 0:
+                raise ConfigError(describe(f"HoldConfig.{name}", "a positive finite number", repr(value)))
+        if isinstance(self.min_jaw_points, bool) or not isinstance(self.min_jaw_points, int) \
+                or self.min_jaw_points < 0:
+            raise ConfigError(describe("HoldConfig.min_jaw_points", "an integer >= 0", repr(self.min_jaw_points)))
+
+
+@dataclass(frozen=True)
+class MassEstimate:
+    """The target's estimated mass and centre of mass.
+
+    Attributes
+    ----------
+    mass_kg : float
+        Estimated mass, kilograms (> 0).
+    com_m : tuple of float
+        Centre of mass (x, y, z), base frame, metres.
+    volume_m3 : float
+        Volume of the height-field solid, cubic metres.
+    how : str
+        How the mass was found, in words (the densities used, and any clipping to the
+        catalogue range).
+    """
+
+    mass_kg: float
+    com_m: tuple[float, float, float]
+    volume_m3: float
+    how: str
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.mass_kg) and self.mass_kg > 0):
+            raise InputError(describe("mass_kg", "a positive mass in kilograms", self.mass_kg))
+        if len(self.com_m) != 3 or not all(math.isfinite(c) for c in self.com_m):
+            raise InputError(describe("com_m", "three finite coordinates in metres", self.com_m))
+
+
+@dataclass(frozen=True)
+class HoldPrediction:
+    """The hold model's verdict on one grasp (see the module docstring).
+
+    Attributes
+    ----------
+    holds : bool
+        Predicted to hold through the lift.
+    margin : float
+        Smallest capacity/load ratio (inf when no load applies).
+    limiting : str
+        Which capacity sets the margin: ``"sliding"``, ``"torsion"`` or ``"tipping"``;
+        ``"contact"`` when too few points lie between the pads.
+    com_offset_m : float
+        Distance from the fingertip centre to the centre of mass, metres.
+    load_n : float
+        The object's weight, newtons.
+    torsion_nm, tipping_nm : float
+        Gravity torque about the closing axis and in the pads' plane, newton-metres.
+    sliding_capacity_n, torsion_capacity_nm, tipping_capacity_nm : float
+        What the pads can carry.
+    jaw_points : int
+        Seen target points between the pads.
+    reason : str
+        The verdict with the numbers that decided it.
+    """
+
+    holds: bool
+    margin: float
+    limiting: str
+    com_offset_m: float
+    load_n: float
+    torsion_nm: float
+    tipping_nm: float
+    sliding_capacity_n: float
+    torsion_capacity_nm: float
+    tipping_capacity_nm: float
+    jaw_points: int
+    reason: str
+
+    def as_dict(self) -> dict[str, float | int | str | bool]:
+        """JSON-ready fields (the margin capped at 1000 so that it stays a finite number)."""
+        return {"holds": self.holds, "margin": round(min(self.margin, 1000.0), 3), "limiting": self.limiting,
+                "com_offset_m": round(self.com_offset_m, 4), "load_n": round(self.load_n, 3),
+                "torsion_nm": round(self.torsion_nm, 4), "tipping_nm": round(self.tipping_nm, 4),
+                "sliding_capacity_n": round(self.sliding_capacity_n, 2),
+                "torsion_capacity_nm": round(self.torsion_capacity_nm, 4),
+                "tipping_capacity_nm": round(self.tipping_capacity_nm, 4), "jaw_points": self.jaw_points,
+                "reason": self.reason}
+
+
+def estimate_mass(points_m: NDArray[np.float64], densities_kg_m3: NDArray[np.float64], table_z_m: float,
+                  config: HoldConfig | None = None, mass_range_kg: tuple[float, float] | None = None,
+                  density_note: str = "") -> MassEstimate:
+    """Mass and centre of mass of a height-field solid over the table (see the module docstring).
+
+    Parameters
+    ----------
+    points_m : numpy.ndarray, shape (N, 3)
+        The target's points (seen, and completed where a round body was found), base frame, z up.
+    densities_kg_m3 : numpy.ndarray, shape (N,)
+        Density of the part each point belongs to.
+    table_z_m : float
+        Height of the table surface in the base frame.
+    config : HoldConfig, optional
+    mass_range_kg : (float, float), optional
+        The object's catalogue mass range; the estimate is clipped to it.
+    density_note : str
+        Words on the densities used, for ``MassEstimate.how``.
+
+    Raises
+    ------
+    InputError
+        Without points above the table, or with mismatched shapes.
+    """
+    cfg = config or HoldConfig()
+    pts = np.asarray(points_m, dtype=np.float64)
+    rho = np.asarray(densities_kg_m3, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3 or rho.shape != (len(pts),):
+        raise InputError(describe("points_m/densities_kg_m3", "(N, 3) points and (N,) densities",
+                                  (pts.shape, rho.shape)))
+    keep = np.all(np.isfinite(pts), axis=1) & np.isfinite(rho) & (rho > 0) & (pts[:, 2] > table_z_m)
+    pts, rho = pts[keep], rho[keep]
+    if not len(pts):
+        raise InputError(describe("points_m", "at least one point above the table", 0,
+                                  "The target's mask holds no valid depth above the table."))
+    cells = np.floor(pts[:, :2] / cfg.voxel_m).astype(np.int64)
+    keys, inverse = np.unique(cells, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    top = np.full(len(keys), -np.inf)
+    np.maximum.at(top, inverse, pts[:, 2])
+    density = np.zeros(len(keys))
+    np.add.at(density, inverse, rho)
+    density /= np.bincount(inverse, minlength=len(keys))
+    height = top - table_z_m
+    volume = height * cfg.voxel_m ** 2
+    mass = volume * density
+    centres = np.column_stack([(keys + 0.5) * cfg.voxel_m, table_z_m + height / 2])
+    com = (centres * mass[:, None]).sum(axis=0) / mass.sum()
+    total = float(mass.sum())
+    how = f"height field of {len(keys)} columns, {total * 1000:.0f} g" + (f" ({density_note})" if density_note else "")
+    if mass_range_kg is not None:
+        low, high = mass_range_kg
+        clipped = float(np.clip(total, low, high))
+        if clipped != total:
+            how += f", clipped to the catalogue range {low * 1000:.0f}-{high * 1000:.0f} g"
+            total = clipped
+    return MassEstimate(total, (float(com[0]), float(com[1]), float(com[2])), float(volume.sum()), how)
+
+
+def predict_holds(grasps_base: GraspSet, target_points_m: NDArray[np.float64], mass: MassEstimate,
+                  gripper: GripperGeometry, config: HoldConfig | None = None) -> tuple[HoldPrediction, ...]:
+    """The hold model's verdict per grasp, in input order (see the module docstring).
+
+    Parameters
+    ----------
+    grasps_base : GraspSet
+        Candidates in the base frame (z up).
+    target_points_m : numpy.ndarray, shape (N, 3)
+        The target's seen points, base frame (for the points between the pads).
+    mass : MassEstimate
+    gripper : GripperGeometry
+        Its grip force, finger length and finger width.
+    config : HoldConfig, optional
+    """
+    cfg = config or HoldConfig()
+    pts = np.asarray(target_points_m, dtype=np.float64).reshape(-1, 3)
+    com = np.asarray(mass.com_m)
+    load = mass.mass_kg * GRAVITY_M_S2
+    force = np.array([0.0, 0.0, -load])
+    grip = gripper.grip_force_n
+    sliding_cap = 2 * cfg.friction_coefficient * grip
+    torsion_cap = 2 * cfg.torsional_friction_m * grip
+    out = []
+    for pose, width in zip(grasps_base.poses, grasps_base.widths_m, strict=True):
+        R, centre = pose[:3, :3], pose[:3, 3]
+        local = (pts - centre) @ R  # grasp frame: x approach, y closing, z across
+        between = ((local[:, 0] >= -gripper.finger_length_m) & (local[:, 0] <= 0.0)
+                   & (np.abs(local[:, 1]) <= width / 2 + cfg.voxel_m)
+                   & (np.abs(local[:, 2]) <= gripper.finger_width_m / 2))
+        jaw = local[between]
+        n_jaw = int(len(jaw))
+        r = com - centre
+        tau = np.cross(r, force) @ R  # torque in grasp axes
+        torsion = abs(float(tau[1]))
+        # tipping in the pads' plane: the two pads, ``width`` apart, resist it with opposed friction forces (a couple
+        # mu N width) and with the normal force shifted across each contact patch (2 N e; e the patch's half extent
+        # across the tipping axis: across z for a torque about the approach, along the approach for one about z)
+        half_z = min(float(np.ptp(jaw[:, 2])) / 2 if n_jaw else 0.0, gripper.finger_width_m / 2)
+        half_x = min(float(np.ptp(jaw[:, 0])) / 2 if n_jaw else 0.0, gripper.finger_length_m / 2)
+        tip_x, tip_z = abs(float(tau[0])), abs(float(tau[2]))
+        tipping = math.hypot(tip_x, tip_z)
+        couple = cfg.friction_coefficient * grip * float(width)
+        cap_x, cap_z = couple + 2 * grip * half_z, couple + 2 * grip * half_x
+        # the capacity along the load's own direction in the pads' plane (an ellipse through the two axes' capacities)
+        tipping_cap = (tipping / math.hypot(tip_x / max(cap_x, 1e-9), tip_z / max(cap_z, 1e-9)) if tipping > 0
+                       else min(cap_x, cap_z))
+        ratios = {"sliding": sliding_cap / load if load > 0 else math.inf,
+                  "torsion": torsion_cap / torsion if torsion > 1e-12 else math.inf,
+                  "tipping": tipping_cap / tipping if tipping > 1e-12 else math.inf}
+        limiting = min(ratios, key=ratios.__getitem__)
+        margin = ratios[limiting]
+        offset = float(np.linalg.norm(r))
+        if n_jaw < cfg.min_jaw_points:
+            holds, limiting = False, "contact"
+            reason = (f"{n_jaw} seen points between the pads, fewer than min_jaw_points {cfg.min_jaw_points}: "
+                      "the jaws may close on nothing")
+        else:
+            holds = margin >= cfg.min_margin
+            loads = {"sliding": f"weight {load:.2f} N vs {sliding_cap:.0f} N of friction",
+                     "torsion": f"torsion {torsion:.3f} N m vs {torsion_cap:.3f} N m",
+                     "tipping": f"tipping {tipping:.3f} N m vs {tipping_cap:.3f} N m"}[limiting]
+            reason = (f"{'holds' if holds else 'slips'}: margin {min(margin, 1000.0):.2f} "
+                      f"({'at least' if holds else 'below'} min_margin {cfg.min_margin:g}), {loads}, "
+                      f"centre of mass {offset * 100:.1f} cm away")
+        out.append(HoldPrediction(holds, margin, limiting, offset, load, torsion, tipping, sliding_cap, torsion_cap,
+                                  tipping_cap, n_jaw, reason))
+    return tuple(out)
+
+
+def densities_for(labels: NDArray[np.int64], part_names: Mapping[int, str | None], object_name: str | None,
+                  densities: Mapping[tuple[str, str], float], default_kg_m3: float) -> tuple[NDArray[np.float64], str]:
+    """Per-point density from each point's part (``labels`` index ``part_names``; -1 or None: no part).
+
+    Returns the densities and words naming the ones used.
+    """
+    out = np.full(len(labels), float(default_kg_m3))
+    used: dict[str, float] = {}
+    for index, part in part_names.items():
+        if part is None or object_name is None:
+            continue
+        value = densities.get((object_name, part))
+        if value is None:
+            continue
+        out[labels == index] = value
+        used[part] = value
+    words = ", ".join(f"{p} {v:g} kg/m3" for p, v in used.items())
+    return out, (f"{words}; else {default_kg_m3:g} kg/m3" if words else f"{default_kg_m3:g} kg/m3 throughout")
+
+
+def target_hold_model(observation: Observation, target_mask: NDArray[np.bool_], parts: Candidates | None,
+                      part_names: Mapping[int, str | None], object_name: str | None, table_z_m: float,
+                      grasps_base: GraspSet, gripper: GripperGeometry, config: HoldConfig | None = None
+                      ) -> tuple[MassEstimate, tuple[HoldPrediction, ...]] | None:
+    """The hold model for the target seen in ``observation`` (see the module docstring).
+
+    Parameters
+    ----------
+    observation : Observation
+    target_mask : numpy.ndarray of bool, shape (H, W)
+        The target object's pixels.
+    parts : Candidates, optional
+        Part masks of the target; ``part_names`` maps a part's index in ``parts`` to the task's
+        part name it is (``"head"``, ``"handle"``; None: no named part).
+    object_name : str, optional
+        The knowledge's name of the target (its mass range and part densities).
+    table_z_m : float
+        Table height, base frame.
+    grasps_base : GraspSet
+        Candidates, base frame.
+    gripper : GripperGeometry
+    config : HoldConfig, optional
+
+    Returns
+    -------
+    (MassEstimate, tuple of HoldPrediction) or None
+        None when the mask holds no valid depth above the table.
+    """
+    from tograsp.core.pointcloud import Plane
+    from tograsp.grasping.completion import completion_points, fit_round_bodies
+    from tograsp.reasoning import knowledge
+
+    cfg = config or HoldConfig()
+    valid = target_mask & observation.valid_depth
+    if not valid.any():
+        return None
+    rows, cols = np.nonzero(valid)
+    points = transform_points(observation.T_base_from_cam, depth_to_points(observation.depth_m, observation.K, valid))
+    labels = np.full(len(points), -1, dtype=np.int64)
+    if parts is not None:
+        for k in range(len(parts)):
+            hit = parts.masks[k][rows, cols] & (labels < 0)
+            labels[hit] = k
+    above = points[:, 2] > table_z_m
+    points, labels = points[above], labels[above]
+    if not len(points):
+        return None
+    known = knowledge.OBJECTS.get(object_name or "")
+    default = cfg.default_density_kg_m3 if cfg.default_density_kg_m3 is not None else (
+        knowledge.HOLLOW_DENSITY_KG_M3 if known is not None and known.shape == "upright"
+        else knowledge.SOLID_DENSITY_KG_M3)
+    density, note = densities_for(labels, part_names, object_name, knowledge.PART_DENSITIES, default)
+    solid, solid_density = points, density
+    if known is None or known.shape == "upright":  # a round body's hidden back counts in its mass
+        table = Plane(np.array([0.0, 0.0, 1.0]), -float(table_z_m))
+        bodies = fit_round_bodies(points, np.zeros(len(points), dtype=np.int64), table, cfg.voxel_m)
+        extra = [completion_points(body, cfg.voxel_m)[0] for body in bodies]
+        if extra and sum(len(e) for e in extra):
+            added = np.concatenate(extra)
+            solid = np.vstack([points, added])
+            solid_density = np.concatenate([density, np.full(len(added), default)])
+            note += f"; {len(added)} points completed on a round body"
+    mass = estimate_mass(solid, solid_density, table_z_m, cfg, knowledge.MASS_KG.get(object_name or ""), note)
+    return mass, predict_holds(grasps_base, points, mass, gripper, cfg)
