@@ -9,7 +9,10 @@ then chose, correct and ceiling of the target choice) and one row per task (corr
 then after); for the proposers benchmark, one row per proposer (top-1 held of the scenes); for
 the threshold sweep (``tograsp bench s2-sweep``), one row per setting, named as the file names it
 ("text 0.7 image 0.6 instance 0.5", "gate 0.35", and "without memory"), with its segmentation
-successes per split in the file's order (tune, then test). Other rows are free text.
+successes per split in the file's order (tune, then test). A protocol table whose header has the column
+"predicted hold, held" is the hold model's confusion table instead: one row per group (and "all") of the
+file's ``hold_confusion``, its four counts in the order predicted hold held / dropped, predicted slip held /
+dropped. Other rows are free text.
 """
 
 from __future__ import annotations
@@ -78,8 +81,26 @@ def check_table(path: str, rows: list[list[str]]) -> int:
     return check_rows(path, json.loads((ROOT / path).read_text()), rows)
 
 
+def confusion_rows(data: dict) -> dict[str, list[int]]:
+    """Group (or "all") -> the hold confusion counts the docs must show."""
+    return {name: [cell["predicted_hold"]["held"], cell["predicted_hold"]["dropped"], cell["predicted_slip"]["held"],
+                   cell["predicted_slip"]["dropped"]] for name, cell in data["hold_confusion"].items()}
+
+
 def check_rows(path: str, data: dict, rows: list[list[str]]) -> int:
     """How many of ``rows`` name a row of ``data`` (each must show its counts); ``path`` names it in errors."""
+    if rows and "predicted hold, held" in rows[0]:
+        assert "hold_confusion" in data, f"{path}: a hold confusion table, but the file has no hold_confusion"
+        confusion = confusion_rows(data)
+        compared = 0
+        for cells in rows[1:]:
+            name = cells[0].replace("*", "").strip()
+            if name in confusion:
+                shown = [int(c) for c in cells[1:5]]
+                assert shown == confusion[name], f"{path}: hold row {name!r} shows {shown}, the file says " \
+                                                 f"{confusion[name]}"
+                compared += 1
+        return compared
     expected = expected_rows(data)
     compared = 0
     for cells in rows:
@@ -111,6 +132,18 @@ def test_a_table_that_disagrees_with_its_file_is_caught(tmp_path):
     assert check_table(path, right) == 2
     k, n = (int(v) for v in data["per_task"][task]["task_valid"].split("/"))
     wrong = [[task, f"{(k + 1) % (n + 1)}/{n}", data["per_task"][task]["held"]]]
+    with pytest.raises(AssertionError, match="the file says"):
+        check_table(path, wrong)
+
+
+def test_a_hold_confusion_table_that_disagrees_with_its_file_is_caught():
+    path = "docs/results/protocol_test_split.json"
+    data = json.loads((ROOT / path).read_text())
+    header = ["group", "predicted hold, held", "predicted hold, dropped", "predicted slip, held",
+              "predicted slip, dropped", "agreement"]
+    right = [header, *[[name, *map(str, counts), "-"] for name, counts in confusion_rows(data).items()]]
+    assert check_table(path, right) == len(data["hold_confusion"]) >= 2
+    wrong = [header, ["all", *(str(n + 1) for n in confusion_rows(data)["all"]), "-"]]
     with pytest.raises(AssertionError, match="the file says"):
         check_table(path, wrong)
 

@@ -319,3 +319,22 @@ def test_a_task_the_object_cannot_do_is_counted_apart_and_declining_it_is_right(
     assert overall["task_possible"] == 1 and overall["declined_when_impossible"] == "1/1"
     assert overall["task_valid_when_possible"] == f"{int(teacup['task_valid'])}/1"
     _consistent(overall, result["trials"])
+
+
+def test_the_milk_cartons_slices_seen_from_inside_raise_no_warning_in_the_round_body_test():
+    # robosuite pour_milk seed 14: a slice whose every point faced the fitted centre left no inlier, and the
+    # residual test took the mean of nothing (a RuntimeWarning in the proposer; the slice is not round)
+    import warnings
+    from dataclasses import replace
+
+    from tograsp.pipeline import PipelineConfig, group_config, select_grasp
+
+    cfg = group_config("D", PipelineConfig())
+    row = set_task("robosuite", "pour_milk")
+    with build_world("robosuite", row, 14) as world:
+        observation = world.render("angled").observation
+    cfg = replace(cfg, reachability=replace(cfg.reachability, base_frame=observation.base_frame))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        selection = select_grasp(observation, row.instruction, cfg)
+    assert selection.record.stage("propose").error is None

@@ -169,3 +169,4 @@ def test_the_round_body_settings_read_from_a_mapping_and_are_checked_there():
         AntipodalConfig(round_body_pitches_deg=(95.0,))
     with pytest.raises(ConfigError, match="RoundBodyConfig.min_arc_deg"):
         config_from_mapping(AntipodalConfig, {"round_body": {"min_arc_deg": -1}})
+

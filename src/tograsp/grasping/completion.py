@@ -243,7 +243,8 @@ def _round_slice(xy: NDArray[np.float64], voxel_m: float, cfg: RoundBodyConfig,
         inliers &= outside
     assert fit is not None
     centre, radius = fit
-    if not (2 * voxel_m <= radius <= cfg.max_radius_m) or inliers.sum() < cfg.min_inlier_fraction * outside.sum():
+    if not (2 * voxel_m <= radius <= cfg.max_radius_m) or not inliers.any() \
+            or inliers.sum() < cfg.min_inlier_fraction * outside.sum():  # no inlier: every point faced the centre
         return None
     residual = np.abs(np.linalg.norm(xy[inliers] - centre, axis=1) - radius)
     if np.sqrt(np.mean(residual ** 2)) > cfg.max_residual * radius:
