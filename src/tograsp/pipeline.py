@@ -79,7 +79,16 @@ from tograsp.perception.marks import draw_marks, draw_marks_zoomed, whiten_backg
 from tograsp.perception.parts import BAND_CUES, GeometricParts, PartsConfig, clear_of, measure_object
 from tograsp.perception.tabletop import TabletopSegmentation, TabletopSegmenterConfig
 from tograsp.reasoning.capacity import CapacityConfig, check_capacity
-from tograsp.reasoning.knowledge import ACTIONS, part_cue, touch_only_cues
+from tograsp.reasoning.knowledge import (
+    ACTIONS,
+    HOLLOW_DENSITY_KG_M3,
+    MASS_KG,
+    OBJECTS,
+    PART_DENSITIES,
+    SOLID_DENSITY_KG_M3,
+    part_cue,
+    touch_only_cues,
+)
 from tograsp.reasoning.objects import ObjectChoice, ObjectSize
 from tograsp.reasoning.reasoners import Critic, Reasoner
 from tograsp.reasoning.rule_critic import RuleCriticConfig
@@ -1006,12 +1015,16 @@ def _describe(slot: _Slot, observation: Observation, candidates: GraspSet, scene
     mass: MassEstimate | None = None
     if cfg.hold_model and descriptors:
         parts = grounding.parts
+        name = task.target_object if task is not None else ""
         roles = part_roles_by_label(task, parts.labels) if parts is not None and task is not None else {}
-        names = {k: (roles.get(label, "other").split(":", 1)[1] if ":" in roles.get(label, "other") else None)
-                 for k, label in enumerate(parts.labels)} if parts is not None else {}
-        model = target_hold_model(observation, scene.target_mask, parts, names,
-                                  task.target_object if task is not None else None, scene.table_z_m, candidates,
-                                  gripper, cfg.hold)
+        densities = {k: (part, PART_DENSITIES[name, part]) for k, label in enumerate(parts.labels)
+                     for part in [roles.get(label, "other").partition(":")[2]]
+                     if (name, part) in PART_DENSITIES} if parts is not None else {}
+        known = OBJECTS.get(name)
+        upright = known is None or known.shape == "upright"
+        default = HOLLOW_DENSITY_KG_M3 if known is not None and upright else SOLID_DENSITY_KG_M3
+        model = target_hold_model(observation, scene.target_mask, parts, densities, default, MASS_KG.get(name),
+                                  upright, scene.table_z_m, candidates, gripper, cfg.hold)
         if model is not None:
             mass, holds = model
             descriptors = tuple(dataclasses.replace(d, predicted_hold=h.holds, hold_margin=min(h.margin, 1000.0),

@@ -53,7 +53,7 @@ def test_a_dense_part_pulls_the_centre_of_mass_towards_it_and_the_catalogue_rang
     head = box_points((0.50, -0.05, 0.0), (0.53, 0.05, 0.03))
     points = np.vstack([handle, head])
     labels = np.concatenate([np.zeros(len(handle), int), np.ones(len(head), int)])
-    density, note = densities_for(labels, {0: "handle", 1: "head"}, "hammer", {("hammer", "head"): 7850.0}, 800.0)
+    density, note = densities_for(labels, {1: ("head", 7850.0)}, 800.0)
     assert set(density[labels == 1]) == {7850.0} and set(density[labels == 0]) == {800.0}
     assert "head 7850" in note
     uniform = estimate_mass(points, np.full(len(points), 800.0), 0.0)

@@ -80,9 +80,9 @@ class HoldConfig:
     voxel_m : float
         Side of the mass model's columns: the depth noise and the proposer's voxel (5 mm).
     default_density_kg_m3 : float or None
-        Density of a part the knowledge gives none for; None (the default) takes the
-        knowledge's: :data:`~tograsp.reasoning.knowledge.HOLLOW_DENSITY_KG_M3` for an upright
-        container, :data:`~tograsp.reasoning.knowledge.SOLID_DENSITY_KG_M3` otherwise.
+        Density of a part whose density is not known; None (the default) takes the caller's (the
+        pipeline's, from the knowledge: :data:`~tograsp.reasoning.knowledge.HOLLOW_DENSITY_KG_M3` for
+        an upright container, :data:`~tograsp.reasoning.knowledge.SOLID_DENSITY_KG_M3` otherwise).
     min_margin : float
         Least capacity/load ratio predicted to hold: 1 is the balance point of the model, with
         no allowance for its errors. A stated design choice (not fitted): the benchmark's
@@ -322,20 +322,28 @@ def predict_holds(grasps_base: GraspSet, target_points_m: NDArray[np.float64], m
     return tuple(out)
 
 
-def densities_for(labels: NDArray[np.int64], part_names: Mapping[int, str | None], object_name: str | None,
-                  densities: Mapping[tuple[str, str], float], default_kg_m3: float) -> tuple[NDArray[np.float64], str]:
-    """Per-point density from each point's part (``labels`` index ``part_names``; -1 or None: no part).
+def densities_for(labels: NDArray[np.int64], part_densities: Mapping[int, tuple[str, float]],
+                  default_kg_m3: float) -> tuple[NDArray[np.float64], str]:
+    """Per-point density from each point's part.
 
-    Returns the densities and words naming the ones used.
+    Parameters
+    ----------
+    labels : numpy.ndarray of int, shape (N,)
+        Each point's part index (-1: no part).
+    part_densities : mapping of int to (str, float)
+        Part index -> (the part's name, its density in kg/m3), for the parts whose density is known.
+    default_kg_m3 : float
+        Density of every other point.
+
+    Returns
+    -------
+    densities : numpy.ndarray, shape (N,)
+    words : str
+        The densities used, for :attr:`MassEstimate.how`.
     """
     out = np.full(len(labels), float(default_kg_m3))
     used: dict[str, float] = {}
-    for index, part in part_names.items():
-        if part is None or object_name is None:
-            continue
-        value = densities.get((object_name, part))
-        if value is None:
-            continue
+    for index, (part, value) in part_densities.items():
         out[labels == index] = value
         used[part] = value
     words = ", ".join(f"{p} {v:g} kg/m3" for p, v in used.items())
@@ -343,7 +351,8 @@ def densities_for(labels: NDArray[np.int64], part_names: Mapping[int, str | None
 
 
 def target_hold_model(observation: Observation, target_mask: NDArray[np.bool_], parts: Candidates | None,
-                      part_names: Mapping[int, str | None], object_name: str | None, table_z_m: float,
+                      part_densities: Mapping[int, tuple[str, float]], default_density_kg_m3: float,
+                      mass_range_kg: tuple[float, float] | None, round_body: bool, table_z_m: float,
                       grasps_base: GraspSet, gripper: GripperGeometry, config: HoldConfig | None = None
                       ) -> tuple[MassEstimate, tuple[HoldPrediction, ...]] | None:
     """The hold model for the target seen in ``observation`` (see the module docstring).
@@ -354,10 +363,17 @@ def target_hold_model(observation: Observation, target_mask: NDArray[np.bool_], 
     target_mask : numpy.ndarray of bool, shape (H, W)
         The target object's pixels.
     parts : Candidates, optional
-        Part masks of the target; ``part_names`` maps a part's index in ``parts`` to the task's
-        part name it is (``"head"``, ``"handle"``; None: no named part).
-    object_name : str, optional
-        The knowledge's name of the target (its mass range and part densities).
+        Part masks of the target (a pixel in several takes the first).
+    part_densities : mapping of int to (str, float)
+        A part's index in ``parts`` -> (its name, its density in kg/m3), where known (the pipeline reads them
+        from :data:`tograsp.reasoning.knowledge.PART_DENSITIES`).
+    default_density_kg_m3 : float
+        Density of the rest; ``config.default_density_kg_m3`` replaces it when set.
+    mass_range_kg : (float, float) or None
+        The object's catalogue mass range, to clip the estimate to.
+    round_body : bool
+        Whether the object may be a round body standing on the table (an upright container): its hidden back
+        is then completed by symmetry where the slices are round.
     table_z_m : float
         Table height, base frame.
     grasps_base : GraspSet
@@ -372,7 +388,6 @@ def target_hold_model(observation: Observation, target_mask: NDArray[np.bool_], 
     """
     from tograsp.core.pointcloud import Plane
     from tograsp.grasping.completion import completion_points, fit_round_bodies
-    from tograsp.reasoning import knowledge
 
     cfg = config or HoldConfig()
     valid = target_mask & observation.valid_depth
@@ -389,13 +404,10 @@ def target_hold_model(observation: Observation, target_mask: NDArray[np.bool_], 
     points, labels = points[above], labels[above]
     if not len(points):
         return None
-    known = knowledge.OBJECTS.get(object_name or "")
-    default = cfg.default_density_kg_m3 if cfg.default_density_kg_m3 is not None else (
-        knowledge.HOLLOW_DENSITY_KG_M3 if known is not None and known.shape == "upright"
-        else knowledge.SOLID_DENSITY_KG_M3)
-    density, note = densities_for(labels, part_names, object_name, knowledge.PART_DENSITIES, default)
+    default = cfg.default_density_kg_m3 if cfg.default_density_kg_m3 is not None else default_density_kg_m3
+    density, note = densities_for(labels, part_densities, default)
     solid, solid_density = points, density
-    if known is None or known.shape == "upright":  # a round body's hidden back counts in its mass
+    if round_body:  # a round body's hidden back counts in its mass
         table = Plane(np.array([0.0, 0.0, 1.0]), -float(table_z_m))
         bodies = fit_round_bodies(points, np.zeros(len(points), dtype=np.int64), table, cfg.voxel_m)
         extra = [completion_points(body, cfg.voxel_m)[0] for body in bodies]
@@ -404,5 +416,5 @@ def target_hold_model(observation: Observation, target_mask: NDArray[np.bool_], 
             solid = np.vstack([points, added])
             solid_density = np.concatenate([density, np.full(len(added), default)])
             note += f"; {len(added)} points completed on a round body"
-    mass = estimate_mass(solid, solid_density, table_z_m, cfg, knowledge.MASS_KG.get(object_name or ""), note)
+    mass = estimate_mass(solid, solid_density, table_z_m, cfg, mass_range_kg, note)
     return mass, predict_holds(grasps_base, points, mass, gripper, cfg)
