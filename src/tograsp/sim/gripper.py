@@ -32,7 +32,13 @@ class GripperSimConfig:
     finger_mass_kg : float
         Mass of each finger.
     finger_friction : tuple of float
-        MuJoCo (sliding, torsional, rolling) friction of the finger pads.
+        MuJoCo (sliding, torsional, rolling) friction of the finger pads. No gripper datasheet states a
+        friction coefficient (the Franka Hand's gives travel and force only): 1.2 sliding is the upper end
+        of rubber and polyurethane pads on dry plastic, wood and steel (0.5-1.2, engineering friction
+        tables); the torsional 0.02 m is above what a real pad's contact patch of a few millimetres gives
+        (``(2/3) mu a`` = 3-6 mm). Measured (docs/benchmarks.md, hold model section): at 0.005 m the tune
+        split's hammers still held 19 of 20 in groups B and D, so the protocol's outcomes do not hinge on
+        it. The hold model (:class:`tograsp.grasping.hold.HoldConfig`) defaults to these values.
     finger_condim : int
         Contact dimensionality of the fingers (4 adds torsional friction).
     finger_solimp : tuple of float
