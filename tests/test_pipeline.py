@@ -156,15 +156,20 @@ def test_the_hold_model_finds_the_hammers_centre_of_mass_and_judges_every_candid
     assert 0.2 <= model["mass_kg"] <= 1.0 and 0.2 <= true_mass <= 1.0  # within the catalogue range
     rows = selection.record.stage("describe").output["candidates"]
     assert rows and all(isinstance(r["predicted_hold"], bool) and r["hold_margin"] >= 0 for r in rows)
+    holds = selection.record.stage("describe").output["holds"]  # the loads, capacities and verdict in words
+    assert [h["id"] for h in holds] == [r["id"] for r in rows]
+    for hold, row in zip(holds, rows, strict=True):
+        assert hold["holds"] == row["predicted_hold"] and hold["reason"] and hold["load_n"] > 0
+    ranked = {g.candidate_id: g for g in selection.ranked}
+    assert ranked
     for d in selection.descriptors:  # the distance is the grasp centre's to the recorded centre of mass
-        grasp = next(g for g in selection.ranked if g.candidate_id == d.id) if any(
-            g.candidate_id == d.id for g in selection.ranked) else None
-        if grasp is not None:
-            assert d.com_offset_m == pytest.approx(np.linalg.norm(grasp.T_base_from_grasp[:3, 3] - model["com_m"]),
-                                                   abs=1e-3)
+        if d.id in ranked:
+            centre = ranked[d.id].T_base_from_grasp[:3, 3]
+            assert d.com_offset_m == pytest.approx(np.linalg.norm(centre - model["com_m"]), abs=1e-3)
     off = select_grasp(observation, "Hammer a nail with the hammer.", _config(observation, semantic_isolation=True,
                                                                               hold_model=False))
-    assert off.record.stage("describe").output["mass_model"] is None
+    assert off.record.stage("describe").output["mass_model"] is None and off.record.stage("describe").output[
+        "holds"] == []
     assert all(d.predicted_hold is None for d in off.descriptors)
 
 

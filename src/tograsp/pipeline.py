@@ -1013,6 +1013,7 @@ def _describe(slot: _Slot, observation: Observation, candidates: GraspSet, scene
     descriptors = describe_grasps(candidates, observation, scene.table_z_m, scene.top_z_m, grounding.parts,
                                   cfg.descriptors)
     mass: MassEstimate | None = None
+    hold_rows: tuple[dict[str, Any], ...] = ()
     if cfg.hold_model and descriptors:
         parts = grounding.parts
         name = task.target_object if task is not None else ""
@@ -1027,6 +1028,7 @@ def _describe(slot: _Slot, observation: Observation, candidates: GraspSet, scene
                                   upright, scene.table_z_m, candidates, gripper, cfg.hold)
         if model is not None:
             mass, holds = model
+            hold_rows = tuple({"id": d.id, **h.as_dict()} for d, h in zip(descriptors, holds, strict=True))
             descriptors = tuple(dataclasses.replace(d, predicted_hold=h.holds, hold_margin=min(h.margin, 1000.0),
                                                     hold_limiting=h.limiting, com_offset_m=h.com_offset_m)
                                 for d, h in zip(descriptors, holds, strict=True))
@@ -1048,7 +1050,8 @@ def _describe(slot: _Slot, observation: Observation, candidates: GraspSet, scene
                                  None if crop is None else tuple(int(c) for c in crop),
                                  None if mass is None else {"mass_kg": round(mass.mass_kg, 4),
                                                             "com_m": [round(c, 4) for c in mass.com_m],
-                                                            "volume_m3": mass.volume_m3, "how": mass.how})
+                                                            "volume_m3": mass.volume_m3, "how": mass.how},
+                                 hold_rows)
     return _Described(descriptors, table, image, crop)
 
 

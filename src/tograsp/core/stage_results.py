@@ -357,6 +357,9 @@ class DescribeResult:
     mass_model : dict or None
         The hold model's estimate of the target (:class:`tograsp.grasping.hold.MassEstimate`:
         ``mass_kg``, ``com_m`` in the base frame, ``volume_m3``, ``how``); None when it did not run.
+    holds : tuple of dict
+        Per candidate (in ID order, with its ``id``), the hold model's loads, capacities and verdict in words
+        (:meth:`tograsp.grasping.hold.HoldPrediction.as_dict`); empty when it did not run.
     """
 
     table_z_m: float = 0.0
@@ -364,6 +367,7 @@ class DescribeResult:
     candidates: tuple[JsonRow, ...] = ()
     overlay_crop_px: tuple[int, ...] | None = None
     mass_model: JsonRow | None = None
+    holds: tuple[JsonRow, ...] = ()
 
 
 @dataclass(frozen=True)
