@@ -60,6 +60,20 @@ def test_nothing_outside_the_workspace_leaves(box_observation):
     assert f"{in_region} rejected by the reachability gate" in selection.record.fallbacks["critic"]
 
 
+def test_when_the_proposer_finds_nothing_the_reason_names_the_checks_that_dropped_its_poses(box_observation):
+    from tograsp.grasping.antipodal import AntipodalConfig
+
+    # fingers inflated by 5 cm: every pose collides with the box it would close on
+    inflated = replace(PipelineConfig(), antipodal=AntipodalConfig(collision_margin_m=0.05))
+    selection = select_grasp(box_observation, "pick up the box", inflated)
+    assert selection.ranked == ()
+    rejected = selection.record.stage("propose").output["rejected"]
+    assert rejected.get("finger_collision", 0) > 0
+    reason = selection.record.fallbacks["critic"]
+    assert "the proposer found no grasp in the task region" in reason
+    assert f"finger collision ({rejected['finger_collision']})" in reason
+
+
 def test_a_proposer_that_runs_out_of_time_says_so_in_the_record(box_observation):
     from tograsp.grasping.antipodal import AntipodalConfig
 

@@ -510,6 +510,7 @@ def _decide(observation: Observation, instruction: str, cfg: PipelineConfig, rea
 
     with recorder.stage("propose", cfg.proposer) as slot:
         grasps_cam = _propose(slot, observation, scene, grounding, cfg)
+        proposed_result = slot.result if isinstance(slot.result, ProposeResult) else None
 
     with recorder.stage("filter", "region+reachability") as slot:
         reachable = _filter(slot, observation, grasps_cam, scene, grounding, cfg)
@@ -524,7 +525,7 @@ def _decide(observation: Observation, instruction: str, cfg: PipelineConfig, rea
     with recorder.stage("describe", "descriptors") as slot:
         described = _describe(slot, observation, candidates, scene, grounding, gripper, cfg, task)
 
-    why_empty = _why_no_candidate(scene, grounding, grasps_cam, reachable, filtered, passed_gate)
+    why_empty = _why_no_candidate(scene, grounding, grasps_cam, reachable, filtered, passed_gate, proposed_result)
     with recorder.stage("critic", critic.name if critic is not None else "geometric:best-score") as slot:
         decision = _criticise(slot, task, instruction, described, scene, critic, why_empty)
 
@@ -924,16 +925,18 @@ def _propose(slot: _Slot, observation: Observation, scene: _SceneObjects, ground
     region = grounding.region_mask
     seeds = region if region.any() else (scene.object_mask if scene.object_mask.any() else None)
     notes: list[str] = []
+    rejected: dict[str, int] = {}
     if hasattr(proposer, "propose_with_stats"):  # the antipodal proposer says when it trimmed its work (it is
         # called instead of propose(): a subclass that overrides propose() alone must override this too)
         proposal = proposer.propose_with_stats(observation, seeds)
         grasps: GraspSet = proposal.grasps
         notes = [str(proposal.stats[key]) for key in ("downsampled", "trimmed") if proposal.stats.get(key)]
+        rejected = {str(k): int(v) for k, v in dict(proposal.stats.get("rejected", {})).items() if v}
     else:
         grasps = proposer.propose(observation, seeds)
     slot.result = ProposeResult(len(grasps), "task region" if cfg.semantic_isolation and cfg.part_isolation
                                 else "whole object",
-                                float(grasps.scores.max()) if len(grasps) else None, tuple(notes))
+                                float(grasps.scores.max()) if len(grasps) else None, tuple(notes), rejected)
     if notes:
         slot.fall_back("; ".join(notes))
     return grasps
@@ -1056,12 +1059,14 @@ def _describe(slot: _Slot, observation: Observation, candidates: GraspSet, scene
 
 
 def _why_no_candidate(scene: _SceneObjects, grounding: _Grounding, proposed: GraspSet, reachable: GraspSet,
-                      filtered: FilterResult | None = None, passed_gate: int | None = None) -> str:
+                      filtered: FilterResult | None = None, passed_gate: int | None = None,
+                      proposal: ProposeResult | None = None) -> str:
     """Which stage left no candidate, in words (empty when candidates remain).
 
     When every proposal was dropped after the proposer, the words count them by the check that
     dropped them (from the filter stage's result ``filtered``; ``passed_gate`` is how many passed
-    the reachability gate, before the arm's check).
+    the reachability gate, before the arm's check); when the proposer found none, the checks that dropped
+    the most of its poses (from the propose stage's result ``proposal``, where the proposer counts them).
     """
     if len(reachable):
         return ""
@@ -1070,6 +1075,10 @@ def _why_no_candidate(scene: _SceneObjects, grounding: _Grounding, proposed: Gra
     if grounding.declined is not None:
         return f"the parts stage declined: {grounding.declined}"
     if not len(proposed):
+        if proposal is not None and proposal.rejected:  # the proposer's own count of what it dropped, most first
+            top = sorted(proposal.rejected.items(), key=lambda kv: (-kv[1], kv[0]))[:3]
+            return ("the proposer found no grasp in the task region; of the poses it tried, the most were dropped "
+                    "as " + ", ".join(f"{k.replace('_', ' ')} ({v})" for k, v in top))
         return "the proposer found no grasp in the task region"
     if filtered is None:
         return (f"none of the {len(proposed)} proposed grasps passed the region filter, the hand's clearance from "

@@ -282,12 +282,17 @@ class ProposeResult:
     limits : tuple of str
         What the proposer cut to stay within its limits (a cloud averaged in coarser voxels,
         seeds left when its time budget ran out); empty when it did all its work.
+    rejected : dict of str to int
+        Candidate poses the proposer dropped, by the check that dropped them (the antipodal
+        proposer's ``too_wide``, ``finger_collision``, ``palm_collision``, ``table_collision``,
+        ``non_antipodal_contact`` ...); empty for a proposer that does not count them.
     """
 
     grasps: int = 0
     seed_region: str = ""
     best_score: float | None = None
     limits: tuple[str, ...] = ()
+    rejected: Mapping[str, int] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
