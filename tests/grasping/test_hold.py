@@ -137,20 +137,3 @@ def test_the_default_pad_friction_is_the_simulated_pads_so_the_model_predicts_th
 
     sliding, torsional, _ = GripperSimConfig().finger_friction
     assert (HoldConfig().friction_coefficient, HoldConfig().torsional_friction_m) == (sliding, torsional)
-
-
-def test_the_contact_angle_is_zero_on_faces_square_to_the_closing_axis_and_grows_on_a_slope():
-    # a top-down grasp closing along y on a block: its side faces' normals are the closing axis
-    block = np.stack(np.meshgrid(np.arange(0.39, 0.41, 0.002), np.arange(-0.01, 0.0101, 0.002),
-                                 np.arange(0.0, 0.02, 0.002), indexing="ij"), axis=-1).reshape(-1, 3)
-    grasp = top_down((0.40, 0.0, 0.01), (0, 1, 0), 0.02)
-    mass = MassEstimate(0.1, (0.40, 0.0, 0.01), 1e-5, "given")
-    square = np.tile([0.0, 1.0, 0.0], (len(block), 1))
-    (flat,) = predict_holds(grasp, block, mass, FRANKA, normals=square)
-    tilt = np.radians(60.0)
-    sloped = np.tile([0.0, np.cos(tilt), np.sin(tilt)], (len(block), 1))
-    (slope,) = predict_holds(grasp, block, mass, FRANKA, normals=sloped)
-    (unknown,) = predict_holds(grasp, block, mass, FRANKA)
-    assert flat.contact_angle_deg == pytest.approx(0.0, abs=1e-6)
-    assert slope.contact_angle_deg == pytest.approx(60.0, abs=1e-6)
-    assert unknown.contact_angle_deg is None and flat.holds == slope.holds  # reported, not in the verdict

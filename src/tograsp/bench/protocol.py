@@ -176,14 +176,12 @@ def run_protocol(config: ProtocolConfig | None = None) -> dict[str, Any]:
 
 def _predicted_hold(selection: Any) -> dict[str, Any]:
     """The hold model's verdict on the first grasp of the ranking: ``predicted_hold`` (None: nothing ranked, or no
-    model), ``hold_margin``, ``hold_limited_by`` and ``contact_angle_deg``."""
+    model), ``hold_margin`` and ``hold_limited_by``."""
     first = selection.ranked[0].candidate_id if selection.ranked else None
     d = next((d for d in selection.descriptors if d.id == first), None)
-    holds = selection.record.result("describe").holds if selection.record.has_stage("describe") else ()
-    angle = next((h.get("contact_angle_deg") for h in holds if h.get("id") == first), None)
     return {"predicted_hold": None if d is None else d.predicted_hold,
             "hold_margin": None if d is None or d.hold_margin is None else round(d.hold_margin, 3),
-            "hold_limited_by": None if d is None else d.hold_limiting, "contact_angle_deg": angle}
+            "hold_limited_by": None if d is None else d.hold_limiting}
 
 
 def hold_confusion(rows: list[dict[str, Any]]) -> dict[str, Any]:

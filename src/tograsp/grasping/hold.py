@@ -165,12 +165,6 @@ class HoldPrediction:
         What the pads can carry.
     jaw_points : int
         Seen target points between the pads.
-    contact_angle_deg : float or None
-        Antipodality: per pad, the median angle between the surface normal of the seen points it
-        closes on (those within a voxel of the pad's side of the points between the jaws) and the
-        closing axis; the larger of the pads' (None when neither pad's side was seen). Above the
-        friction cone's half angle ``atan(mu)`` the squeeze pushes the part out of the jaws. Reported,
-        not in the verdict (see the docs' hold section).
     reason : str
         The verdict with the numbers that decided it.
     """
@@ -187,9 +181,8 @@ class HoldPrediction:
     tipping_capacity_nm: float
     jaw_points: int
     reason: str
-    contact_angle_deg: float | None = None
 
-    def as_dict(self) -> dict[str, float | int | str | bool | None]:
+    def as_dict(self) -> dict[str, float | int | str | bool]:
         """JSON-ready fields (the margin capped at 1000 so that it stays a finite number)."""
         return {"holds": self.holds, "margin": round(min(self.margin, 1000.0), 3), "limiting": self.limiting,
                 "com_offset_m": round(self.com_offset_m, 4), "load_n": round(self.load_n, 3),
@@ -197,7 +190,6 @@ class HoldPrediction:
                 "sliding_capacity_n": round(self.sliding_capacity_n, 2),
                 "torsion_capacity_nm": round(self.torsion_capacity_nm, 4),
                 "tipping_capacity_nm": round(self.tipping_capacity_nm, 4), "jaw_points": self.jaw_points,
-                "contact_angle_deg": None if self.contact_angle_deg is None else round(self.contact_angle_deg, 1),
                 "reason": self.reason}
 
 
@@ -261,8 +253,7 @@ def estimate_mass(points_m: NDArray[np.float64], densities_kg_m3: NDArray[np.flo
 
 
 def predict_holds(grasps_base: GraspSet, target_points_m: NDArray[np.float64], mass: MassEstimate,
-                  gripper: GripperGeometry, config: HoldConfig | None = None,
-                  normals: NDArray[np.float64] | None = None) -> tuple[HoldPrediction, ...]:
+                  gripper: GripperGeometry, config: HoldConfig | None = None) -> tuple[HoldPrediction, ...]:
     """The hold model's verdict per grasp, in input order (see the module docstring).
 
     Parameters
@@ -275,12 +266,9 @@ def predict_holds(grasps_base: GraspSet, target_points_m: NDArray[np.float64], m
     gripper : GripperGeometry
         Its grip force, finger length and finger width.
     config : HoldConfig, optional
-    normals : numpy.ndarray, shape (N, 3), optional
-        Unit surface normals of ``target_points_m`` (orientation free), for ``contact_angle_deg``.
     """
     cfg = config or HoldConfig()
     pts = np.asarray(target_points_m, dtype=np.float64).reshape(-1, 3)
-    nrm = None if normals is None else np.asarray(normals, dtype=np.float64).reshape(-1, 3)
     com = np.asarray(mass.com_m)
     load = mass.mass_kg * GRAVITY_M_S2
     force = np.array([0.0, 0.0, -load])
@@ -296,7 +284,6 @@ def predict_holds(grasps_base: GraspSet, target_points_m: NDArray[np.float64], m
                    & (np.abs(local[:, 2]) <= gripper.finger_width_m / 2))
         jaw = local[between]
         n_jaw = int(len(jaw))
-        contact_angle = _contact_angle(jaw, None if nrm is None else nrm[between] @ R, cfg.voxel_m)
         r = com - centre
         tau = np.cross(r, force) @ R  # torque in grasp axes
         torsion = abs(float(tau[1]))
@@ -331,23 +318,8 @@ def predict_holds(grasps_base: GraspSet, target_points_m: NDArray[np.float64], m
                       f"({'at least' if holds else 'below'} min_margin {cfg.min_margin:g}), {loads}, "
                       f"centre of mass {offset * 100:.1f} cm away")
         out.append(HoldPrediction(holds, margin, limiting, offset, load, torsion, tipping, sliding_cap, torsion_cap,
-                                  tipping_cap, n_jaw, reason, contact_angle))
+                                  tipping_cap, n_jaw, reason))
     return tuple(out)
-
-
-def _contact_angle(jaw: NDArray[np.float64], jaw_normals: NDArray[np.float64] | None, voxel_m: float
-                   ) -> float | None:
-    """The larger of the two pads' median angle between contact normals and the closing axis (grasp frame)."""
-    if jaw_normals is None or len(jaw) == 0:
-        return None
-    angles = []
-    for side in (np.argmax, np.argmin):
-        edge = jaw[side(jaw[:, 1]), 1]
-        near = np.abs(jaw[:, 1] - edge) <= voxel_m
-        cos = np.clip(np.abs(jaw_normals[near, 1]), 0.0, 1.0)
-        if near.any():
-            angles.append(float(np.degrees(np.arccos(np.median(cos)))))
-    return max(angles) if angles else None
 
 
 def densities_for(labels: NDArray[np.int64], part_densities: Mapping[int, tuple[str, float]],
@@ -414,7 +386,7 @@ def target_hold_model(observation: Observation, target_mask: NDArray[np.bool_], 
     (MassEstimate, tuple of HoldPrediction) or None
         None when the mask holds no valid depth above the table.
     """
-    from tograsp.core.pointcloud import Plane, estimate_normals
+    from tograsp.core.pointcloud import Plane
     from tograsp.grasping.completion import completion_points, fit_round_bodies
 
     cfg = config or HoldConfig()
@@ -445,6 +417,4 @@ def target_hold_model(observation: Observation, target_mask: NDArray[np.bool_], 
             solid_density = np.concatenate([density, np.full(len(added), default)])
             note += f"; {len(added)} points completed on a round body"
     mass = estimate_mass(solid, solid_density, table_z_m, cfg, mass_range_kg, note)
-    camera = observation.T_base_from_cam[:3, 3]
-    normals = estimate_normals(points, 12, camera) if len(points) >= 3 else None
-    return mass, predict_holds(grasps_base, points, mass, gripper, cfg, normals)
+    return mass, predict_holds(grasps_base, points, mass, gripper, cfg)
