@@ -8,14 +8,13 @@ functions, no simulator):
    up to its highest point (a height field: what one view cannot see under a surface is
    assumed filled). A round body standing on the table is first completed by symmetry
    (:mod:`tograsp.grasping.completion`), so its hidden back counts. Each column weighs its
-   volume times the density of the part its points belong to
-   (:data:`tograsp.reasoning.knowledge.PART_DENSITIES`: a hammer's steel head, a knife's steel
-   blade, a wooden or plastic handle; a container's body is hollow and gets the effective
-   density of an empty vessel, :data:`~tograsp.reasoning.knowledge.HOLLOW_DENSITY_KG_M3`). The mass is
-   then clipped to the object's catalogue mass range (:data:`~tograsp.reasoning.knowledge.MASS_KG`)
-   when the knowledge has one: the height field over-fills
-   what lies on edge or stands on a raised head. The centre of mass is the columns' weighted
-   centroid.
+   volume times the density of the part its points belong to, and the mass is clipped to the
+   object's catalogue mass range: the height field over-fills what lies on edge or stands on a
+   raised head. This module takes the densities and the range as arguments; the pipeline reads
+   them from the knowledge (:data:`tograsp.reasoning.knowledge.PART_DENSITIES`: a hammer's steel
+   head, a knife's steel blade; ``SOLID_DENSITY_KG_M3`` for other solid parts;
+   ``HOLLOW_DENSITY_KG_M3``, an empty vessel's effective density, for a container's body;
+   ``MASS_KG``). The centre of mass is the columns' weighted centroid.
 2. **Loads at lift** (:func:`predict_holds`). With ``r`` from the fingertip centre to the
    centre of mass and ``F = (0, 0, -m g)``, the gravity torque ``tau = r x F`` is split into
    its part about the closing axis (the object turns between the pads: torsion) and its part
