@@ -503,6 +503,18 @@ def test_a_grasp_predicted_to_slip_ranks_after_every_grasp_predicted_to_hold_wit
     assert off.decision.ranked_ids == (1, 2) and not audit_of(off, 1).slips
 
 
+def test_the_task_part_comes_before_the_hold_verdict():
+    # task validity ranks above hold: a handle grasp predicted to slip stays before a grasp of unknown part that
+    # would hold (it may be on the head)
+    handle = dataclasses.replace(desc(1, score=0.5, tilt=0, z=0.015, part="narrow end"), predicted_hold=False,
+                                 hold_margin=0.8, hold_limiting="torsion", com_offset_m=0.12)
+    unknown = dataclasses.replace(desc(2, score=0.9, tilt=0, z=0.015, part=None), predicted_hold=True,
+                                  hold_margin=4.0, hold_limiting="torsion", com_offset_m=0.02)
+    result = rule_critic(HAMMER, [handle, unknown])
+    assert result.decision.ranked_ids == (1, 2) and audit_of(result, 1).slips
+    assert "the first is not predicted to hold" in result.decision.reasoning
+
+
 def test_when_no_grasp_is_predicted_to_hold_the_ranking_is_kept_and_the_decision_says_so():
     rows = [dataclasses.replace(desc(i, score=s, tilt=0, z=0.015, part="narrow end"), predicted_hold=False,
                                 hold_margin=0.0, hold_limiting="contact", com_offset_m=0.05)
@@ -510,7 +522,7 @@ def test_when_no_grasp_is_predicted_to_hold_the_ranking_is_kept_and_the_decision
     result = rule_critic(HAMMER, rows)
     assert result.decision.ranked_ids == (2, 1) and result.decision.source == "rule"
     assert all(a.rule == "hold:contact" for a in result.audits)
-    assert "none is predicted to hold" in result.decision.reasoning
+    assert "the first is not predicted to hold" in result.decision.reasoning
 
 
 def test_the_centre_of_mass_bonus_prefers_the_grasp_nearer_the_centre_of_mass():

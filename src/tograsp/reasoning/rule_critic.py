@@ -20,8 +20,9 @@ the paper's hierarchy in order:
 3. **Hold**: a candidate the hold model (:mod:`tograsp.grasping.hold`, the descriptor's
    ``predicted_hold``) predicts to slip, or to close on too few seen points, is rejected with
    its margin and what limits it (rule ``"hold:slip_margin"`` or ``"hold:contact"``); it stays
-   in the ranked list after every candidate predicted to hold, so a retry may still take it.
-   When no candidate is predicted to hold, the decision says so.
+   in the ranked list after every candidate of its part tier predicted to hold (the task's part
+   preference, step 2, comes first), so a retry may still take it. When the first candidate is
+   not predicted to hold, the decision says so.
 4. **Optimisation**: within a tier, rank by proposal score plus small bonuses for the
    task's preferred height tags, for an outward-facing arm alignment and (``com_bonus``) for a
    grasp near the estimated centre of mass.
@@ -252,7 +253,7 @@ class CandidateAudit:
         and task validity (``level`` 3) but is predicted not to hold; ``""`` when accepted. The reason
         gives the numbers and the limit that decided it.
     slips : bool
-        Rejected by the hold rule: ranked after every candidate predicted to hold.
+        Rejected by the hold rule: ranked after every candidate of its tier predicted to hold.
     """
 
     id: int
@@ -431,8 +432,9 @@ def rule_critic(task: TaskSpec, descriptors: Sequence[Descriptor], config: RuleC
     ordered = sorted(descriptors, key=lambda d: d.id)
     audits = tuple(_audit(d, task, roles.get(d.part_label or "", "other"), side_only, heights, object_height_m,
                           cfg) for d in ordered)
+    # task validity before hold: the task's part tiers first, then the hold verdict within a tier
     accepted = sorted((a for a in audits if a.level == 3),
-                      key=lambda a: (a.slips, a.tier, a.near_top, -a.utility, a.id))
+                      key=lambda a: (a.tier, a.slips, a.near_top, -a.utility, a.id))
     keep = list(task.avoid_parts)
     constraint = (f"keep the {', '.join(keep)} of the {task.target_object} free" if keep
                   else f"hold the {task.target_object} stably")
@@ -471,8 +473,8 @@ def rule_critic(task: TaskSpec, descriptors: Sequence[Descriptor], config: RuleC
     ranked = tuple(a.id for a in accepted)
     best = accepted[0]
     slipping = sum(a.slips for a in accepted)
-    held = (f"; {slipping} of them predicted not to hold, ranked last" if slipping and not best.slips
-            else "; none is predicted to hold, so the ranking keeps them for retry" if slipping else "")
+    held = ("" if not slipping else f"; {slipping} of them predicted not to hold, ranked last in their tier"
+            if not best.slips else "; the first is not predicted to hold (none of its tier is), kept for retry")
     reasoning = (f"{len(accepted)} of {len(audits)} candidates pass safety and task validity{held}; "
                  f"ID {best.id} is first: {best.reason} (utility {best.utility:.3f}). {task.rationale[:1].upper()}"
                  f"{task.rationale[1:]}".strip())
