@@ -187,6 +187,18 @@ def test_the_hold_model_finds_the_hammers_centre_of_mass_and_judges_every_candid
     assert all(d.predicted_hold is None for d in off.descriptors)
 
 
+def test_part_densities_follow_every_part_even_when_two_share_a_label():
+    from tograsp.core.records import Candidates
+    from tograsp.pipeline import _part_densities
+    from tograsp.reasoning.parse import parse_instruction
+
+    task = parse_instruction("Hammer a nail with the hammer.")
+    labels = ("narrow end", "wide end", "wide end")  # a head seen as two pieces
+    parts = Candidates(np.zeros((3, 4, 4), bool), labels, np.ones(3), ("cue",) * 3)
+    assert _part_densities(task, parts) == {1: ("head", 7850.0), 2: ("head", 7850.0)}
+    assert _part_densities(None, parts) == {} and _part_densities(task, None) == {}
+
+
 def test_without_part_isolation_the_task_region_is_the_whole_target(hammer_scene):
     observation, _ = hammer_scene
     sentence = "Hammer a nail with the hammer."

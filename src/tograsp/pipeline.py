@@ -1020,19 +1020,15 @@ def _describe(slot: _Slot, observation: Observation, candidates: GraspSet, scene
     if cfg.hold_model and descriptors:
         parts = grounding.parts
         name = task.target_object if task is not None else ""
-        roles = part_roles_by_label(task, parts.labels) if parts is not None and task is not None else {}
-        densities = {k: (part, PART_DENSITIES[name, part]) for k, label in enumerate(parts.labels)
-                     for part in [roles.get(label, "other").partition(":")[2]]
-                     if (name, part) in PART_DENSITIES} if parts is not None else {}
         known = OBJECTS.get(name)
         upright = known is None or known.shape == "upright"
         default = HOLLOW_DENSITY_KG_M3 if known is not None and upright else SOLID_DENSITY_KG_M3
-        model = target_hold_model(observation, scene.target_mask, parts, densities, default, MASS_KG.get(name),
-                                  upright, scene.table_z_m, candidates, gripper, cfg.hold)
+        model = target_hold_model(observation, scene.target_mask, parts, _part_densities(task, parts), default,
+                                  MASS_KG.get(name), upright, scene.table_z_m, candidates, gripper, cfg.hold)
         if model is not None:
             mass, holds = model
             hold_rows = tuple({"id": d.id, **h.as_dict()} for d, h in zip(descriptors, holds, strict=True))
-            descriptors = tuple(dataclasses.replace(d, predicted_hold=h.holds, hold_margin=min(h.margin, 1000.0),
+            descriptors = tuple(dataclasses.replace(d, predicted_hold=h.holds, hold_margin=h.reported_margin,
                                                     hold_limiting=h.limiting, com_offset_m=h.com_offset_m)
                                 for d, h in zip(descriptors, holds, strict=True))
     clear = grounding.clear_mask
@@ -1053,9 +1049,23 @@ def _describe(slot: _Slot, observation: Observation, candidates: GraspSet, scene
                                  None if crop is None else tuple(int(c) for c in crop),
                                  None if mass is None else {"mass_kg": round(mass.mass_kg, 4),
                                                             "com_m": [round(c, 4) for c in mass.com_m],
-                                                            "volume_m3": mass.volume_m3, "how": mass.how},
+                                                            "volume_m3": round(mass.volume_m3, 7), "how": mass.how},
                                  hold_rows)
     return _Described(descriptors, table, image, crop)
+
+
+def _part_densities(task: TaskSpec | None, parts: Candidates | None) -> dict[int, tuple[str, float]]:
+    """Part index -> (the task's name for it, its density) for the parts the knowledge gives a density
+    (:data:`~tograsp.reasoning.knowledge.PART_DENSITIES`: a hammer's steel head)."""
+    if task is None or parts is None:
+        return {}
+    roles = part_roles_by_label(task, parts.labels)  # keyed by label: two parts may share one
+    densities = {}
+    for k, label in enumerate(parts.labels):
+        part = roles[label].partition(":")[2]  # "grasp:handle" -> "handle"; "other" -> ""
+        if (task.target_object, part) in PART_DENSITIES:
+            densities[k] = (part, PART_DENSITIES[task.target_object, part])
+    return densities
 
 
 def _why_no_candidate(scene: _SceneObjects, grounding: _Grounding, proposed: GraspSet, reachable: GraspSet,

@@ -216,7 +216,7 @@ def descriptor_table(descriptors: tuple[Descriptor, ...]) -> list[dict]:
             **({} if d.keep_free_clearance_m is None
                else {"keep_free_clearance_cm": round(d.keep_free_clearance_m * 100, 1)}),
             **({} if d.predicted_hold is None
-               else {"predicted_hold": d.predicted_hold, "hold_margin": round(min(d.hold_margin or 0.0, 1000.0), 2),
+               else {"predicted_hold": d.predicted_hold, "hold_margin": round(d.hold_margin or 0.0, 2),
                      "hold_limited_by": d.hold_limiting,
                      "com_distance_cm": None if d.com_offset_m is None else round(d.com_offset_m * 100, 1)}),
         }

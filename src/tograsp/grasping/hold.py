@@ -53,10 +53,13 @@ from tograsp.core.observation import Observation
 from tograsp.core.records import Candidates
 
 __all__ = ["HoldConfig", "MassEstimate", "HoldPrediction", "estimate_mass", "predict_holds", "densities_for",
-           "target_hold_model", "GRAVITY_M_S2"]
+           "target_hold_model", "GRAVITY_M_S2", "MARGIN_CAP"]
 
 #: Standard gravity, m/s^2.
 GRAVITY_M_S2 = 9.80665
+#: Largest margin reported (records and descriptors are JSON: a grasp with no load about an axis has an infinite
+#: ratio there, and a margin this large says no more than "far from slipping").
+MARGIN_CAP = 1000.0
 
 
 @dataclass(frozen=True)
@@ -181,9 +184,14 @@ class HoldPrediction:
     jaw_points: int
     reason: str
 
+    @property
+    def reported_margin(self) -> float:
+        """The margin capped at :data:`MARGIN_CAP`, a finite number for records."""
+        return min(self.margin, MARGIN_CAP)
+
     def as_dict(self) -> dict[str, float | int | str | bool]:
-        """JSON-ready fields (the margin capped at 1000 so that it stays a finite number)."""
-        return {"holds": self.holds, "margin": round(min(self.margin, 1000.0), 3), "limiting": self.limiting,
+        """JSON-ready fields (the margin as :attr:`reported_margin`)."""
+        return {"holds": self.holds, "margin": round(self.reported_margin, 3), "limiting": self.limiting,
                 "com_offset_m": round(self.com_offset_m, 4), "load_n": round(self.load_n, 3),
                 "torsion_nm": round(self.torsion_nm, 4), "tipping_nm": round(self.tipping_nm, 4),
                 "sliding_capacity_n": round(self.sliding_capacity_n, 2),
@@ -313,7 +321,7 @@ def predict_holds(grasps_base: GraspSet, target_points_m: NDArray[np.float64], m
             loads = {"sliding": f"weight {load:.2f} N vs {sliding_cap:.0f} N of friction",
                      "torsion": f"torsion {torsion:.3f} N m vs {torsion_cap:.3f} N m",
                      "tipping": f"tipping {tipping:.3f} N m vs {tipping_cap:.3f} N m"}[limiting]
-            reason = (f"{'holds' if holds else 'slips'}: margin {min(margin, 1000.0):.2f} "
+            reason = (f"{'holds' if holds else 'slips'}: margin {min(margin, MARGIN_CAP):.2f} "
                       f"({'at least' if holds else 'below'} min_margin {cfg.min_margin:g}), {loads}, "
                       f"centre of mass {offset * 100:.1f} cm away")
         out.append(HoldPrediction(holds, margin, limiting, offset, load, torsion, tipping, sliding_cap, torsion_cap,
