@@ -1,4 +1,4 @@
-"""Analytic RGB-D scenes for grasping tests: a table with boxes and upright cylinders.
+"""Analytic RGB-D scenes for grasping tests: a table with boxes, upright cylinders and polygonal prisms.
 
 Depth is ray-cast exactly (no simulator), so tests know the true geometry.
 """
@@ -27,6 +27,30 @@ class Cylinder:
     center_xy: tuple[float, float]
     radius: float
     height: float
+
+
+@dataclass(frozen=True)
+class Prism:
+    """Upright right prism on the table whose section is a regular polygon, metres.
+
+    ``sides`` corners on a circle of ``radius`` (the circumradius) about ``center_xy``, the first
+    at ``phase`` radians from the world x axis: a faceted body of revolution (a low-poly mesh).
+    """
+
+    center_xy: tuple[float, float]
+    radius: float
+    height: float
+    sides: int
+    phase: float = 0.0
+
+    def half_spaces(self) -> tuple[np.ndarray, np.ndarray]:
+        """(normals (F, 3), offsets (F,)) of the faces: a point x is inside when normals @ x <= offsets."""
+        angles = self.phase + (np.arange(self.sides) + 0.5) * 2 * np.pi / self.sides
+        apothem = self.radius * np.cos(np.pi / self.sides)
+        sides = np.column_stack([np.cos(angles), np.sin(angles), np.zeros(self.sides)])
+        offsets = apothem + sides[:, :2] @ np.asarray(self.center_xy, float)
+        normals = np.vstack([sides, [[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]])
+        return normals, np.concatenate([offsets, [self.height, 0.0]])
 
 
 def look_at(eye, target) -> np.ndarray:
@@ -65,6 +89,15 @@ def render(shapes, T_world_from_cam, K, size=(480, 640), table=True) -> Observat
             t_near = np.nanmax(np.minimum(t1, t2), axis=1)
             t_far = np.nanmin(np.maximum(t1, t2), axis=1)
             hit = (t_near <= t_far) & (t_near > 0)
+        elif isinstance(shape, Prism):  # a convex polyhedron: the ray's interval inside every half-space
+            normals, offsets = shape.half_spaces()
+            with np.errstate(divide="ignore", invalid="ignore"):
+                along = rays @ normals.T  # (R, F)
+                t_face = (offsets - origin @ normals.T) / along
+            t_near = np.where(along < 0, t_face, -np.inf).max(axis=1)
+            t_far = np.where(along > 0, t_face, np.inf).min(axis=1)
+            parallel_outside = ((np.abs(along) < 1e-12) & (origin @ normals.T > offsets)).any(axis=1)
+            hit = (t_near <= t_far) & (t_near > 0) & ~parallel_outside
         else:
             c = np.asarray(shape.center_xy)
             o, d = origin[:2] - c, rays[:, :2]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.grasping.scenes import Box, Cylinder, look_at, render
+from tests.grasping.scenes import Box, Cylinder, Prism, look_at, render
 from tograsp.core.config import config_from_mapping
 from tograsp.core.errors import ConfigError
 from tograsp.core.gripper import gripper_preset
@@ -106,10 +106,22 @@ def test_only_the_space_outside_the_body_is_in_its_shadow(angled):
     assert not body.shadows(behind_outside, elsewhere, 0.01).any()
 
 
+def test_a_small_faceted_body_is_round_by_the_voxel_floor_not_the_relative_test(angled):
+    # a pentagonal prism 2.2 cm in circumradius (a low-poly mesh's bottle): its facets are more than 5 % of so
+    # small a radius (the rms of its slices, 1-2 mm), but within the floor of 0.4 voxel (2 mm)
+    prism = Prism((0.0, 0.0), 0.022, 0.08, 5, phase=0.3)
+    points, labels, normals, table = _clusters(angled([prism]))
+    assert fit_round_bodies(points, labels, table, VOXEL, RoundBodyConfig(residual_floor_voxels=0.0), normals) == []
+    bodies = fit_round_bodies(points, labels, table, VOXEL, normals=normals)
+    assert len(bodies) == 1
+    assert np.median(bodies[0].radii_m) == pytest.approx(0.022 * (1 + np.cos(np.pi / 5)) / 2, abs=0.003)
+
+
 def test_a_stricter_residual_turns_the_completion_off(angled):
     obs = angled([Cylinder((0.0, 0.0), 0.03, 0.08)])
     points, labels, normals, table = _clusters(obs)
-    assert fit_round_bodies(points, labels, table, VOXEL, RoundBodyConfig(max_residual=1e-6), normals) == []
+    strict = RoundBodyConfig(max_residual=1e-6, residual_floor_voxels=0.0)
+    assert fit_round_bodies(points, labels, table, VOXEL, strict, normals) == []
 
 
 def _closing_along_view(grasps_world, observation, cylinder, tol_deg=30.0):

@@ -17,9 +17,9 @@ only (no size of any object family enters):
    ``max(2.5 rms, voxel / 2)`` (a handle, a spout) and, given normals, without the points whose
    surface faces the axis (the far inner wall of a cup, seen through its opening);
 3. a slice is round when its inliers are at least ``min_inlier_fraction`` of its points,
-   the circle explains them within ``max_residual`` of its radius (rms) and they cover at
-   least ``min_arc_deg`` of it (a flat face, or a box's corner, is not a circle seen over a
-   quarter turn);
+   the circle explains them within ``max_residual`` of its radius or ``residual_floor_voxels``
+   of a voxel, whichever is larger (rms), and they cover at least ``min_arc_deg`` of it (a
+   flat face, or a box's corner, is not a circle seen over a quarter turn);
 4. the body is round when most slices (``min_round_fraction``) are, and their centres share
    one vertical axis within ``max_axis_offset`` of the radius.
 
@@ -65,6 +65,16 @@ class RoundBodyConfig:
         0.006-0.040 of the radius, of boxes at 0.11-0.14, of hammers above 0.34 (kettles
         0.04-0.24: faceted and tapered). 0.05 lies in that gap, near its round side, so a faceted
         body is not forced round.
+    residual_floor_voxels : float
+        The least rms residual allowed, in voxels, whatever the radius: averaged voxels scatter
+        about a true circle by a fixed fraction of a voxel, which is a larger fraction of a small
+        radius than of a large one, so a relative test alone refuses small round bodies. Measured
+        with 5 mm voxels (median slice per object, the same views as ``max_residual``): round
+        bodies of the own tune split 0.66-1.72 mm (mugs, cups, travel mugs, thermoses, bottles,
+        pots), boxes 3.0-4.2 mm, kettles 2.1 mm and more; on the robosuite development set the
+        can 0.75 mm, the low-poly (faceted) bottle 1.3 mm (0.057 of its 25 mm radius: refused
+        by the relative test alone), the milk carton 2.5 mm, the bread 2.7 mm. 0.4 voxel (2 mm)
+        lies in the middle of the gap between 1.72 and 2.5 mm.
     min_arc_deg : float
         Least angle of the circle the inliers must cover (the circle minus its largest gap):
         the fit of a shorter arc is poorly conditioned. A design choice (a single view sees about
@@ -85,6 +95,7 @@ class RoundBodyConfig:
     slice_height_m: float = 0.01
     min_slice_points: int = 8
     max_residual: float = 0.05
+    residual_floor_voxels: float = 0.4
     min_arc_deg: float = 100.0
     min_inlier_fraction: float = 0.6
     min_round_fraction: float = 0.6
@@ -101,6 +112,7 @@ class RoundBodyConfig:
             raise refuse("min_slice_points", "an integer in [3, 1000000] (a circle has 3 unknowns)")
         for name, low, open_low, high in (
                 ("slice_height_m", 0.0, True, 1.0), ("max_residual", 0.0, True, 1.0),
+                ("residual_floor_voxels", 0.0, False, 10.0),
                 ("min_arc_deg", 0.0, False, 360.0), ("min_inlier_fraction", 0.0, False, 1.0),
                 ("min_round_fraction", 0.0, False, 1.0), ("max_axis_offset", 0.0, False, 10.0),
                 ("max_radius_m", 0.0, True, 10.0)):
@@ -247,7 +259,7 @@ def _round_slice(xy: NDArray[np.float64], voxel_m: float, cfg: RoundBodyConfig,
             or inliers.sum() < cfg.min_inlier_fraction * outside.sum():  # no inlier: every point faced the centre
         return None
     residual = np.abs(np.linalg.norm(xy[inliers] - centre, axis=1) - radius)
-    if np.sqrt(np.mean(residual ** 2)) > cfg.max_residual * radius:
+    if np.sqrt(np.mean(residual ** 2)) > max(cfg.max_residual * radius, cfg.residual_floor_voxels * voxel_m):
         return None
     rel = xy[inliers] - centre
     if _arc_covered(np.arctan2(rel[:, 1], rel[:, 0])) < np.deg2rad(cfg.min_arc_deg):
