@@ -220,7 +220,8 @@ def test_config_rejects_bad_ratios():
     ("height_bands", 10**9), ("height_bands", 3), ("min_end_slices", 0), ("min_end_slices", 7),
     ("min_part_points", 0), ("min_part_points", 10**9), ("first_id", -1), ("first_id", 2**31), ("first_id", True),
     ("tall_share", float("nan")), ("tall_share", float("inf")), ("tall_share", -0.0), ("tall_share", 10**400),
-    ("tall_share", "0.5"),
+    ("tall_share", "0.5"), ("taper_height_tolerance", -0.5), ("taper_height_tolerance", float("nan")),
+    ("taper_height_tolerance", True),
 ], ids=lambda v: str(v)[:16])
 def test_config_refuses_counts_out_of_range_and_bad_ratios(name, value):
     # slices = 10**9 allocated 7.5 GiB per object (fuzz case config:2639312409)
@@ -234,6 +235,7 @@ def test_config_accepts_the_defaults_and_generous_counts():
     wide = PartsConfig(slices=1000, height_bands=1000, min_end_slices=500, min_part_points=1_000_000, first_id=0)
     assert (wide.slices, wide.min_end_slices) == (1000, 500)
     assert PartsConfig(slices=2, min_end_slices=1, height_bands=4, min_part_points=1).slices == 2
+    assert PartsConfig(taper_height_tolerance=0).taper_height_tolerance == 0  # 0: the heights compared exactly
 
 
 # ---------------------------------------------------------------------------------------- simulated objects
@@ -611,6 +613,11 @@ def test_only_a_taper_at_the_ends_is_left_out_of_the_change_point_fit():
     # a hammer: the head at the end is wider and taller than the handle; the handle's butt is no narrower
     hammer, valid = profile([26] * 11 + [110], [26] * 11 + [30])
     assert _without_tapered_tips(hammer, valid, 2).all()
+    assert _without_tapered_tips(hammer, valid, 2, 0.5).all()  # 4 mm taller is no noise (profiles in mm here)
+    # a flat point measured 0.3 mm higher than the blade: no taller within a 0.5 mm noise, taller without it
+    flat, valid = profile([16] * 5 + [20] * 5 + [14, 7], [4.0] * 10 + [4.2, 4.3])
+    assert _without_tapered_tips(flat, valid, 2).all()
+    assert np.flatnonzero(~_without_tapered_tips(flat, valid, 2, 0.5)).tolist() == [10, 11]
 
 
 def test_sim_heights_are_plausible(sim_scene):

@@ -131,6 +131,17 @@ class PartsConfig:
         butt); they still belong to their end. 0 fits every slice. A stated design choice, not
         fitted: a knife's point narrows over its last few centimetres, one or two of the 12
         slices of a 200-340 mm knife.
+    taper_height_tolerance : float
+        A tool's end slice counts as tapering (left out of the change-point fit, see
+        ``max_taper_slices``) when it is narrower than the slice inside it and no taller than
+        that slice plus this many standard deviations of the depth noise measured on the
+        object: a flat steel blade's point measures as high as the blade give or take the
+        noise, and a point measured 0.1 mm higher was once fitted as an end of its own. Chosen
+        on the tune split (60 thin-handled and 30 thick-handled knives, the parts stage alone,
+        both ends on the right part): 0 -> 55/60 and 25/30, 1 -> 57/60 and 25/30, 2 -> 57/60
+        and 25/30; 1 kept. The cut task, tune seeds 0-59: 51 -> 55/60 task-valid; the robosuite
+        development set 127 -> 126/160 (a round nut's ring narrows at its far end like a point,
+        and one split moved into the ring).
     section_tolerance : float
         Distance from the body's section model (circle or rectangle), as a share of the
         middle band's minor extent in plan (about the visible depth of the body, whatever
@@ -306,6 +317,7 @@ class PartsConfig:
     slices: int = 12
     min_end_slices: int = 1
     max_taper_slices: int = 2
+    taper_height_tolerance: float = 1.0
     section_tolerance: float = 0.06
     side_view_share: float = 0.1
     height_bands: int = 24
@@ -349,9 +361,11 @@ class PartsConfig:
             value = getattr(self, item.name)
             if item.type not in (float, "float"):
                 continue
-            if (isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating))
-                    or not 0 < value <= float_max):  # NaN fails it too; exact for a huge int
-                raise ConfigError(describe(f"PartsConfig.{item.name}", "a finite number > 0", repr(value),
+            number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+            low_ok = number and (0 <= value if item.name == "taper_height_tolerance" else 0 < value)  # NaN fails
+            if not (low_ok and value <= float_max):  # exact for a huge int
+                expected = "a finite number >= 0" if item.name == "taper_height_tolerance" else "a finite number > 0"
+                raise ConfigError(describe(f"PartsConfig.{item.name}", expected, repr(value),
                                            f"The default is {defaults[item.name]!r}."))
         if self.spout_roots_below > 100:
             raise ConfigError(describe("PartsConfig.spout_roots_below", "a percentile in (0, 100]",
@@ -793,8 +807,12 @@ def _split_index(features: NDArray[np.float64], valid: NDArray[np.bool_], min_sl
     return best
 
 
-def _without_tapered_tips(features: NDArray[np.float64], valid: NDArray[np.bool_], most: int) -> NDArray[np.bool_]:
+def _without_tapered_tips(features: NDArray[np.float64], valid: NDArray[np.bool_], most: int,
+                          height_tolerance_m: float = 0.0) -> NDArray[np.bool_]:
     """``valid`` less the slices at either end where the tool tapers: narrower than the slice inside and no taller.
+
+    "No taller" allows ``height_tolerance_m`` (the depth noise): a flat blade's point measures as
+    high as the blade within the noise, sometimes a little higher.
 
     A blade's point or a rounded butt narrows over its last slice or two; left in the change-point
     fit, that one narrow slice was the best split, and the whole knife, blade and handle, became
@@ -808,7 +826,7 @@ def _without_tapered_tips(features: NDArray[np.float64], valid: NDArray[np.bool_
         for k in range(min(most, len(ends) - 2)):
             here, inside = ends[k], ends[k + 1]
             narrower = features[here, 0] < features[inside, 0]
-            no_taller = features[here, 1] <= features[inside, 1]
+            no_taller = np.exp(features[here, 1]) <= np.exp(features[inside, 1]) + height_tolerance_m
             if not (narrower and no_taller):
                 break
             fitted[here] = False
@@ -818,7 +836,7 @@ def _without_tapered_tips(features: NDArray[np.float64], valid: NDArray[np.bool_
 def _elongated(cloud: _Cloud, cfg: PartsConfig) -> tuple[list[NDArray[np.bool_]], list[PartCue]]:
     """Cut a lying tool where its cross-section changes (GHS slices + one change point)."""
     index, features, valid = _profile(cloud, cfg)
-    fitted = _without_tapered_tips(features, valid, cfg.max_taper_slices)
+    fitted = _without_tapered_tips(features, valid, cfg.max_taper_slices, cfg.taper_height_tolerance * cloud.noise_m)
     split = _split_index(features, fitted, cfg.min_end_slices) if fitted.sum() >= 2 else cfg.slices // 2
     ends = [index < split, index >= split]
     widths = [_robust_range(cloud.across[e]) for e in ends]
