@@ -93,6 +93,10 @@ Shape = Literal["elongated", "upright"]
 BAND_CUES: tuple[str, ...] = ("lower body", "upper body", "top", "inside")
 
 
+#: The float settings of :class:`PartsConfig` for which 0 is meaningful (every other one must be > 0).
+_MAY_BE_ZERO = frozenset({"taper_height_tolerance"})
+
+
 @dataclass(frozen=True)
 class PartsConfig:
     """Settings of the geometric part cues; every threshold is a ratio (see the module docstring).
@@ -361,11 +365,12 @@ class PartsConfig:
             value = getattr(self, item.name)
             if item.type not in (float, "float"):
                 continue
+            zero_ok = item.name in _MAY_BE_ZERO
             number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-            low_ok = number and (0 <= value if item.name == "taper_height_tolerance" else 0 < value)  # NaN fails
-            if not (low_ok and value <= float_max):  # exact for a huge int
-                expected = "a finite number >= 0" if item.name == "taper_height_tolerance" else "a finite number > 0"
-                raise ConfigError(describe(f"PartsConfig.{item.name}", expected, repr(value),
+            # NaN fails both comparisons; exact for a huge int
+            if not (number and (0 <= value if zero_ok else 0 < value) and value <= float_max):
+                raise ConfigError(describe(f"PartsConfig.{item.name}",
+                                           f"a finite number {'>=' if zero_ok else '>'} 0", repr(value),
                                            f"The default is {defaults[item.name]!r}."))
         if self.spout_roots_below > 100:
             raise ConfigError(describe("PartsConfig.spout_roots_below", "a percentile in (0, 100]",
