@@ -265,6 +265,22 @@ def test_hanging_a_cup_with_no_handle_in_sight_is_declined_with_the_reason():
     assert selection.record.fallbacks["critic"].startswith("no reachable candidate (the parts stage declined: the hang")
 
 
+def test_pouring_a_kettle_whose_handle_is_hidden_is_declined_not_done_by_its_spout():
+    from tograsp.bench.object_sets import build_world
+
+    # tune seed 6 of pour_kettle: a jug kettle turned so that its handle is behind the body; its short spout,
+    # seen side-on, was read as the handle and taken (the judge: "touched the spout")
+    with build_world("own", "pour_kettle", 6, split="tune") as world:
+        assert world.objects[0].variant == "jug"
+        observation = world.render("angled").observation
+    selection = select_grasp(observation, "Pour water from the kettle.",
+                             _config(observation, semantic_isolation=True, critic=True))
+    assert not selection.ranked
+    reason = selection.record.stage("parts").fallback_reason
+    assert "needs the kettle's handle" in reason and "'flat handle-like protrusion' is read as its spout" in reason
+    assert selection.record.stage("filter").output["region_policy"] == "declined"
+
+
 def test_hanging_a_small_cup_seeds_its_grasps_below_the_rim_band_and_holds_it_away_from_the_handle():
     from tograsp.bench.object_sets import build_world
     from tograsp.grasping.region import RegionFilterConfig

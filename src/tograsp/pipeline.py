@@ -86,13 +86,14 @@ from tograsp.reasoning.knowledge import (
     OBJECTS,
     PART_DENSITIES,
     SOLID_DENSITY_KG_M3,
+    label_is_part,
     part_cue,
     touch_only_cues,
 )
 from tograsp.reasoning.objects import ObjectChoice, ObjectSize
 from tograsp.reasoning.reasoners import Critic, Reasoner
 from tograsp.reasoning.rule_critic import RuleCriticConfig
-from tograsp.reasoning.select import label_matches, part_roles_by_label
+from tograsp.reasoning.select import part_roles_by_label
 from tograsp.reasoning.vlm_client import ChatClient, start_decision
 
 if TYPE_CHECKING:
@@ -824,10 +825,15 @@ def _missing_required_part(task: TaskSpec | None, parts: Candidates) -> str | No
     if task is None or known is None:
         return None
     for part in known.parts_for(task.target_object, "required"):
-        cue = part_cue(task.target_object, part)
-        if cue is not None and not any(label_matches(label, cue) for label in parts.labels):
+        if part_cue(task.target_object, part) is not None and not any(
+                label_is_part(task.target_object, part, label) for label in parts.labels):
+            obj = OBJECTS.get(task.target_object)
+            words = obj.label_words if obj is not None else {}
+            reread = [f"'{label}' is read as its {words[word]}" for label in parts.labels for word in label.split()
+                      if word in words]
             return (f"the {task.action} task needs the {task.target_object}'s {part} and no part candidate looks like "
-                    f"one (labels: {list(parts.labels)}): the object has none, or it is hidden from this view")
+                    f"one (labels: {list(parts.labels)}{'; ' if reread else ''}{'; '.join(reread)}): the object has "
+                    "none, or it is hidden from this view")
     return None
 
 

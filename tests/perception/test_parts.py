@@ -389,6 +389,17 @@ def small_handle_mug(radius: float = 0.045, height: float = 0.1, reach: float = 
     return ObjectSpec("mug", "mug", (body, PartSpec("handle", "grasp", handle)), mass_kg=0.3)
 
 
+def _pot_with_lugs(radius: float = 0.09, height: float = 0.12, reach: float = 0.035, thickness: float = 0.012):
+    """A cylinder with two horizontal bar lugs at +-x just below its rim (a casserole's side handles)."""
+    from tograsp.sim.objects import ObjectSpec, PartSpec
+
+    z = 0.85 * height
+    lugs = tuple(_capsule((side * (radius - 0.003), 0.0, z), (side * (radius + reach), 0.0, z), thickness / 2,
+                          f"lug_{k}") for k, side in enumerate((1.0, -1.0)))
+    body = PartSpec("body", "neutral", (_cylinder(radius, 0.0, height, "body", (0.55, 0.55, 0.6, 1.0)),))
+    return ObjectSpec("pot", "pot", (body, PartSpec("handle", "grasp", lugs)), mass_kg=1.2)
+
+
 # the tool/container reading: scale-free tests, whatever the generator
 
 
@@ -527,7 +538,7 @@ def test_tune_small_handle_mugs_have_a_loop_handle(sim_scene, seed):
 def test_a_pot_has_two_paired_side_handles(sim_scene, seed):
     obs, mask, names, found = sim_scene("pot", seed, "side_handles")
     check_structure(found, mask, obs)
-    pair = labelled(found, "paired handle-like protrusion")
+    pair = labelled(found, "paired flat handle-like protrusion")  # lugs: bars a small share of the pot tall
     assert len(pair) == 2, found.candidates.labels
     assert all(share(names, m, "handle") > 0.95 for m in pair)
     centres = [transform_points(obs.T_base_from_cam, obs.points_cam(m)[1])[:, :2].mean(axis=0) for m in pair]
@@ -556,6 +567,32 @@ def test_kettle_handle_and_spout_protrusions(sim_scene, seed):
     assert share(names, found.candidates.masks[labels.index("handle-like protrusion")], "handle") > 0.9
     assert share(names, found.candidates.masks[labels.index("spout-like protrusion")], "spout") > 0.9
     assert share(names, only(found, "top"), "lid") > 0.6  # the lid steps in from the body: the top starts there
+
+
+# tune seeds 6 and 10 draw jug kettles turned so that the handle is hidden behind the body and the short
+# horizontal spout is seen side-on (a rising spout would be "spout-like" already)
+@pytest.mark.parametrize("seed", [6, 10])
+def test_a_kettle_spout_seen_side_on_is_a_flat_grip(sim_scene, seed):
+    obs, mask, names, found = sim_scene("kettle", seed)
+    labels = found.candidates.labels
+    assert labels.count("flat handle-like protrusion") == 1, labels
+    flat = found.candidates.masks[labels.index("flat handle-like protrusion")]
+    assert share(names, flat, "spout") > 0.9
+    assert "flat" in found.cues[labels.index("flat handle-like protrusion")].tags
+
+
+def test_a_kettle_handle_seen_whole_is_not_flat(sim_scene):
+    _, _, names, found = sim_scene("kettle", 1)  # a side-handle kettle, handle and spout in view
+    handles = [label for label in found.candidates.labels if "handle-like" in label.split()]
+    assert handles == ["handle-like protrusion"], found.candidates.labels
+
+
+def test_flat_grip_height_zero_turns_flat_grips_off(built):
+    obs, mask, _, _, table_z = built("pot-like", _pot_with_lugs())
+    with_default = geometric_parts(obs, mask, table_z)
+    off = geometric_parts(obs, mask, table_z, PartsConfig(flat_grip_height=1e-9))
+    assert any("flat" in label.split() for label in with_default.candidates.labels), with_default.candidates.labels
+    assert not any("flat" in label.split() for label in off.candidates.labels), off.candidates.labels
 
 
 @pytest.mark.parametrize("seed", [0, 1])

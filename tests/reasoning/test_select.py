@@ -8,7 +8,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from tograsp.core.records import Candidates, TaskSpec
-from tograsp.reasoning.knowledge import ACTIONS, OBJECTS, only_untouched, part_cue
+from tograsp.reasoning.knowledge import ACTIONS, OBJECTS, label_is_part, only_untouched, part_cue
 from tograsp.reasoning.parse import parse_instruction
 from tograsp.reasoning.select import (
     PartSelection,
@@ -97,6 +97,35 @@ def test_a_frying_pans_cooking_surface_is_the_inside_seen_through_the_rim():
     cands = parts(("lower body", "top", "inside", "handle-like protrusion"))
     sel = select_task_region(task, cands)
     assert sel.grasp_ids == (4,) and sel.avoid_ids == (3,)
+
+
+@pytest.mark.parametrize(("obj", "part", "label", "expected"), [
+    ("kettle", "handle", "handle-like protrusion", True),
+    ("kettle", "handle", "arched handle-like protrusion", True),
+    ("kettle", "handle", "flat handle-like protrusion", False),  # a kettle's flat protrusion is its spout
+    ("kettle", "spout", "flat handle-like protrusion", True),
+    ("kettle", "spout", "spout-like protrusion", True),
+    ("pot", "handle", "paired flat handle-like protrusion", True),  # a pot's lugs are flat bars: still handles
+    ("mug", "handle", "flat handle-like protrusion", True),
+    ("mug", "body", "lower body", True),
+    ("mug", "handle", "lower body", False),
+    ("no such object", "handle", "handle-like protrusion", False),
+    ("mug", "no such part", "handle-like protrusion", False),
+])
+def test_label_is_part_reads_the_objects_own_label_words_first(obj, part, label, expected):
+    assert label_is_part(obj, part, label) is expected
+
+
+def test_a_kettles_flat_protrusion_is_kept_free_as_its_spout_never_taken_as_its_handle():
+    task = parse_instruction("Pour water from the kettle.")
+    cands = parts(("lower body", "upper body", "top", "flat handle-like protrusion"))
+    sel = select_task_region(task, cands)
+    assert not sel.grasp_ids and sel.fallback_reason is not None  # no handle in sight
+    assert ids_of(cands, "flat handle-like protrusion")[0] in sel.avoid_ids
+    assert part_roles_by_label(task, cands.labels)["flat handle-like protrusion"] == "avoid:spout"
+    with_handle = parts(("lower body", "top", "flat handle-like protrusion", "handle-like protrusion"))
+    sel = select_task_region(task, with_handle)
+    assert sel.grasp_ids == ids_of(with_handle, "handle-like protrusion")
 
 
 def test_travel_mug_pour_takes_the_lower_body_only():

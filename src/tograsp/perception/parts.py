@@ -55,7 +55,10 @@ Upright objects (containers)
       kettle's side handle); a **spout** rises: its outer part is higher than where it
       meets the body by a good share of its reach, or gently up to an outlet near the top,
       and not above the top (``"spout-like protrusion"``); anything else that reaches out
-      is a grip (``"handle-like protrusion"``: a pan's long handle, a pot's lug); the only
+      is a grip (``"handle-like protrusion"``: a pan's long handle, a pot's lug), ``"flat"``
+      when its height span is a small share of the body's (``"flat handle-like protrusion"``:
+      a pot's lug, and also a kettle's spout seen side-on, which the knowledge tells apart
+      by the object); the only
       two handle-like protrusions of a body, opposite and alike, are a pair
       (``"paired handle-like protrusion"``, a pot's two side handles); a group as tall as
       the body that reaches out evenly all the way is a body edge, and one that barely
@@ -243,6 +246,16 @@ class PartsConfig:
         Largest height of a spout's outer part as a share of the body's top: a long handle
         rises above the rim (a pan's, 8-22 degrees over 170-230 mm), an outlet above the lid
         would not pour. Tune split: pan handles measured 1.56-2.1, spouts at most 0.88.
+    flat_grip_height : float
+        A grip (neither a loop nor a spout) whose height span (5th-95th percentile) is under
+        this share of the body's top is flat: its label and tags get the word ``"flat"``.
+        Real-world: a kettle's handle takes the whole hand (7-9 cm broad, ANSUR II hand
+        breadth) on a 15-26 cm body, at least 0.27 of its height, while a pot's lug is a bar
+        1-3 cm thick on a 10-17 cm pot. Tune split (20 seeds each of kettles, cups, pots and
+        pans): kettle handles seen as grips or loops spanned 0.33-0.65 of the top (one 0.07
+        piece of a handle split in two), cup handles 0.35-0.57, pan handles rising over the
+        rim 0.6-1.15; kettle spouts read as grips 0.07-0.10 and pot lugs 0.04-0.07 (flat);
+        0.2 lies between.
     spout_roots_below : float
         The percentile of a spout's roots' heights that must lie below its outer part (a
         thick short spout's roots straddle its own height). Tune split: 75 found 66 % of the
@@ -342,6 +355,7 @@ class PartsConfig:
     spout_gentle_rise: float = 0.15
     spout_outlet_height: float = 0.7
     spout_max_height: float = 1.1
+    flat_grip_height: float = 0.2
     spout_roots_below: float = 75.0
     loop_gap: float = 0.4
     loop_hole: float = 0.15
@@ -1197,7 +1211,8 @@ def _seen_through(cloud: _Cloud, top_m: float, body: NDArray[np.bool_], cfg: Par
 
 @dataclass(frozen=True)
 class _Protrusion:
-    """One classified protrusion (pipeline-internal); its tags end with ``"loop"``, ``"grip"`` or ``"rising"``."""
+    """One classified protrusion (pipeline-internal); its tags end with ``"loop"``, ``"grip"`` or ``"rising"``
+    (a flat grip's start with ``"flat"``)."""
 
     kind: Literal["handle", "spout"]
     tags: tuple[str, ...]
@@ -1243,7 +1258,8 @@ def _classify(group: NDArray[np.bool_], cloud: _Cloud, body: _Body, cfg: PartsCo
     if rising and (rise >= cfg.spout_rise * run
                    or (rise >= cfg.spout_gentle_rise * run and outlet >= cfg.spout_outlet_height)):
         return _Protrusion("spout", ("spout-like", "protrusion", "side", "rising"), reach, azimuth, tip)
-    return _Protrusion("handle", ("handle-like", "protrusion", "side", "grip"), reach, azimuth, tip)
+    flat = ("flat",) if z_span < cfg.flat_grip_height * body.top_m else ()
+    return _Protrusion("handle", (*flat, "handle-like", "protrusion", "side", "grip"), reach, azimuth, tip)
 
 
 def _protrusion_groups(cloud: _Cloud, body: _Body, cfg: PartsConfig) -> list[NDArray[np.bool_]]:
@@ -1369,6 +1385,8 @@ def _upright(cloud: _Cloud, body: _Body, cfg: PartsConfig) -> tuple[list[NDArray
     for i, (group, protrusion) in enumerate(found):
         label = {"spout": "spout-like protrusion", "handle": "handle-like protrusion"}[protrusion.kind]
         tags: tuple[str, ...] = protrusion.tags
+        if "flat" in tags:
+            label = "flat " + label
         if i in paired:
             label, tags = "paired " + label, tags + ("paired",)
         masks.append(_mask_from(cloud.pixels, group, cloud.image_shape))

@@ -26,9 +26,9 @@ from typing import Literal
 from tograsp.core.errors import InputError, describe
 
 __all__ = ["ObjectKnowledge", "ActionKnowledge", "OBJECTS", "ACTIONS", "find_object", "find_action",
-           "part_cue", "part_named", "touch_only_cues", "touch_only_parts", "only_untouched", "Approach",
-           "ActionRole", "PART_WORDS", "PLACES", "VERB_SYNONYMS", "MASS_KG", "PART_DENSITIES", "HOLLOW_DENSITY_KG_M3",
-           "SOLID_DENSITY_KG_M3"]
+           "part_cue", "label_is_part", "part_named", "touch_only_cues", "touch_only_parts", "only_untouched",
+           "Approach", "ActionRole", "PART_WORDS", "PLACES", "VERB_SYNONYMS", "MASS_KG", "PART_DENSITIES",
+           "HOLLOW_DENSITY_KG_M3", "SOLID_DENSITY_KG_M3"]
 
 Approach = Literal["side", "top", "any"]
 ActionRole = Literal["task", "transfer", "generic"]
@@ -66,6 +66,10 @@ class ObjectKnowledge:
         Typical (low, high) ratio of the footprint's widest cross-section to its median one
         (1 for a uniform strip: a comb, a table knife; a spoon's bowl on its handle, a
         hammer's head on its shaft much more); (1, 11) where it says nothing.
+    label_words : Mapping[str, str]
+        Label word -> part: on this object a candidate whose label carries the word is that
+        part and no other, whatever cue it also matches (a kettle's ``"flat"`` handle-like
+        protrusion is its spout seen side-on, see :func:`label_is_part`).
     """
 
     name: str
@@ -78,6 +82,7 @@ class ObjectKnowledge:
     part_words: Mapping[str, str] = field(default_factory=dict)
     width_m: tuple[float, float] = (0.0, 1.0)
     taper: tuple[float, float] = (1.0, 11.0)
+    label_words: Mapping[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -189,10 +194,13 @@ def _objects() -> dict[str, ObjectKnowledge]:
                          "lip": "neck", "rim": "neck", "spout": "neck", "shoulder": "neck"}),
         # electric jug kettles 1.5-1.7 l: 200-260 mm tall, 200-260 mm with handle and spout; stovetop kettles
         # 150-250 mm tall, 150-230 mm base; teapots 0.5-1.2 l: 110-170 mm tall, 180-260 mm with the spout
-        # (small-appliance and teaware catalogues)
+        # (small-appliance and teaware catalogues). Its handle is held by the whole hand (7-9 cm broad, ANSUR
+        # II), so what one sees of it spans a good share of the body's height; a flat side protrusion is its
+        # spout seen side-on (PartsConfig.flat_grip_height), never the handle.
         ObjectKnowledge("kettle", ("teapot", "tea pot", "jug", "pitcher"), "upright",
                         {"handle": "handle-like protrusion", "spout": "spout-like protrusion", "lid": "top",
-                         "body": "body", "opening": "top"}, ("handle", "body"), (0.10, 0.30), (0.12, 0.34)),
+                         "body": "body", "opening": "top"}, ("handle", "body"), (0.10, 0.30), (0.12, 0.34),
+                        label_words={"flat": "spout"}),
         # mugs: 80-120 mm tall, 75-95 mm across, 105-135 mm with the handle (tableware catalogues; an
         # 11 oz mug is about 95 x 82 mm); tall 15-20 oz mugs to 130 mm
         ObjectKnowledge("mug", ("coffee mug", "tea mug"), "upright",
@@ -340,6 +348,9 @@ def _objects() -> dict[str, ObjectKnowledge]:
 def _actions() -> dict[str, ActionKnowledge]:
     containers = ("kettle", "travel mug", "mug", "cup", "thermos", "bottle", "pot", "carton", "tin")
     rows = [
+        # A full kettle is poured by its handle: its body is hot (kettle manuals: "do not touch hot surfaces,
+        # use the handle"; IEC 60335-2-15 is the standard for appliances heating liquids) and the spout must
+        # stay free, so without its handle in view the pour is declined, not done by the body.
         ActionKnowledge("pour", ("pour", "pouring", "empty", "serve"),
                         grasp_parts={"kettle": ("handle",), "mug": ("handle", "body"), "cup": ("handle", "body"),
                                      "pot": ("handle",), "*": ("body",)},
@@ -349,7 +360,7 @@ def _actions() -> dict[str, ActionKnowledge]:
                         preferred_heights=("middle", "lower"),
                         rationale="pouring needs the opening (or spout) clear: take the container from the side, "
                                   "below its top, or by its handle",
-                        tools=containers,
+                        tools=containers, required_parts={"kettle": ("handle",)},
                         patients=("water", "tea", "coffee", "milk", "juice", "soup", "wine", "beer", "liquid",
                                   "drink", "contents", "broth", "cocoa", "chocolate", "lemonade")),
         ActionKnowledge("hammer", ("hammer", "hit", "beat", "pound", "nail", "strike", "knock"),
@@ -668,3 +679,22 @@ def part_cue(object_name: str, part: str) -> str | None:
     """The geometric cue label of ``part`` of ``object_name``, or None when unknown."""
     obj = OBJECTS.get(object_name)
     return None if obj is None else obj.part_cues.get(part)
+
+
+def label_is_part(object_name: str, part: str, label: str) -> bool:
+    """True when a part candidate labelled ``label`` is ``part`` of ``object_name``.
+
+    A label carrying one of the object's :attr:`ObjectKnowledge.label_words` is that word's
+    part only; any other label is the part when it contains every word of the part's cue
+    (``"handle-like protrusion"`` matches ``"paired handle-like protrusion"``). Unknown
+    objects and parts without a cue match nothing.
+    """
+    obj = OBJECTS.get(object_name)
+    if obj is None:
+        return False
+    words = label.lower().split()
+    for word, named in obj.label_words.items():
+        if word in words:
+            return named == part
+    cue = obj.part_cues.get(part)
+    return cue is not None and all(word in words for word in cue.lower().split())

@@ -15,7 +15,7 @@ tops the task avoids are only kept untouched (hanging's rim,
 from __future__ import annotations
 
 from tograsp.core.records import Candidates, PartSelection, TaskSpec
-from tograsp.reasoning.knowledge import ACTIONS, only_untouched, part_cue
+from tograsp.reasoning.knowledge import ACTIONS, label_is_part, only_untouched, part_cue
 
 __all__ = ["PartSelection", "label_matches", "select_task_region", "select_with_exemplar", "part_roles_by_label"]
 
@@ -33,8 +33,7 @@ def part_roles_by_label(task: TaskSpec, labels: tuple[str, ...] | list[str]) -> 
         role = "other"
         for kind, parts in (("grasp", task.grasp_parts), ("avoid", task.avoid_parts)):
             for part in parts:
-                cue = part_cue(task.target_object, part)
-                if cue is not None and label_matches(label, cue) and role == "other":
+                if role == "other" and label_is_part(task.target_object, part, label):
                     role = f"{kind}:{part}"
         roles[label] = role
     return roles
@@ -48,9 +47,8 @@ def select_task_region(task: TaskSpec, parts: Candidates) -> PartSelection:
     tops = [p for p in task.avoid_parts if part_cue(task.target_object, p) == "top"]
     top_kept_clear = not only_untouched(task.action, task.target_object, tops)
     for part in task.grasp_parts:  # most preferred part first; take the first one that is visible
-        cue = part_cue(task.target_object, part)
         found = tuple(i for i, label in zip(ids, parts.labels, strict=True)
-                      if cue is not None and label_matches(label, cue))
+                      if label_is_part(task.target_object, part, label))
         action = ACTIONS.get(task.action)
         if action is not None and action.approach_for(task.target_object) == "side" and top_kept_clear:
             lower = tuple(i for i in found if "upper" not in parts.labels[i - parts.first_id].split())
