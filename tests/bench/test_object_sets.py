@@ -246,6 +246,11 @@ def _consistent(summary, trials):
     assert valid <= held
     assert summary["errors"] == sum(t["error"] is not None for t in trials)
     assert sum(summary["failure_reasons"].values()) == sum(len(t["reasons"]) for t in trials)
+    wrong = sum(t["executed"] and not t["task_valid"] for t in trials)
+    declined = sum(not t["executed"] and t["error"] is None for t in trials)
+    assert summary["executed_not_valid"] == f"{wrong}/{len(trials)}" and summary["executed_not_valid_count"] == wrong
+    assert summary["declined"] == f"{declined}/{len(trials)}"
+    assert valid + wrong + declined <= len(trials)  # a valid trial was executed; errors are neither
 
 
 @pytest.mark.parametrize(("task", "masses"), [("pour_bottle", "file"), ("nut_handle_square", "file"),

@@ -450,8 +450,11 @@ def _summary(trials: list[dict[str, Any]], subsets: bool = True) -> dict[str, An
     possible = [t for t in trials if t.get("task_possible", True)]
     impossible = [t for t in trials if not t.get("task_possible", True)]
     declined = sum(not t.get("executed", False) and t["error"] is None for t in impossible)
+    wrong = sum(bool(t.get("executed", False)) and not t["task_valid"] for t in trials)
     return {"task_valid": f"{valid}/{len(trials)}", "task_valid_count": valid, "held": f"{held}/{len(trials)}",
             "held_count": held, "trials": len(trials),
+            "executed_not_valid": f"{wrong}/{len(trials)}", "executed_not_valid_count": wrong,
+            "declined": f"{sum(not t.get('executed', False) and t['error'] is None for t in trials)}/{len(trials)}",
             "task_possible": len(possible),
             "task_valid_when_possible": f"{sum(t['task_valid'] for t in possible)}/{len(possible)}",
             "declined_when_impossible": f"{declined}/{len(impossible)}",
@@ -482,7 +485,9 @@ def run_object_set_benchmark(config: ObjectSetBenchConfig | None = None) -> dict
         handleless cup to hang by its handle) can never be task-valid; each trial says
         ``task_possible`` and ``executed``, and a summary adds ``task_possible`` (the count),
         ``task_valid_when_possible`` and ``declined_when_impossible`` (nothing was executed, which is
-        the right answer there), beside the headline ``task_valid`` over every trial.
+        the right answer there), beside the headline ``task_valid`` over every trial. Every summary
+        also counts ``executed_not_valid`` (a grasp was executed and the judge refused it: the robot
+        did the wrong thing, worse than declining) and ``declined`` (nothing executed, no error).
 
     Raises
     ------
