@@ -85,7 +85,11 @@ class RegionFilterConfig:
         The same for part candidates that are the part itself, not a height band of a body (a
         handle, a spout, a tool's blade or head; the pipeline tells them apart by the
         candidates' cue labels, :data:`~tograsp.perception.parts.BAND_CUES`): the S1 protocol's
-        2 cm from the part, a stated choice, not fitted. 0 turns it off.
+        2 cm from the part plus 5 mm for its side the camera does not see (the seen points are
+        the part's near face; a cup's or mug's handle is 5-16 mm thick). Chosen on the own tune
+        split: 2 / 2.5 / 3 cm -> 154 / 155 / 155 of 180 task-valid (hanging an espresso cup
+        whose hand came 19-20 mm from the handle at 2 cm: one held clear of it, one declined);
+        robosuite 126/160 at 2 and 2.5 cm. 0 turns it off.
     """
 
     mode: Literal["mask", "slice_bounds", "near_points"] = "near_points"
@@ -98,7 +102,7 @@ class RegionFilterConfig:
     dilation_step_px: int = 4
     max_dilation_px: int = 24
     avoid_clearance_m: float = 0.01
-    avoid_part_clearance_m: float = 0.02
+    avoid_part_clearance_m: float = 0.025
 
     def __post_init__(self) -> None:
         def refuse(name: str, expected: str) -> ConfigError:
