@@ -87,6 +87,7 @@ from tograsp.reasoning.knowledge import (
     PART_DENSITIES,
     SOLID_DENSITY_KG_M3,
     label_is_part,
+    label_word_part,
     part_cue,
     touch_only_cues,
 )
@@ -827,10 +828,8 @@ def _missing_required_part(task: TaskSpec | None, parts: Candidates) -> str | No
     for part in known.parts_for(task.target_object, "required"):
         if part_cue(task.target_object, part) is not None and not any(
                 label_is_part(task.target_object, part, label) for label in parts.labels):
-            obj = OBJECTS.get(task.target_object)
-            words = obj.label_words if obj is not None else {}
-            reread = [f"'{label}' is read as its {words[word]}" for label in parts.labels for word in label.split()
-                      if word in words]
+            reread = [f"'{label}' is read as its {named}" for label in parts.labels
+                      if (named := label_word_part(task.target_object, label)) is not None]
             return (f"the {task.action} task needs the {task.target_object}'s {part} and no part candidate looks like "
                     f"one (labels: {list(parts.labels)}{'; ' if reread else ''}{'; '.join(reread)}): the object has "
                     "none, or it is hidden from this view")

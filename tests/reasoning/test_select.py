@@ -8,7 +8,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from tograsp.core.records import Candidates, TaskSpec
-from tograsp.reasoning.knowledge import ACTIONS, OBJECTS, label_is_part, only_untouched, part_cue
+from tograsp.reasoning.knowledge import ACTIONS, OBJECTS, label_is_part, label_word_part, only_untouched, part_cue
 from tograsp.reasoning.parse import parse_instruction
 from tograsp.reasoning.select import (
     PartSelection,
@@ -114,6 +114,15 @@ def test_a_frying_pans_cooking_surface_is_the_inside_seen_through_the_rim():
 ])
 def test_label_is_part_reads_the_objects_own_label_words_first(obj, part, label, expected):
     assert label_is_part(obj, part, label) is expected
+
+
+def test_label_word_part_names_the_part_an_objects_label_word_reads_as():
+    assert label_word_part("kettle", "flat handle-like protrusion") == "spout"
+    assert label_word_part("kettle", "Flat Handle-like Protrusion") == "spout"  # words, case-insensitive
+    assert label_word_part("kettle", "handle-like protrusion") is None
+    assert label_word_part("kettle", "flatter handle-like protrusion") is None  # whole words only
+    assert label_word_part("pot", "paired flat handle-like protrusion") is None  # a pot has no such word
+    assert label_word_part("no such object", "flat handle-like protrusion") is None
 
 
 def test_a_kettles_flat_protrusion_is_kept_free_as_its_spout_never_taken_as_its_handle():

@@ -449,15 +449,17 @@ def _summary(trials: list[dict[str, Any]], subsets: bool = True) -> dict[str, An
     fallbacks = Counter(f"{stage}: {_kind(reason)}" for t in trials for stage, reason in t["fallbacks"].items())
     possible = [t for t in trials if t.get("task_possible", True)]
     impossible = [t for t in trials if not t.get("task_possible", True)]
-    declined = sum(not t.get("executed", False) and t["error"] is None for t in impossible)
+    def declined(t: dict[str, Any]) -> bool:
+        return not t.get("executed", False) and t["error"] is None
+
     wrong = sum(bool(t.get("executed", False)) and not t["task_valid"] for t in trials)
     return {"task_valid": f"{valid}/{len(trials)}", "task_valid_count": valid, "held": f"{held}/{len(trials)}",
             "held_count": held, "trials": len(trials),
             "executed_not_valid": f"{wrong}/{len(trials)}", "executed_not_valid_count": wrong,
-            "declined": f"{sum(not t.get('executed', False) and t['error'] is None for t in trials)}/{len(trials)}",
+            "declined": f"{sum(map(declined, trials))}/{len(trials)}",
             "task_possible": len(possible),
             "task_valid_when_possible": f"{sum(t['task_valid'] for t in possible)}/{len(possible)}",
-            "declined_when_impossible": f"{declined}/{len(impossible)}",
+            "declined_when_impossible": f"{sum(map(declined, impossible))}/{len(impossible)}",
             "errors": sum(t["error"] is not None for t in trials),
             "failure_reasons": dict(reasons.most_common()), "fallbacks": dict(fallbacks.most_common()),
             **({"subsets": _subsets(trials)} if subsets and _subsets(trials) else {})}

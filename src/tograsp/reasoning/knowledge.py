@@ -26,9 +26,9 @@ from typing import Literal
 from tograsp.core.errors import InputError, describe
 
 __all__ = ["ObjectKnowledge", "ActionKnowledge", "OBJECTS", "ACTIONS", "find_object", "find_action",
-           "part_cue", "label_is_part", "part_named", "touch_only_cues", "touch_only_parts", "only_untouched",
-           "Approach", "ActionRole", "PART_WORDS", "PLACES", "VERB_SYNONYMS", "MASS_KG", "PART_DENSITIES",
-           "HOLLOW_DENSITY_KG_M3", "SOLID_DENSITY_KG_M3"]
+           "part_cue", "label_is_part", "label_word_part", "part_named", "touch_only_cues", "touch_only_parts",
+           "only_untouched", "Approach", "ActionRole", "PART_WORDS", "PLACES", "VERB_SYNONYMS", "MASS_KG",
+           "PART_DENSITIES", "HOLLOW_DENSITY_KG_M3", "SOLID_DENSITY_KG_M3"]
 
 Approach = Literal["side", "top", "any"]
 ActionRole = Literal["task", "transfer", "generic"]
@@ -692,9 +692,18 @@ def label_is_part(object_name: str, part: str, label: str) -> bool:
     obj = OBJECTS.get(object_name)
     if obj is None:
         return False
-    words = label.lower().split()
-    for word, named in obj.label_words.items():
-        if word in words:
-            return named == part
+    named = label_word_part(object_name, label)
+    if named is not None:
+        return named == part
     cue = obj.part_cues.get(part)
+    words = label.lower().split()
     return cue is not None and all(word in words for word in cue.lower().split())
+
+
+def label_word_part(object_name: str, label: str) -> str | None:
+    """The part that one of the object's :attr:`ObjectKnowledge.label_words` in ``label`` names, or None."""
+    obj = OBJECTS.get(object_name)
+    if obj is None:
+        return None
+    words = label.lower().split()
+    return next((part for word, part in obj.label_words.items() if word in words), None)
