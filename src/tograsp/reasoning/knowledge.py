@@ -26,9 +26,9 @@ from typing import Literal
 from tograsp.core.errors import InputError, describe
 
 __all__ = ["ObjectKnowledge", "ActionKnowledge", "OBJECTS", "ACTIONS", "find_object", "find_action",
-           "part_cue", "label_is_part", "label_word_part", "part_named", "touch_only_cues", "touch_only_parts",
-           "only_untouched", "Approach", "ActionRole", "PART_WORDS", "PLACES", "VERB_SYNONYMS", "MASS_KG",
-           "PART_DENSITIES", "HOLLOW_DENSITY_KG_M3", "SOLID_DENSITY_KG_M3"]
+           "part_cue", "label_matches", "label_is_part", "label_word_part", "part_named", "touch_only_cues",
+           "touch_only_parts", "only_untouched", "Approach", "ActionRole", "PART_WORDS", "PLACES", "VERB_SYNONYMS",
+           "MASS_KG", "PART_DENSITIES", "HOLLOW_DENSITY_KG_M3", "SOLID_DENSITY_KG_M3"]
 
 Approach = Literal["side", "top", "any"]
 ActionRole = Literal["task", "transfer", "generic"]
@@ -681,6 +681,12 @@ def part_cue(object_name: str, part: str) -> str | None:
     return None if obj is None else obj.part_cues.get(part)
 
 
+def label_matches(label: str, cue: str) -> bool:
+    """True when ``label`` contains every word of ``cue`` (``"thick end"`` matches ``"narrow thick end"``)."""
+    words = label.lower().split()
+    return all(word in words for word in cue.lower().split())
+
+
 def label_is_part(object_name: str, part: str, label: str) -> bool:
     """True when a part candidate labelled ``label`` is ``part`` of ``object_name``.
 
@@ -696,8 +702,7 @@ def label_is_part(object_name: str, part: str, label: str) -> bool:
     if named is not None:
         return named == part
     cue = obj.part_cues.get(part)
-    words = label.lower().split()
-    return cue is not None and all(word in words for word in cue.lower().split())
+    return cue is not None and label_matches(label, cue)
 
 
 def label_word_part(object_name: str, label: str) -> str | None:

@@ -15,15 +15,9 @@ tops the task avoids are only kept untouched (hanging's rim,
 from __future__ import annotations
 
 from tograsp.core.records import Candidates, PartSelection, TaskSpec
-from tograsp.reasoning.knowledge import ACTIONS, label_is_part, only_untouched, part_cue
+from tograsp.reasoning.knowledge import ACTIONS, label_is_part, label_matches, only_untouched, part_cue
 
 __all__ = ["PartSelection", "label_matches", "select_task_region", "select_with_exemplar", "part_roles_by_label"]
-
-
-def label_matches(label: str, cue: str) -> bool:
-    """True when ``label`` contains every word of ``cue`` (``"thick end"`` matches ``"narrow thick end"``)."""
-    words = label.lower().split()
-    return all(word in words for word in cue.lower().split())
 
 
 def part_roles_by_label(task: TaskSpec, labels: tuple[str, ...] | list[str]) -> dict[str, str]:
