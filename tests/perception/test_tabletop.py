@@ -134,11 +134,51 @@ def test_a_blade_of_another_colour_than_the_table_joins_its_handle():
     assert (mask & blade_px).sum() > 0.8 * blade_px.sum()
 
 
-def test_the_table_colour_and_shadows_are_never_grown_over():
+def _with_depth_noise(obs, sigma_m: float, seed: int = 2):
+    from tograsp.core.observation import Observation
+
+    noise = np.random.default_rng(seed).normal(0.0, sigma_m, obs.depth_m.shape)
+    return Observation(obs.rgb, (obs.depth_m + noise).astype(np.float32), obs.K, obs.T_base_from_cam,
+                       base_frame=obs.base_frame)
+
+
+def test_the_table_colour_and_shadows_are_never_grown_over_by_colour():
+    from tograsp.perception.tabletop import TabletopSegmenterConfig
+
     obs, handle_px, blade_px = _knife_scene((150, 120, 160), shadow=True)  # a blade the colour of the table
-    mask = segment_tabletop(obs).objects.masks[0]
-    assert (mask & blade_px).sum() < 0.05 * blade_px.sum()  # appearance only: a table-coloured part stays lost
+    mask = segment_tabletop(obs, TabletopSegmenterConfig(thin_rise_m=0.0)).objects.masks[0]
+    assert (mask & blade_px).sum() < 0.05 * blade_px.sum()  # by appearance alone a table-coloured part stays lost
     assert (mask & ~handle_px).sum() < 0.05 * handle_px.sum()  # the darker shadow is not object
+
+
+def test_a_blade_the_colour_of_the_table_joins_its_handle_by_its_rise_and_its_shadow_does_not():
+    obs, handle_px, blade_px = _knife_scene((150, 120, 160), shadow=True)
+    mask = segment_tabletop(_with_depth_noise(obs, 0.001)).objects.masks[0]  # 1 mm depth noise, a 2 mm blade
+    assert (mask & blade_px).sum() > 0.7 * blade_px.sum()
+    assert (mask & ~handle_px & ~blade_px).sum() < 0.05 * handle_px.sum()  # the shadow lies at the table's height
+
+
+def test_depth_noise_alone_never_rises():
+    from tograsp.perception.tabletop import TabletopSegmenterConfig
+
+    handle = Box((-0.04, 0.0, 0.006), (0.04, 0.01, 0.006))
+    obs = render([handle], T, K)
+    handle_px = _true_mask([handle])
+    from tograsp.core.observation import Observation
+
+    rgb = np.full_like(obs.rgb, (150, 120, 160))
+    rgb[handle_px] = (90, 50, 30)
+    plain = Observation(rgb, obs.depth_m, obs.K, obs.T_base_from_cam, base_frame=obs.base_frame)
+    off = TabletopSegmenterConfig(thin_rise_m=0.0)
+    for sigma in (0.001, 0.002, 0.003):  # a noisier sensor needs more rise (thin_rise_k standard errors)
+        noisy = _with_depth_noise(plain, sigma)
+        # (at 2-3 mm the depth clusters themselves take in noise above min_height_m; the rise adds nothing)
+        added = segment_tabletop(noisy).objects.masks[0] & ~segment_tabletop(noisy, off).objects.masks[0]
+        assert added.sum() < 0.02 * handle_px.sum(), sigma
+    low_k = TabletopSegmenterConfig(thin_rise_m=1e-4, thin_rise_k=0.0)  # no noise allowance: noise is grown over
+    noisy = _with_depth_noise(plain, 0.001)
+    added = segment_tabletop(noisy, low_k).objects.masks[0] & ~segment_tabletop(noisy, off).objects.masks[0]
+    assert added.sum() > 0.05 * handle_px.sum()
 
 
 def test_a_tall_object_does_not_grow_from_its_silhouette_edge():
@@ -193,6 +233,7 @@ def test_thin_growth_settings_are_checked():
     from tograsp.perception.tabletop import TabletopSegmenterConfig
 
     for name, value in (("thin_chroma_k", -1.0), ("thin_grow_m", float("inf")), ("thin_seed_m", True),
+                        ("thin_rise_m", -0.001), ("thin_rise_k", float("nan")),
                         ("thin_ring_m", (0.04, 0.01)), ("thin_ring_m", (0.01,))):
         with pytest.raises(ConfigError, match=f"TabletopSegmenterConfig.{name}"):
             TabletopSegmenterConfig(**{name: value})
@@ -278,3 +319,33 @@ def test_flat_object_settings_are_checked():
     for name, value in (("flat_window_m", -0.1), ("flat_min_rise_m", float("nan")), ("flat_max_extent_m", True)):
         with pytest.raises(ConfigError, match=f"TabletopSegmenterConfig.{name}"):
             TabletopSegmenterConfig(**{name: value})
+
+
+# ---------------------------------------------------------------------------- fragments of an object
+
+
+def _body_and_fragment(gap_m: float):
+    """A 6 cm box and, ``gap_m`` in front of it (towards the camera), a small floating piece (a lost handle's end)."""
+    body = Box((0.0, 0.0, 0.03), (0.03, 0.03, 0.03))
+    piece = Box((0.0, -0.03 - gap_m - 0.004, 0.052), (0.005, 0.004, 0.006))
+    obs = render([body, piece], T, K)
+    piece_px = _true_mask([piece])
+    return obs, _true_mask([body]) & ~piece_px, piece_px
+
+
+def test_a_small_piece_just_in_front_of_an_object_is_its_fragment():
+    from tograsp.perception.tabletop import TabletopSegmenterConfig
+
+    obs, body_px, piece_px = _body_and_fragment(0.015)  # beyond the 12 mm cluster tolerance, touching in the image
+    assert 20 < piece_px.sum() < 150
+    alone = segment_tabletop(obs, TabletopSegmenterConfig(fragment_gap_m=0.0)).objects
+    assert len(alone) == 1 and (alone.masks[0] & piece_px).sum() < 0.1 * piece_px.sum()  # dropped as debris
+    joined = segment_tabletop(obs).objects
+    assert len(joined) == 1 and (joined.masks[0] & piece_px).sum() > 0.9 * piece_px.sum()
+    assert (joined.masks[0] & body_px).sum() > 0.95 * body_px.sum()
+
+
+def test_a_small_piece_far_in_front_of_an_object_is_not_its_fragment():
+    obs, _, piece_px = _body_and_fragment(0.05)  # 5 cm in front: it may touch the body in the image, not in space
+    found = segment_tabletop(obs).objects
+    assert len(found) == 1 and (found.masks[0] & piece_px).sum() < 0.1 * piece_px.sum()

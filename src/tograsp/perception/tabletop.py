@@ -59,7 +59,16 @@ class TabletopSegmenterConfig:
     cluster_tolerance_m : float
         Points closer than this join one object.
     min_object_pixels : int
-        Smaller clusters are dropped.
+        Smaller clusters are dropped, unless they are an object's fragment (``fragment_gap_m``).
+    fragment_gap_m : float
+        A cluster too small to be an object joins the object whose mask it touches in the image
+        (within 2 px) when its nearest point lies at most this far from that object's in 3D: a
+        dark handle whose junction the sensor lost, seen in front of its body, is a few pixels
+        but a centimetre of depth away. Twice ``cluster_tolerance_m`` by default (a stated
+        choice, not fitted: what is farther in depth behind or in front of an object is another
+        thing); 0 turns it off. Own tune split 156 -> 157 of 180 (an espresso cup's handle, cut
+        off its body by the sensor's dropout, was dropped as debris and the hang declined),
+        robosuite 127 -> 128 of 160.
     fill_invalid_px : int
         Closing radius in pixels used to add the invalid-depth pixels (holes, speckle on
         dark or shiny parts) that an object's mask encloses; 0 turns it off. Pixels with
@@ -115,6 +124,23 @@ class TabletopSegmenterConfig:
         Growth starts only at an object's pixels this low above the table: a thin part rests
         beside the object's low parts, never below a tall object's silhouette edge (pixels of
         the object's colour and the table's depth there are mixed pixels).
+    thin_rise_m : float
+        A table-band pixel also differs from the table, whatever its colour, when the mean height
+        of the free table-band pixels in a ``thin_rise_window_m`` window around it stands at
+        least this far above the ring's median height (and ``thin_rise_k`` standard errors of
+        that mean, from the ring's robust height spread): a steel blade that mirrors the table,
+        or a fork the table's own colour, still rises 1-4 mm, where a shadow lies at the
+        table's height. 0 turns it off. 1 mm (``flat_min_rise_m``'s value), chosen on the own
+        tune split (``tograsp bench objects --set own --split tune``): 0 / 1 / 1.5 / 2 mm ->
+        155 / 156 / 156 / 155 of 180 task-valid (a knife whose steel blade mirrored the table,
+        its handle alone split into two ends, now held by the handle); robosuite development
+        set 126 / 127 (0.5 and 1 mm) / 126 (2 mm) of 160.
+    thin_rise_window_m : float
+        Side of that window, metres at the object's depth (a few pixels: narrower than a blade,
+        wide enough to average the depth noise down).
+    thin_rise_k : float
+        Standard errors of the window mean the rise must also exceed (a noisier sensor needs
+        more rise).
     flat_objects : bool
         Also find objects lying wholly within the table's height band (stamped cutlery 2-3 mm
         thick), by colour and a measured rise: see :func:`find_flat_objects`.
@@ -136,6 +162,7 @@ class TabletopSegmenterConfig:
     ransac_sample: int = 20000
     cluster_tolerance_m: float = 0.012
     min_object_pixels: int = 150
+    fragment_gap_m: float = 0.024
     fill_invalid_px: int = 2
     max_objects: int = 12
     seed: int = 0
@@ -157,6 +184,9 @@ class TabletopSegmenterConfig:
     thin_brighter: float = 1.3
     thin_grow_m: float = 0.25
     thin_seed_m: float = 0.02
+    thin_rise_m: float = 0.001
+    thin_rise_window_m: float = 0.006
+    thin_rise_k: float = 4.0
     flat_objects: bool = True
     flat_window_m: float = 0.08
     flat_min_rise_m: float = 0.001
@@ -173,7 +203,7 @@ class TabletopSegmenterConfig:
                                            repr(value)))
         for name, positive in (("voxel_size_m", True), ("table_distance_m", True), ("min_height_m", False),
                                ("max_height_m", True), ("cluster_tolerance_m", True),
-                               ("min_table_distance_m", False)):
+                               ("min_table_distance_m", False), ("fragment_gap_m", False)):
             value = getattr(self, name)
             if (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
                     or value < 0 or (positive and value == 0)):
@@ -181,6 +211,7 @@ class TabletopSegmenterConfig:
                                            f"a finite distance {'> 0' if positive else '>= 0'} in metres",
                                            repr(value)))
         for name in ("thin_chroma_k", "thin_chroma_min", "thin_brighter", "thin_grow_m", "thin_seed_m",
+                     "thin_rise_m", "thin_rise_window_m", "thin_rise_k",
                      "flat_window_m", "flat_min_rise_m", "flat_min_extent_m", "flat_max_extent_m"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < 1e3:
@@ -283,6 +314,8 @@ def _standing_objects(observation: Observation, obj_pixels: NDArray[np.int64], o
     if cfg.split:
         labels_pixel = _split_clusters(observation, obj_pixels, obj_points, obj_height, labels_pixel, cfg)
     invalid = ~observation.valid_depth
+    if cfg.fragment_gap_m > 0:
+        labels_pixel = _join_fragments(obj_pixels, obj_points, labels_pixel, (h, w), cfg)
     masks, scores = [], []
     for label in range(int(labels_pixel.max()) + 1):
         selected = labels_pixel == label
@@ -299,6 +332,59 @@ def _standing_objects(observation: Observation, obj_pixels: NDArray[np.int64], o
     if not len(order):
         return np.zeros((0, h, w), bool)
     return np.stack([masks[i] for i in order])
+
+
+def _join_fragments(pixels: NDArray[np.int64], points: NDArray[np.float64], labels: NDArray[np.int64],
+                    shape: tuple[int, int], cfg: TabletopSegmenterConfig) -> NDArray[np.int64]:
+    """Relabel each cluster under ``min_object_pixels`` that is an object's fragment as that object.
+
+    A fragment touches the object's pixels in the image (2 px) and its nearest point lies within
+    ``fragment_gap_m`` of the object's; of several such objects, the one it touches most.
+    """
+    valid = labels >= 0
+    if not valid.any():
+        return labels
+    counts = np.bincount(labels[valid])
+    is_big = counts >= cfg.min_object_pixels
+    if is_big.all() or not is_big.any():
+        return labels
+    big_image = np.full(shape, -1, np.int64)
+    big_pixel = valid & is_big[np.where(valid, labels, 0)]
+    big_image[pixels[big_pixel, 0], pixels[big_pixel, 1]] = labels[big_pixel]
+    small_idx = np.flatnonzero(valid & ~big_pixel)
+    rows, cols = pixels[small_idx, 0], pixels[small_idx, 1]
+    pairs = []
+    for dr in range(-2, 3):  # the big clusters within 2 px of each fragment pixel
+        for dc in range(-2, 3):
+            r, c = rows + dr, cols + dc
+            inside = (r >= 0) & (r < shape[0]) & (c >= 0) & (c < shape[1])
+            neighbour = np.full(len(small_idx), -1, np.int64)
+            neighbour[inside] = big_image[r[inside], c[inside]]
+            hit = neighbour >= 0
+            pairs.append(np.stack([labels[small_idx[hit]], neighbour[hit]], axis=1))
+    touching = np.concatenate(pairs)
+    if not len(touching):
+        return labels
+    combos, touches = np.unique(touching, axis=0, return_counts=True)  # sorted by fragment
+    order = np.argsort(labels, kind="stable")  # each label's points, without a pass over all points per label
+    starts = np.searchsorted(labels[order], np.arange(len(counts) + 1))
+    members = {int(k): order[starts[k]:starts[k + 1]] for k in np.unique(combos)}
+    result = labels.copy()
+    trees: dict[int, cKDTree] = {}
+    bounds = np.flatnonzero(np.diff(combos[:, 0], prepend=-1, append=-1))
+    for first, last in zip(bounds[:-1], bounds[1:], strict=True):
+        fragment, own = int(combos[first, 0]), members[int(combos[first, 0])]
+        for target in combos[first:last, 1][np.argsort(-touches[first:last], kind="stable")]:
+            if int(target) not in trees:
+                trees[int(target)] = cKDTree(points[members[int(target)]])
+            tree = trees[int(target)]
+            gap = float(tree.query(points[own], distance_upper_bound=cfg.fragment_gap_m * 1.0001)[0].min())
+            if gap <= cfg.fragment_gap_m:
+                result[own] = int(target)
+                logger.debug("tabletop: a %d-pixel fragment %d joins cluster %d (%.1f mm away)", len(own),
+                             fragment, int(target), gap * 1000)
+                break
+    return result
 
 
 def _chromaticity(rgb: NDArray[np.uint8]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -323,7 +409,10 @@ def grow_thin_parts(observation: Observation, masks: NDArray[np.bool_], height_m
     pixels (its silhouette's mixed pixels), nor the holes an object's mask encloses (the
     table seen through a nut's hole or a handle's loop would read as an open container's
     floor). Objects grow together, one pixel ring at a time, so a pixel joins the nearest
-    object whose table model it differs from. Appearance only: a part the colour of the table stays lost.
+    object whose table model it differs from. A part the colour of the table (or a steel blade
+    mirroring it, darker like a shadow) joins by its rise instead (``thin_rise_m``): the mean
+    height of the free table-band pixels around it stands above the ring's, where a shadow's
+    does not.
 
     Parameters
     ----------
@@ -385,6 +474,9 @@ def grow_thin_parts(observation: Observation, masks: NDArray[np.bool_], height_m
         differs[k, g0:g1, e0:e1] = free[g0:g1, e0:e1] & (
             (np.linalg.norm(chroma[g0:g1, e0:e1] - centre, axis=-1) > threshold)
             | (brightness[g0:g1, e0:e1] > cfg.thin_brighter * table_brightness))
+        if cfg.thin_rise_m > 0:
+            differs[k, g0:g1, e0:e1] |= _rises(height_m[g0:g1, e0:e1], free[g0:g1, e0:e1],
+                                               height_m[r0:r1, c0:c1][ring], fx / z, cfg)
         steps = max(steps, reach)
     if not differs.any():
         return masks
@@ -405,6 +497,31 @@ def grow_thin_parts(observation: Observation, masks: NDArray[np.bool_], height_m
         candidates[rows[accepted], cols[accepted]] = False
     grown: NDArray[np.bool_] = masks | ((labels[None] == np.arange(1, n + 1)[:, None, None]) & free)
     return grown
+
+
+def _rises(height_m: NDArray[np.float64], free: NDArray[np.bool_], ring_heights_m: NDArray[np.float64],
+           px_per_m: float, cfg: TabletopSegmenterConfig) -> NDArray[np.bool_]:
+    """Free table-band pixels whose neighbourhood stands above the local table: a thin part's rise.
+
+    The mean height of the free pixels in a ``thin_rise_window_m`` window must exceed the ring's
+    median height by ``thin_rise_m`` and by ``thin_rise_k`` standard errors of such a mean (the
+    ring's robust spread over the root of the window's pixel count).
+    """
+    ring = ring_heights_m[np.isfinite(ring_heights_m)]
+    if len(ring) < 30:
+        return np.zeros_like(free)
+    level = float(np.median(ring))
+    spread = 1.4826 * float(np.median(np.abs(ring - level)))
+    side = max(int(round(cfg.thin_rise_window_m * px_per_m)), 3)
+    usable = free & np.isfinite(height_m)
+    weight = uniform_filter(usable.astype(np.float64), side, mode="constant")
+    total = uniform_filter(np.where(usable, height_m, 0.0), side, mode="constant")
+    count = weight * side * side
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = total / np.maximum(weight, 1e-12)
+        needed = np.maximum(cfg.thin_rise_m, cfg.thin_rise_k * spread / np.sqrt(np.maximum(count, 1.0)))
+    rises: NDArray[np.bool_] = usable & (count >= 0.5 * side * side) & (mean - level >= needed)
+    return rises
 
 
 def find_flat_objects(observation: Observation, masks: NDArray[np.bool_], height_m: NDArray[np.float64],
