@@ -800,3 +800,37 @@ def test_capacity_verdicts_of_a_narrow_body_let_the_decision_through():
     assert not parts.capacity_declined and parts.held_part == "body"
     assert parts.capacity and all(v.holdable for v in parts.capacity) and "fits" in parts.capacity_reason
     assert selection.ranked
+
+
+def test_a_short_grip_keeps_its_points_farthest_from_the_part_to_keep_free():
+    """With no grip point 5 cm from the teeth, the region is the grip's points as far as the hand's own clearance."""
+    from tests.grasping.scenes import Box, look_at, render
+    from tograsp.core.records import Candidates, PartSelection
+    from tograsp.core.stage_results import PartsResult
+    from tograsp.pipeline import _keep_clear, _Slot
+
+    K = np.array([[600.0, 0.0, 319.5], [0.0, 600.0, 239.5], [0.0, 0.0, 1.0]])
+    T = look_at([0.0, -0.25, 0.7], [0.0, 0.0, 0.0])
+    grip_box = Box((-0.0225, 0.0, 0.004), (0.0225, 0.01, 0.004))  # 4.5 cm: nothing 5 cm from the teeth
+    teeth_box = Box((0.04, 0.0, 0.004), (0.04, 0.02, 0.004))
+    obs = render([grip_box, teeth_box], T, K)
+    empty = render([], T, K).depth_m
+    grip = np.abs(render([grip_box], T, K).depth_m - empty) > 1e-4
+    teeth = np.abs(render([teeth_box], T, K).depth_m - empty) > 1e-4
+    parts = Candidates(np.stack([grip, teeth & ~grip]), ("grip", "teeth"), np.ones(2), ("test", "test"), kind="part")
+    choice = PartSelection(grasp_ids=(1,), avoid_ids=(2,), region_ids=(1,), reasoning="test")
+    cfg = PipelineConfig()  # region 5 cm from the teeth; the hand keeps 2.5 cm from a part to keep free
+    slot = _Slot("test", result=PartsResult())
+    kept = _keep_clear(slot, obs, grip, parts, choice, (2,), "elongated", cfg, 0.0)
+    _, teeth_points = obs.points_cam(teeth)
+    _, kept_points = obs.points_cam(kept)
+    from scipy.spatial import cKDTree
+
+    nearest = cKDTree(teeth_points).query(kept_points)[0]
+    finger_keeps = cfg.region.avoid_part_clearance_m + 0.01  # the Franka's finger is 2 cm wide
+    assert 0 < kept.sum() < grip.sum() and nearest.min() > finger_keeps  # the grip's far end only
+    assert "kept the points" in slot.fallback_reason and "whole grasp part" not in slot.fallback_reason
+    shorter = (np.abs(render([Box((0.0, 0.0, 0.004), (0.01, 0.01, 0.004))], T, K).depth_m - empty) > 1e-4) & ~teeth
+    slot = _Slot("test", result=PartsResult())  # a 1 cm grip: no finger keeps clear of the teeth; the whole grip stays
+    assert (_keep_clear(slot, obs, shorter, parts, choice, (2,), "elongated", cfg, 0.0) == shorter).all()
+    assert "the whole grasp part is kept" in slot.fallback_reason

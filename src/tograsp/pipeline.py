@@ -881,8 +881,21 @@ def _keep_clear(slot: _Slot, observation: Observation, region: NDArray[np.bool_]
         slot.result = dataclasses.replace(result, task_region=result.task_region + (
             f", farther than {clearance * 100:.0f} cm from {list(kept_clear)}"))
         return cleared
+    # a short grip (a comb's, a small knife's): the points farthest from the parts to keep free, in 1 cm steps
+    # down to where a finger centred there keeps the hand's own clearance from them (the filter's), before the
+    # whole grasp part
+    least = max(cfg.region.avoid_part_clearance_m, cfg.region.avoid_clearance_m) + gripper.finger_width_m / 2
+    tries = [float(c) for c in np.arange(clearance - 0.01, least, -0.01) if c > least + 1e-9]
+    for nearer_clearance in (tries + [least]) if least < clearance else []:
+        nearer = clear_of(observation, region, avoid, nearer_clearance)
+        if nearer.sum() >= cfg.parts.min_part_points:
+            slot.result = dataclasses.replace(result, region_pixels_clear=int(nearer.sum()), task_region=(
+                result.task_region + f", farther than {nearer_clearance * 100:.1f} cm from {list(kept_clear)}"))
+            slot.fall_back(f"no region point is {clearance * 100:.0f} cm from the parts to keep free; kept the "
+                           f"points {nearer_clearance * 100:.1f} cm from them (the hand needs {least * 100:.1f} cm)")
+            return nearer
     slot.result = result
-    slot.fall_back(f"no region point is {cfg.region_clearance_m * 100:.0f} cm from the parts to keep free; "
+    slot.fall_back(f"no region point is {min(least, clearance) * 100:.1f} cm from the parts to keep free; "
                    "the whole grasp part is kept")
     return region
 

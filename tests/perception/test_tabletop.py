@@ -306,8 +306,22 @@ def test_a_printed_label_a_speck_and_a_tablecloth_are_not_flat_objects():
 
 
 def test_a_shadow_lying_on_the_table_is_not_a_flat_object():
-    obs, _ = _flat_scene((90, 72, 96), 0.0025)  # the table's chromaticity, darker: a shadow, even with a rise
+    obs, _ = _flat_scene((90, 72, 96), 0.0)  # the table's chromaticity, darker, at the table's height: a shadow
     assert len(segment_tabletop(obs).objects) == 0
+    assert len(segment_tabletop(_flat_scene((90, 72, 96), 0.0, depth_noise_m=0.0015)[0]).objects) == 0
+
+
+def test_a_flat_piece_the_colour_of_the_table_is_found_by_its_rise():
+    from tograsp.perception.tabletop import TabletopSegmenterConfig
+
+    # a 2 mm steel knife mirroring the table: its chromaticity, a little darker (as rendered), 1 mm depth noise
+    obs, truth = _flat_scene((140, 112, 150), 0.002)
+    assert len(segment_tabletop(obs, TabletopSegmenterConfig(thin_rise_m=0.0)).objects) == 0  # colour alone: lost
+    found = segment_tabletop(obs).objects
+    assert len(found) == 1 and found.methods == ("tabletop-flat",)
+    mask = found.masks[0]
+    assert (mask & truth).sum() / (mask | truth).sum() > 0.6
+    assert (mask & ~truth).sum() < 0.15 * truth.sum()  # the window's smear stays at the edge
 
 
 def test_flat_object_settings_are_checked():

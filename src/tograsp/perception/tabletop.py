@@ -474,9 +474,12 @@ def grow_thin_parts(observation: Observation, masks: NDArray[np.bool_], height_m
         differs[k, g0:g1, e0:e1] = free[g0:g1, e0:e1] & (
             (np.linalg.norm(chroma[g0:g1, e0:e1] - centre, axis=-1) > threshold)
             | (brightness[g0:g1, e0:e1] > cfg.thin_brighter * table_brightness))
-        if cfg.thin_rise_m > 0:
-            differs[k, g0:g1, e0:e1] |= _rises(height_m[g0:g1, e0:e1], free[g0:g1, e0:e1],
-                                               height_m[r0:r1, c0:c1][ring], fx / z, cfg)
+        ring_heights = height_m[r0:r1, c0:c1][ring]
+        ring_heights = ring_heights[np.isfinite(ring_heights)]
+        if cfg.thin_rise_m > 0 and len(ring_heights) >= 30:
+            level = float(np.median(ring_heights))
+            differs[k, g0:g1, e0:e1] |= _rises(height_m[g0:g1, e0:e1], free[g0:g1, e0:e1], level,
+                                               _robust_spread(ring_heights - level), fx / z, cfg)
         steps = max(steps, reach)
     if not differs.any():
         return masks
@@ -499,19 +502,19 @@ def grow_thin_parts(observation: Observation, masks: NDArray[np.bool_], height_m
     return grown
 
 
-def _rises(height_m: NDArray[np.float64], free: NDArray[np.bool_], ring_heights_m: NDArray[np.float64],
-           px_per_m: float, cfg: TabletopSegmenterConfig) -> NDArray[np.bool_]:
+def _robust_spread(values: NDArray[np.float64]) -> float:
+    """Standard deviation estimated from the median absolute deviation (about zero) of ``values``."""
+    return 1.4826 * float(np.median(np.abs(values))) if len(values) else 0.0
+
+
+def _rises(height_m: NDArray[np.float64], free: NDArray[np.bool_], level_m: float | NDArray[np.float64],
+           spread_m: float, px_per_m: float, cfg: TabletopSegmenterConfig) -> NDArray[np.bool_]:
     """Free table-band pixels whose neighbourhood stands above the local table: a thin part's rise.
 
-    The mean height of the free pixels in a ``thin_rise_window_m`` window must exceed the ring's
-    median height by ``thin_rise_m`` and by ``thin_rise_k`` standard errors of such a mean (the
-    ring's robust spread over the root of the window's pixel count).
+    The mean height of the free pixels in a ``thin_rise_window_m`` window must exceed the table's
+    level (a number, or one per pixel) by ``thin_rise_m`` and by ``thin_rise_k`` standard errors
+    of such a mean (``spread_m``, the table's height noise, over the root of the window's pixel count).
     """
-    ring = ring_heights_m[np.isfinite(ring_heights_m)]
-    if len(ring) < 30:
-        return np.zeros_like(free)
-    level = float(np.median(ring))
-    spread = 1.4826 * float(np.median(np.abs(ring - level)))
     side = max(int(round(cfg.thin_rise_window_m * px_per_m)), 3)
     usable = free & np.isfinite(height_m)
     weight = uniform_filter(usable.astype(np.float64), side, mode="constant")
@@ -519,8 +522,9 @@ def _rises(height_m: NDArray[np.float64], free: NDArray[np.bool_], ring_heights_
     count = weight * side * side
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = total / np.maximum(weight, 1e-12)
-        needed = np.maximum(cfg.thin_rise_m, cfg.thin_rise_k * spread / np.sqrt(np.maximum(count, 1.0)))
-    rises: NDArray[np.bool_] = usable & (count >= 0.5 * side * side) & (mean - level >= needed)
+        needed = np.maximum(cfg.thin_rise_m, cfg.thin_rise_k * spread_m / np.sqrt(np.maximum(count, 1.0)))
+        rises: NDArray[np.bool_] = (usable & (count >= 0.5 * side * side) & (mean - level_m >= needed)
+                                    & (height_m > level_m))
     return rises
 
 
@@ -575,6 +579,8 @@ def find_flat_objects(observation: Observation, masks: NDArray[np.bool_], height
     channels = np.concatenate([chroma, brightness[..., None]], axis=-1)
     weight = free.astype(np.float64)
     differs = np.zeros((h, w), bool)
+    finite_height = np.isfinite(height_m)
+    heights = np.where(finite_height, height_m, 0.0)
     for _ in range(2):
         total = uniform_filter(weight, window, mode="constant")
         support = total > 0.2
@@ -583,7 +589,15 @@ def find_flat_objects(observation: Observation, masks: NDArray[np.bool_], height
         distance = np.linalg.norm(chroma - local[..., :2], axis=-1)
         spread = 1.4826 * float(np.median(distance[free & ~differs]))
         threshold = max(cfg.thin_chroma_k * spread, cfg.thin_chroma_min)
-        differs = free & support & ((distance > threshold) | (brightness > cfg.thin_brighter * local[..., 2]))
+        found_now = free & support & ((distance > threshold) | (brightness > cfg.thin_brighter * local[..., 2]))
+        if cfg.thin_rise_m > 0:  # a piece the table's colour (steel mirroring it) still rises: see grow_thin_parts
+            height_weight = weight * finite_height
+            height_total = uniform_filter(height_weight, window, mode="constant")
+            level = uniform_filter(heights * height_weight, window, mode="constant") / np.maximum(height_total, 1e-9)
+            table_pixels = free & ~differs & finite_height & (height_total > 0.2)
+            found_now |= support & (height_total > 0.2) & _rises(
+                height_m, free, level, _robust_spread((height_m - level)[table_pixels]), fx / z_table, cfg)
+        differs = found_now
         weight = (free & ~differs).astype(np.float64)
     if differs.sum() < cfg.min_object_pixels:
         return none
