@@ -834,3 +834,36 @@ def test_a_short_grip_keeps_its_points_farthest_from_the_part_to_keep_free():
     slot = _Slot("test", result=PartsResult())  # a 1 cm grip: no finger keeps clear of the teeth; the whole grip stays
     assert (_keep_clear(slot, obs, shorter, parts, choice, (2,), "elongated", cfg, 0.0) == shorter).all()
     assert "the whole grasp part is kept" in slot.fallback_reason
+
+
+def test_in_clutter_a_stored_experience_recognises_the_target_and_the_record_names_it(offline_embedders):
+    from tests.memory.helpers import experience
+    from tograsp.perception.tabletop import segment_tabletop
+    from tograsp.sim.world import SceneConfig, SimWorld
+
+    with SimWorld.from_seed(1, "mug", scene=SceneConfig(family="mug", clutter=True)) as world:
+        rendered = world.render("angled")
+    observation, truth = rendered.observation, rendered.ground_truth
+    objects = segment_tabletop(observation).objects
+    overlap = [float((m & (truth.instance_mask == 1)).sum() / m.sum()) for m in objects.masks]
+    target, other = int(np.argmax(overlap)) + 1, int(np.argmin(overlap)) + 1
+    text, image = offline_embedders
+    # a person once said "this is the mug" of this very view, and "this is the box" of another candidate
+    taught = [experience(target_object=name, image_embedding=image.embed(observation.rgb, objects.mask_of(cid)),
+                         image_embedder=image.name) for name, cid in (("mug", target), ("box", other))]
+    recaller = _recaller(*taught, text=text, image=image)
+    config = _config(observation, semantic_isolation=True, memory=True)
+    selection = select_grasp(observation, "Pour water from the mug.", config, recaller=recaller)
+    stage = selection.record.stage("objects")
+    assert stage.output["target_id"] == target and stage.output["recognised_by"] == taught[0].experience_id
+    assert taught[0].experience_id in stage.output["recognition"] and stage.backend.endswith(f"experience:{image.name}")
+    np.testing.assert_array_equal(selection.target_mask, objects.mask_of(target))
+    off = select_grasp(observation, "Pour water from the mug.", replace(config, recognise_objects=False),
+                       recaller=recaller)
+    assert off.record.stage("objects").output["recognised_by"] is None
+    assert off.record.stage("objects").output["recognition"] == ""
+    only_box = _recaller(taught[1], experience(target_object="box", image_embedder=image.name,
+                                               image_embedding=taught[1].image_embedding), text=text, image=image)
+    declined = select_grasp(observation, "Pour water from the mug.", config, recaller=only_box)
+    assert "no stored experience shows a mug" in declined.record.fallbacks["objects"]  # then the reasoner chose
+    assert declined.record.stage("objects").output["recognised_by"] is None

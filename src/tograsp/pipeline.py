@@ -75,6 +75,7 @@ from tograsp.grasping.kinematics import ArmFeasibilityConfig, arm_preset, check_
 from tograsp.grasping.overlay import draw_candidate_overlay, overlay_crop_box
 from tograsp.grasping.reachability import ReachabilityConfig, apply_gate, check_reachable
 from tograsp.grasping.region import RegionFilterConfig, filter_by_region, hand_clearance
+from tograsp.memory.recognition import RecognitionConfig
 from tograsp.perception.marks import draw_marks, draw_marks_zoomed, whiten_background
 from tograsp.perception.parts import BAND_CUES, GeometricParts, PartsConfig, clear_of, measure_object
 from tograsp.perception.tabletop import TabletopSegmentation, TabletopSegmenterConfig
@@ -129,6 +130,16 @@ class PipelineConfig:
         Ablation switch: recall human-corrected experience before choosing the task
         region (needs a ``recaller`` in :func:`select_grasp`); an activated exemplar's
         part cue replaces the rule reasoner's.
+    recognise_objects : bool
+        With ``memory`` and several object candidates, recognise the target among them by the
+        stored experiences' object images first (:meth:`tograsp.memory.retrieval.Recaller.recognise`:
+        each candidate takes the name of its nearest exemplar); the reasoner chooses where
+        recognition declines. The record's objects stage names the experience that recognised the
+        target (``recognised_by``). Recognition first, then the reasoner, was chosen on the clutter
+        tune split (``tograsp bench clutter --split tune --taught-views 1``): 27 of 45 right targets
+        against 26 the other way round and 20 with the reasoner alone.
+    recognition : RecognitionConfig
+        Settings of that recognition.
     critic_backend : str
         The critic (registry kind ``critic``): ``"rule"``, the offline rule critic, or
         ``"vlm"``, a VLM through the ``client`` given to :func:`select_grasp`.
@@ -205,6 +216,8 @@ class PipelineConfig:
     part_isolation: bool = True
     critic: bool = False
     memory: bool = False
+    recognise_objects: bool = True
+    recognition: RecognitionConfig = field(default_factory=RecognitionConfig)
     critic_backend: str = "rule"
     reasoner_backend: str = "rule"
     rule_critic: RuleCriticConfig = field(default_factory=RuleCriticConfig)
@@ -494,7 +507,8 @@ def _decide(observation: Observation, instruction: str, cfg: PipelineConfig, rea
         task, read_again = _parse(slot, instruction, cfg, reasoner, critic, None)
 
     with recorder.stage("objects", cfg.object_segmenter) as slot:
-        scene = _isolate_objects(slot, observation, task, instruction, cfg, reasoner)
+        scene = _isolate_objects(slot, observation, task, instruction, cfg, reasoner,
+                                 recaller if cfg.memory else None)
     if not scene.object_mask.any():
         recorder.notes.append("no object was isolated")
     if read_again:  # the sentence named no object the reasoner knows: read it with what is on the table
@@ -592,8 +606,8 @@ class _SceneObjects:
 
 
 def _isolate_objects(slot: _Slot, observation: Observation, task: TaskSpec | None, instruction: str,
-                     cfg: PipelineConfig, reasoner: Reasoner) -> _SceneObjects:
-    """Stage 2: object candidates and the target among them."""
+                     cfg: PipelineConfig, reasoner: Reasoner, recaller: Recaller | None = None) -> _SceneObjects:
+    """Stage 2: object candidates and the target among them (by experience first when ``recognise_objects``)."""
     from tograsp.backends import backend_instance
 
     segmenter = backend_instance("object_segmenter", cfg.object_segmenter,
@@ -610,14 +624,25 @@ def _isolate_objects(slot: _Slot, observation: Observation, task: TaskSpec | Non
     if not object_mask.any():
         slot.fall_back("nothing stands on the table; proposing on the whole scene")
     elif len(objects) > 1:
-        step = reasoner.choose_object(task, instruction, objects, draw_marks(observation.rgb, objects),
-                                      _object_sizes(observation, objects, table_z, cfg.parts))
-        choice: ObjectChoice = step.result
-        if step.prompts:
-            slot.backend = f"{cfg.object_segmenter}+{reasoner.name}"
-        slot.model_step(step.prompts, step.raw_replies, step.fallback_reason)
-        result = dataclasses.replace(result, scores={str(k): v for k, v in choice.scores.items()},
-                                     reasoning=choice.reasoning, problems=step.problems)
+        recognised = None
+        if cfg.memory and cfg.recognise_objects and recaller is not None and task is not None:
+            recognised = recaller.recognise(task.target_object, observation.rgb, objects.masks, cfg.recognition)
+            result = dataclasses.replace(result, recognition=recognised.reason)
+        if recognised is not None and recognised.chosen is not None:
+            slot.backend = f"{cfg.object_segmenter}+experience:{recaller.image_embedder.name}"  # type: ignore[union-attr]
+            choice: ObjectChoice = ObjectChoice(int(objects.ids[recognised.chosen]), {}, recognised.reason)
+            result = dataclasses.replace(result, recognised_by=recognised.exemplar_id, reasoning=recognised.reason)
+        else:
+            if recognised is not None:
+                slot.fall_back(f"not recognised by experience ({recognised.reason}); the reasoner chooses")
+            step = reasoner.choose_object(task, instruction, objects, draw_marks(observation.rgb, objects),
+                                          _object_sizes(observation, objects, table_z, cfg.parts))
+            choice = step.result
+            if step.prompts:
+                slot.backend = f"{cfg.object_segmenter}+{reasoner.name}"
+            slot.model_step(step.prompts, step.raw_replies, step.fallback_reason)
+            result = dataclasses.replace(result, scores={str(k): v for k, v in choice.scores.items()},
+                                         reasoning=choice.reasoning, problems=step.problems)
         if choice.target_id is not None:
             objects.index_of(choice.target_id)  # a reasoner may only pick a candidate the segmenter made
             target_mask, merged = _with_fragments(observation, objects, choice.target_id, cfg.fragment_gap_m)

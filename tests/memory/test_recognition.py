@@ -50,3 +50,12 @@ def test_bad_input_is_refused():
         RecognitionConfig(min_similarity=2.0)
     empty = recognise_target(np.zeros((0, 3)), EXEMPLARS, NAMES, "hammer")
     assert empty.chosen is None and empty.labels == ()
+
+
+def test_exemplar_ids_name_the_exemplar_that_recognised_the_target():
+    candidates = _unit([1, 0.2, 0])
+    found = recognise_target(candidates, EXEMPLARS, NAMES, "hammer", ids=("a", "b", "c", "d"))
+    assert found.exemplar == 1 and found.exemplar_id == "b" and "exemplar b" in found.reason
+    assert recognise_target(candidates, EXEMPLARS, NAMES, "hammer").exemplar_id is None
+    with pytest.raises(InputError, match="M ids"):
+        recognise_target(candidates, EXEMPLARS, NAMES, "hammer", ids=("a",))

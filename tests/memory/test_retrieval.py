@@ -248,3 +248,54 @@ def test_cascade_level_follows_the_thresholds(backend):
         assert (r.experience is not None) == (expected == "instance")
 
     follows()
+
+
+# ---------------------------------------------------------------------------- recognising the target among objects
+
+class _ByColumn:
+    """An ImageEmbedder whose vector for a mask is ``vectors[first column of the mask]``."""
+
+    name = "fake-image"
+
+    def __init__(self, vectors) -> None:
+        self.vectors = vectors
+
+    def embed(self, rgb, mask):
+        return np.asarray(self.vectors[int(np.flatnonzero(mask.any(axis=0))[0])], np.float32)
+
+
+def _candidates(n: int) -> np.ndarray:
+    masks = np.zeros((n, 8, 8), bool)
+    for i in range(n):
+        masks[i, :, i] = True
+    return masks
+
+
+def _recognise(backend, experiences, vectors, target="hammer"):
+    store = backend.fresh()
+    for e in experiences:
+        store.add(e)
+    try:
+        return Recaller(store, FakeText(), _ByColumn(vectors)).recognise(target, RGB, _candidates(len(vectors)))
+    finally:
+        store.close()
+
+
+def test_the_stored_experiences_recognise_the_target_among_the_candidates(backend):
+    hammer = experience(target_object="hammer", image_embedding=unit(1.0))
+    knife = experience(target_object="knife", image_embedding=unit(0.0))
+    found = _recognise(backend, [hammer, knife], [unit(0.1), unit(0.95), unit(0.3)])
+    assert found.chosen == 1 and found.labels == ("knife", "hammer", "knife")
+    assert found.exemplar_id == hammer.experience_id and hammer.experience_id in found.reason
+    other = experience(target_object="hammer", image_embedding=unit(1.0), image_embedder="another-embedder")
+    found = _recognise(backend, [other, knife], [unit(0.95), unit(0.1)])  # another embedder's image: no exemplar
+    assert found.chosen is None and "no stored experience shows a hammer" in found.reason
+
+
+def test_the_targets_exemplars_alone_recognise_nothing(backend):
+    hammers = [experience(target_object="hammer", image_embedding=unit(1.0)) for _ in range(2)]
+    found = _recognise(backend, hammers, [unit(0.1), unit(0.95)])
+    assert found.chosen is None and "no other object taught" in found.reason
+    knife = experience(target_object="knife", image_embedding=unit(0.0))
+    found = _recognise(backend, [*hammers, knife], [unit(0.1), unit(0.2)])  # both look like the knife
+    assert found.chosen is None and "no candidate is nearer to a hammer exemplar" in found.reason

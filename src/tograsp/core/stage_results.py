@@ -86,6 +86,10 @@ class ObjectsResult:
         Why this target.
     problems : tuple of str
         What was wrong with a model's reply.
+    recognition : str
+        What recognition by experience found (``PipelineConfig.recognise_objects``; "" when it did not run).
+    recognised_by : str or None
+        The experience whose object image recognised the target (None: the reasoner chose, or no choice).
     """
 
     objects: int = 0
@@ -96,6 +100,8 @@ class ObjectsResult:
     scores: Mapping[str, float] = field(default_factory=dict)
     reasoning: str = ""
     problems: tuple[str, ...] = ()
+    recognition: str = ""
+    recognised_by: str | None = None
 
 
 @dataclass(frozen=True)

@@ -62,6 +62,9 @@ class Recognition:
         Index of the target exemplar nearest to the chosen candidate (which taught view recognised it).
     reason : str
         One sentence for the record.
+    exemplar_id : str or None
+        That exemplar's ID when the exemplars have IDs (an experience's, :meth:`Recaller.recognise
+        <tograsp.memory.retrieval.Recaller.recognise>`), else None.
     """
 
     chosen: int | None
@@ -69,10 +72,12 @@ class Recognition:
     target_similarity: NDArray[np.float64]
     exemplar: int | None
     reason: str
+    exemplar_id: str | None = None
 
 
 def recognise_target(candidates: NDArray[np.floating], exemplars: NDArray[np.floating], names: Sequence[str],
-                     target: str, config: RecognitionConfig | None = None) -> Recognition:
+                     target: str, config: RecognitionConfig | None = None,
+                     ids: Sequence[str] | None = None) -> Recognition:
     """Choose the candidate that is ``target`` by its nearest exemplars; see the module docstring.
 
     Parameters
@@ -86,6 +91,8 @@ def recognise_target(candidates: NDArray[np.floating], exemplars: NDArray[np.flo
     target : str
         The name to find.
     config : RecognitionConfig, optional
+    ids : sequence of str, length M, optional
+        An ID per exemplar (an experience ID), reported as ``exemplar_id`` and in the reason.
 
     Raises
     ------
@@ -96,9 +103,12 @@ def recognise_target(candidates: NDArray[np.floating], exemplars: NDArray[np.flo
     c = np.asarray(candidates, np.float64)
     e = np.asarray(exemplars, np.float64)
     labels_all = [str(n) for n in names]
-    if c.ndim != 2 or e.ndim != 2 or c.shape[1] != e.shape[1] or len(labels_all) != len(e):
-        raise InputError(describe("candidates, exemplars, names", "(N, D) and (M, D) embeddings with M names",
-                                  f"{c.shape}, {e.shape}, {len(labels_all)} names"))
+    if (c.ndim != 2 or e.ndim != 2 or c.shape[1] != e.shape[1] or len(labels_all) != len(e)
+            or (ids is not None and len(ids) != len(e))):
+        raise InputError(describe("candidates, exemplars, names, ids",
+                                  "(N, D) and (M, D) embeddings with M names (and M ids)",
+                                  f"{c.shape}, {e.shape}, {len(labels_all)} names"
+                                  + ("" if ids is None else f", {len(ids)} ids")))
     is_target = np.array([n == target for n in labels_all])
     if not is_target.any():
         raise InputError(describe("target", f"one of the taught names {sorted(set(labels_all))}", repr(target),
@@ -120,6 +130,8 @@ def recognise_target(candidates: NDArray[np.floating], exemplars: NDArray[np.flo
                            f"candidate {best + 1} looks most like the {target} (similarity {target_sim[best]:.2f}), "
                            f"below the {cfg.min_similarity:.2f} required")
     exemplar = int(np.argmax(np.where(is_target, similarity[best], -np.inf)))
+    exemplar_id = None if ids is None else str(ids[exemplar])
+    named = f"exemplar {exemplar}" if exemplar_id is None else f"exemplar {exemplar_id}"
     return Recognition(best, labels, target_sim, exemplar,
-                       f"candidate {best + 1} is nearest to the {target}'s exemplar {exemplar} "
-                       f"(similarity {target_sim[best]:.2f}); labels by nearest exemplar: {list(labels)}")
+                       f"candidate {best + 1} is nearest to the {target}'s {named} "
+                       f"(similarity {target_sim[best]:.2f}); labels by nearest exemplar: {list(labels)}", exemplar_id)

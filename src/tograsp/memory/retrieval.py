@@ -52,6 +52,7 @@ from tograsp.core.errors import ConfigError, describe
 from tograsp.memory.embedders import ImageEmbedder, TextEmbedder, cosine
 from tograsp.memory.experience import Experience
 from tograsp.memory.index import task_key
+from tograsp.memory.recognition import Recognition, RecognitionConfig, recognise_target
 from tograsp.memory.store import ExperienceStore
 
 __all__ = ["RetrievalConfig", "Recall", "Recaller", "compare_recalls", "instance_distance"]
@@ -154,6 +155,51 @@ class Recaller:
     def embed_object(self, rgb: NDArray[np.uint8], mask: NDArray[np.bool_]) -> NDArray[np.float32]:
         """The image embedding of the object inside ``mask``."""
         return self.image_embedder.embed(rgb, mask)
+
+    def recognise(self, target_object: str, rgb: NDArray[np.uint8], masks: NDArray[np.bool_],
+                  config: RecognitionConfig | None = None) -> Recognition:
+        """Which of the object candidates ``masks`` is ``target_object``, by the stored experiences' object images.
+
+        Every stored experience whose image embedding was made by this recaller's image embedder is
+        an exemplar of the object it names (``target_object``: the person corrected a part of that
+        object, so its crop shows it); :func:`~tograsp.memory.recognition.recognise_target` labels
+        each candidate by its nearest exemplar. With no experience of the target, or only the
+        target's (no other object taught to compete: every candidate would be labelled the target),
+        nothing is chosen and the reason says so.
+
+        Parameters
+        ----------
+        target_object : str
+            The name to find.
+        rgb : numpy.ndarray of uint8, shape (H, W, 3)
+        masks : numpy.ndarray of bool, shape (N, H, W)
+            The object candidates.
+        config : RecognitionConfig, optional
+
+        Returns
+        -------
+        Recognition
+            With ``exemplar_id`` the experience that recognised the target.
+        """
+        store = self.store
+        with store.reading():
+            index = store.embedding_index("image", self.image_embedder.name)
+            rowids = index.rowids.copy()
+            matrix = np.array(index.matrix, np.float64)
+            meta = store.fields(rowids, ("target_object", "experience_id")) if len(rowids) else {}
+        keep = [i for i, r in enumerate(rowids.tolist()) if r in meta]
+        names = [str(meta[int(rowids[i])][0]) for i in keep]
+        ids = [str(meta[int(rowids[i])][1]) for i in keep]
+        none = np.full(len(masks), -np.inf)
+        if target_object not in names:
+            return Recognition(None, (), none, None, f"no stored experience shows a {target_object} "
+                               f"(image embedder {self.image_embedder.name})")
+        if len(set(names)) < 2:
+            return Recognition(None, (), none, None, f"only the {target_object}'s exemplars are stored: with no "
+                               "other object taught, every candidate would look like it")
+        embedded = (np.stack([self.embed_object(rgb, m) for m in masks]).astype(np.float64) if len(masks)
+                    else np.zeros((0, matrix.shape[1])))
+        return recognise_target(embedded, matrix[keep], names, target_object, config, ids=ids)
 
     def recall(self, instruction: str, target_object: str, rgb: NDArray[np.uint8], object_mask: NDArray[np.bool_],
                object_shape: str, elongation: float) -> Recall:
