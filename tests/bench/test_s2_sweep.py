@@ -177,7 +177,9 @@ def test_the_paraphrases_come_from_the_suite_split_by_split():
 
 
 def test_by_default_only_failures_the_correction_fixes_are_corrected(tmp_path):
-    """Tune knife 18 (its blade unseen) is a failure the oracle fixes; knife 17 is one no choice of candidates fixes."""
+    """Tune knife 31 is a failure the oracle fixes (the grounded region misses the handle); knife 17 is one no choice
+    of candidates fixes. (Knife 18, whose steel blade the segmenter missed, was the first until the blade was seen by its
+    rise.)"""
     from tograsp.bench.s2 import make_corrections
     from tograsp.memory.embedders import ColourShapeImageEmbedder, text_embedder
     from tograsp.memory.store import ExperienceStore
@@ -185,13 +187,13 @@ def test_by_default_only_failures_the_correction_fixes_are_corrected(tmp_path):
     assert S2SweepConfig().corrections_per_task == 2 and len(S2SweepConfig().correction_seeds) == 40
     texts, images = text_embedder("hashing"), ColourShapeImageEmbedder()
     with ExperienceStore(tmp_path / "memory.db") as store:
-        made = make_corrections(store, ("cut",), (17, 18), "angled", PipelineConfig(), texts, images,
+        made = make_corrections(store, ("cut",), (17, 31), "angled", PipelineConfig(), texts, images,
                                 failures_per_task=1)
-        assert [row["seed"] for row in made] == [18] and len(store) == 1
+        assert [row["seed"] for row in made] == [31] and len(store) == 1
         assert made[0]["baseline_iou"] <= 0.5 < made[0]["iou"]
     with ExperienceStore(tmp_path / "every.db") as store:  # without the search every view is corrected
-        made = make_corrections(store, ("cut",), (17, 18), "angled", PipelineConfig(), texts, images)
-        assert [row["seed"] for row in made] == [17, 18] and made[0]["iou"] <= 0.5
+        made = make_corrections(store, ("cut",), (17, 31), "angled", PipelineConfig(), texts, images)
+        assert [row["seed"] for row in made] == [17, 31] and made[0]["iou"] <= 0.5
 
 
 @pytest.mark.parametrize(("kwargs", "match"), [
