@@ -836,7 +836,7 @@ def test_a_short_grip_keeps_its_points_farthest_from_the_part_to_keep_free():
     assert "the whole grasp part is kept" in slot.fallback_reason
 
 
-def test_in_clutter_a_stored_experience_recognises_the_target_and_the_record_names_it(offline_embedders):
+def test_in_clutter_a_stored_experience_recognises_the_target_the_reasoner_declined(offline_embedders):
     from tests.memory.helpers import experience
     from tograsp.perception.tabletop import segment_tabletop
     from tograsp.sim.world import SceneConfig, SimWorld
@@ -855,8 +855,11 @@ def test_in_clutter_a_stored_experience_recognises_the_target_and_the_record_nam
     config = _config(observation, semantic_isolation=True, memory=True)
     selection = select_grasp(observation, "Pour water from the mug.", config, recaller=recaller)
     stage = selection.record.stage("objects")
+    # the rule reasoner cannot tell the mug here by sizes alone (it declines); the taught mug's image can
+    assert "no candidate clearly looks like a mug" in stage.output["reasoning"] and stage.output["scores"]
     assert stage.output["target_id"] == target and stage.output["recognised_by"] == taught[0].experience_id
     assert taught[0].experience_id in stage.output["recognition"] and stage.backend.endswith(f"experience:{image.name}")
+    assert "objects" not in selection.record.fallbacks
     np.testing.assert_array_equal(selection.target_mask, objects.mask_of(target))
     off = select_grasp(observation, "Pour water from the mug.", replace(config, recognise_objects=False),
                        recaller=recaller)

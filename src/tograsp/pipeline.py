@@ -131,13 +131,17 @@ class PipelineConfig:
         region (needs a ``recaller`` in :func:`select_grasp`); an activated exemplar's
         part cue replaces the rule reasoner's.
     recognise_objects : bool
-        With ``memory`` and several object candidates, recognise the target among them by the
-        stored experiences' object images first (:meth:`tograsp.memory.retrieval.Recaller.recognise`:
-        each candidate takes the name of its nearest exemplar); the reasoner chooses where
-        recognition declines. The record's objects stage names the experience that recognised the
-        target (``recognised_by``). Recognition first, then the reasoner, was chosen on the clutter
-        tune split (``tograsp bench clutter --split tune --taught-views 1``): 27 of 45 right targets
-        against 26 the other way round and 20 with the reasoner alone.
+        With ``memory`` and several object candidates, when the reasoner declines to choose the
+        target, recognise it among them by the stored experiences' object images
+        (:meth:`tograsp.memory.retrieval.Recaller.recognise`: each candidate takes the name of its
+        nearest exemplar). The record's objects stage says what recognition found (``recognition``)
+        and which experience recognised the target (``recognised_by``). The reasoner goes first
+        because a store rarely holds every object on the table: a candidate nearest to the target's
+        exemplar among the few objects taught may be none of them (on the S2 test scenes, with the
+        knife and fork experiences of its base, recognition first lost 5 of 55 grasps); on the clutter
+        tune split with every family taught, the reasoner first gives 26 of 45 right targets,
+        recognition first 27, the reasoner alone 20 (``tograsp bench clutter --split tune
+        --taught-views 1``).
     recognition : RecognitionConfig
         Settings of that recognition.
     critic_backend : str
@@ -607,7 +611,7 @@ class _SceneObjects:
 
 def _isolate_objects(slot: _Slot, observation: Observation, task: TaskSpec | None, instruction: str,
                      cfg: PipelineConfig, reasoner: Reasoner, recaller: Recaller | None = None) -> _SceneObjects:
-    """Stage 2: object candidates and the target among them (by experience first when ``recognise_objects``)."""
+    """Stage 2: object candidates and the target among them (by experience where the reasoner declines)."""
     from tograsp.backends import backend_instance
 
     segmenter = backend_instance("object_segmenter", cfg.object_segmenter,
@@ -624,25 +628,23 @@ def _isolate_objects(slot: _Slot, observation: Observation, task: TaskSpec | Non
     if not object_mask.any():
         slot.fall_back("nothing stands on the table; proposing on the whole scene")
     elif len(objects) > 1:
-        recognised = None
-        if cfg.memory and cfg.recognise_objects and recaller is not None and task is not None:
+        step = reasoner.choose_object(task, instruction, objects, draw_marks(observation.rgb, objects),
+                                      _object_sizes(observation, objects, table_z, cfg.parts))
+        choice: ObjectChoice = step.result
+        if step.prompts:
+            slot.backend = f"{cfg.object_segmenter}+{reasoner.name}"
+        slot.model_step(step.prompts, step.raw_replies, step.fallback_reason)
+        result = dataclasses.replace(result, scores={str(k): v for k, v in choice.scores.items()},
+                                     reasoning=choice.reasoning, problems=step.problems)
+        if (choice.target_id is None and cfg.memory and cfg.recognise_objects and recaller is not None
+                and task is not None):  # the reasoner declined: the taught objects may still tell
             recognised = recaller.recognise(task.target_object, observation.rgb, objects.masks, cfg.recognition)
             result = dataclasses.replace(result, recognition=recognised.reason)
-        if recognised is not None and recognised.chosen is not None:
-            slot.backend = f"{cfg.object_segmenter}+experience:{recaller.image_embedder.name}"  # type: ignore[union-attr]
-            choice: ObjectChoice = ObjectChoice(int(objects.ids[recognised.chosen]), {}, recognised.reason)
-            result = dataclasses.replace(result, recognised_by=recognised.exemplar_id, reasoning=recognised.reason)
-        else:
-            if recognised is not None:
-                slot.fall_back(f"not recognised by experience ({recognised.reason}); the reasoner chooses")
-            step = reasoner.choose_object(task, instruction, objects, draw_marks(observation.rgb, objects),
-                                          _object_sizes(observation, objects, table_z, cfg.parts))
-            choice = step.result
-            if step.prompts:
-                slot.backend = f"{cfg.object_segmenter}+{reasoner.name}"
-            slot.model_step(step.prompts, step.raw_replies, step.fallback_reason)
-            result = dataclasses.replace(result, scores={str(k): v for k, v in choice.scores.items()},
-                                         reasoning=choice.reasoning, problems=step.problems)
+            if recognised.chosen is not None:
+                slot.backend += f"+experience:{recaller.image_embedder.name}"
+                choice = ObjectChoice(int(objects.ids[recognised.chosen]), choice.scores,
+                                      f"{choice.reasoning}; recognised by experience: {recognised.reason}")
+                result = dataclasses.replace(result, recognised_by=recognised.exemplar_id, reasoning=choice.reasoning)
         if choice.target_id is not None:
             objects.index_of(choice.target_id)  # a reasoner may only pick a candidate the segmenter made
             target_mask, merged = _with_fragments(observation, objects, choice.target_id, cfg.fragment_gap_m)
@@ -652,8 +654,10 @@ def _isolate_objects(slot: _Slot, observation: Observation, task: TaskSpec | Non
                 region=f"object candidate {choice.target_id}" + (f" with its fragments {merged}" if merged else ""),
                 object_pixels=int(object_mask.sum()))
         else:
-            slot.fall_back(f"{len(objects)} object candidates: {choice.reasoning}; the region is all of them and the "
-                           "parts are read on the largest (a VLM reasoner picks the target among numbered objects)")
+            unrecognised = f"; not recognised by experience: {result.recognition}" if result.recognition else ""
+            slot.fall_back(f"{len(objects)} object candidates: {choice.reasoning}{unrecognised}; the region is all of "
+                           "them and the parts are read on the largest (a VLM reasoner picks the target among numbered "
+                           "objects)")
     slot.result = result
     top_z = _object_top_z(observation, object_mask, table_z)
     return _SceneObjects(segmentation, len(objects), object_mask, target_mask, table_z, top_z)

@@ -178,8 +178,8 @@ def test_the_paraphrases_come_from_the_suite_split_by_split():
 
 def test_by_default_only_failures_the_correction_fixes_are_corrected(tmp_path):
     """Tune knife 31 is a failure the oracle fixes (the grounded region misses the handle); knife 17 is one no choice
-    of candidates fixes. (Knife 18, whose steel blade the segmenter missed, was the first until the blade was seen by its
-    rise.)"""
+    of candidates fixes. (Knife 18, whose steel blade the segmenter missed, was the first until the blade was seen
+    by its rise.)"""
     from tograsp.bench.s2 import make_corrections
     from tograsp.memory.embedders import ColourShapeImageEmbedder, text_embedder
     from tograsp.memory.store import ExperienceStore
