@@ -914,8 +914,8 @@ def _keep_clear(slot: _Slot, observation: Observation, region: NDArray[np.bool_]
     # down to where a finger centred there keeps the hand's own clearance from them (the filter's), before the
     # whole grasp part
     least = max(cfg.region.avoid_part_clearance_m, cfg.region.avoid_clearance_m) + gripper.finger_width_m / 2
-    tries = [float(c) for c in np.arange(clearance - 0.01, least, -0.01) if c > least + 1e-9]
-    for nearer_clearance in (tries + [least]) if least < clearance else []:
+    steps = np.arange(clearance - 0.01, least + 1e-9, -0.01)
+    for nearer_clearance in [*map(float, steps), least] if least < clearance else []:
         nearer = clear_of(observation, region, avoid, nearer_clearance)
         if nearer.sum() >= cfg.parts.min_part_points:
             slot.result = dataclasses.replace(result, region_pixels_clear=int(nearer.sum()), task_region=(

@@ -587,15 +587,16 @@ def find_flat_objects(observation: Observation, masks: NDArray[np.bool_], height
         local = np.stack([uniform_filter(channels[..., c] * weight, window, mode="constant")
                           for c in range(3)], axis=-1) / np.maximum(total, 1e-9)[..., None]
         distance = np.linalg.norm(chroma - local[..., :2], axis=-1)
-        spread = 1.4826 * float(np.median(distance[free & ~differs]))
+        spread = _robust_spread(distance[free & ~differs])
         threshold = max(cfg.thin_chroma_k * spread, cfg.thin_chroma_min)
         found_now = free & support & ((distance > threshold) | (brightness > cfg.thin_brighter * local[..., 2]))
         if cfg.thin_rise_m > 0:  # a piece the table's colour (steel mirroring it) still rises: see grow_thin_parts
             height_weight = weight * finite_height
             height_total = uniform_filter(height_weight, window, mode="constant")
             level = uniform_filter(heights * height_weight, window, mode="constant") / np.maximum(height_total, 1e-9)
-            table_pixels = free & ~differs & finite_height & (height_total > 0.2)
-            found_now |= support & (height_total > 0.2) & _rises(
+            height_support = height_total > 0.2
+            table_pixels = free & ~differs & finite_height & height_support
+            found_now |= height_support & support & _rises(
                 height_m, free, level, _robust_spread((height_m - level)[table_pixels]), fx / z_table, cfg)
         differs = found_now
         weight = (free & ~differs).astype(np.float64)
