@@ -70,7 +70,7 @@ TOP_LEVEL = {
     "pipeline": {"core", "backends", "perception", "grasping", "reasoning", "execution", "memory"},
     "outputs": {"core", "grasping", "perception", "pipeline"},
     "replay": {"core", "io", "pipeline", "outputs", "reasoning", "memory"},
-    "corrections": {"core", "io", "memory", "outputs"},
+    "corrections": {"core", "io", "memory", "outputs", "perception"},  # perception: an object correction measures it
     "hitl_web": {"core", "memory", "outputs", "corrections"},
 }
 #: Modules that combine the stages; no stage package imports them.

@@ -113,6 +113,28 @@ def test_memory_commands_store_and_find_a_correction(tmp_path, capsys):
     assert main([*base, "list"]) == 0 and json.loads(capsys.readouterr().out.splitlines()[-1]) == []
 
 
+def test_memory_add_object_stores_what_the_object_is(tmp_path, capsys):
+    pytest.importorskip("mujoco")
+    run, db = tmp_path / "run", str(tmp_path / "memory.db")
+    assert main(["demo", "--task", "hammer_nail", "--seed", "1", "--out", str(run), "--json"]) == 0
+    capsys.readouterr()
+    base = ["memory", "--db", db, "--json"]
+    assert main([*base, "add", "--from", str(run), "--object", "1", "--reason", "this is the hammer",
+                 "--text-embedder", "hashing"]) == 0
+    added = json.loads(capsys.readouterr().out)
+    assert (added["part_role"], added["part_cue"], added["target_object"]) == ("object", "whole object", "hammer")
+    assert main([*base, "add", "--from", str(run), "--object", "1", "--name", "mallet", "--reason", "or a mallet",
+                 "--text-embedder", "hashing"]) == 0
+    assert json.loads(capsys.readouterr().out)["target_object"] == "mallet"
+    assert main([*base, "add", "--from", str(run), "--object", "7", "--reason", "x",
+                 "--text-embedder", "hashing"]) == 2  # not an object candidate: a typed error
+    assert "candidate_id: expected one of [1], got 7" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # a part or an object, not both
+        main([*base, "add", "--from", str(run), "--object", "1", "--part", "1", "--reason", "x"])
+    assert main([*base, "list"]) == 0
+    assert [row["part_role"] for row in json.loads(capsys.readouterr().out)] == ["object", "object"]
+
+
 def test_the_readme_toml_example_is_a_valid_pipeline_config():
     import re
     import tomllib

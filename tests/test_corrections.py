@@ -79,3 +79,59 @@ def test_a_correction_refuses_another_scene_and_a_folder_without_masks(clutter, 
     (run / "masks.npz").unlink()
     with pytest.raises(FileFormatError, match="masks.npz"):
         correction_from_run(run, 1, "test", HashingTextEmbedder(), ColourShapeImageEmbedder())
+
+
+def test_an_object_correction_teaches_the_object_the_run_did_not_choose(clutter, tmp_path, monkeypatch):
+    from PIL import Image
+
+    from tograsp.core.errors import InputError
+    from tograsp.corrections import object_correction_from_run
+    from tograsp.memory.retrieval import Recaller
+    from tograsp.memory.store import ExperienceStore
+    from tograsp.outputs import read_run
+
+    rendered, objects = clutter
+    truth, rgb = rendered.ground_truth, rendered.observation.rgb
+    overlap = [float((m & (truth.instance_mask == 1)).sum() / m.sum()) for m in objects.masks]
+    mug, other = int(np.argmax(overlap)) + 1, int(np.argmin(overlap)) + 1
+    run, selection = _run(tmp_path, rendered, monkeypatch, target_id=other)  # the run took the wrong object
+    kept = read_run(run)
+    assert kept.objects is not None and kept.table_z_m == pytest.approx(selection.table_z_m)
+    np.testing.assert_array_equal(kept.objects.masks, objects.masks)
+    assert Image.open(run / "objects.png").size == rgb.shape[1::-1]  # the numbered objects a person points at
+    text, image = HashingTextEmbedder(), ColourShapeImageEmbedder()
+    taught, crop = object_correction_from_run(run, mug, "this is the mug", text, image)
+    assert (taught.part_role, taught.part_cue, taught.target_object) == ("object", "whole object", "mug")
+    assert taught.reasoning == "this is the mug" and taught.instruction == "Pour water from the mug."
+    assert taught.image_embedding.tolist() == image.embed(rgb, objects.mask_of(mug)).tolist()
+    np.testing.assert_array_equal(crop, object_crop(rgb, objects.mask_of(mug)))  # no part tinted
+    box, _ = object_correction_from_run(run, other, "not the mug", text, image, name="box")
+    assert box.target_object == "box"
+    with pytest.raises(InputError, match=r"candidate_id: expected one of \[1, 2, .*\], got 99"):
+        object_correction_from_run(run, 99, "x", text, image)
+    # a later run whose reasoner declines recognises the mug by what the person said
+    monkeypatch.setattr("tograsp.reasoning.reasoners.select_object",
+                        lambda task, sizes: ObjectChoice(None, {s.id: 0.0 for s in sizes}, "cannot tell (test)"))
+    store = ExperienceStore(":memory:")
+    store.add(taught, crop)
+    store.add(box)
+    observation = rendered.observation
+    config = PipelineConfig(semantic_isolation=True, critic=True, memory=True, fragment_gap_m=0.0)
+    config = replace(config, reachability=replace(config.reachability, base_frame=observation.base_frame))
+    later = select_grasp(observation, "Pour water from the mug.", config, recaller=Recaller(store, text, image))
+    stage = later.record.stage("objects").output
+    assert stage["target_id"] == mug and stage["recognised_by"] == taught.experience_id
+    assert "recall" in later.record.fallbacks  # the object-only rows say nothing about the mug's parts
+    assert "no part experience" in later.record.fallbacks["recall"]
+
+
+def test_an_object_correction_needs_a_run_that_kept_its_objects(clutter, tmp_path, monkeypatch):
+    from tograsp.corrections import object_correction_from_run
+
+    rendered, _ = clutter
+    run, _ = _run(tmp_path, rendered, monkeypatch, target_id=1)
+    with np.load(run / "masks.npz") as data:
+        older = {k: data[k] for k in data.files if k not in ("object_candidate_masks", "object_candidate_ids")}
+    np.savez_compressed(run / "masks.npz", **older)  # what a run of an older tograsp kept
+    with pytest.raises(FileFormatError, match=r"expected a run that kept its object candidates and table height"):
+        object_correction_from_run(run, 1, "x", HashingTextEmbedder(), ColourShapeImageEmbedder())

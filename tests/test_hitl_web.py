@@ -97,6 +97,75 @@ def test_a_person_ticks_the_head_and_the_experience_is_stored(run_dir, browser, 
         assert store.image_path(experience.experience_id) is not None
 
 
+@pytest.fixture(scope="module")
+def clutter_run(tmp_path_factory):
+    """A run in clutter (its scene saved) and the object candidate that is the mug, by the simulator's truth."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from tograsp.io.scene import save_scene
+    from tograsp.outputs import write_selection
+    from tograsp.pipeline import PipelineConfig, select_grasp
+    from tograsp.sim.world import SceneConfig, SimWorld
+
+    with SimWorld.from_seed(1, "mug", scene=SceneConfig(family="mug", clutter=True)) as world:
+        rendered = world.render("angled")
+    observation = rendered.observation
+    config = PipelineConfig(semantic_isolation=True, critic=True)
+    selection = select_grasp(observation, "Pour water from the mug.",
+                             replace(config, reachability=replace(config.reachability,
+                                                                  base_frame=observation.base_frame)))
+    folder = tmp_path_factory.mktemp("clutter-run")
+    write_selection(folder, selection)
+    save_scene(folder / "scene.npz", observation, rendered.ground_truth)
+    assert selection.objects is not None and len(selection.objects) >= 3
+    truth = rendered.ground_truth.instance_mask == 1
+    mug = int(np.argmax([(m & truth).sum() / m.sum() for m in selection.objects.masks])) + 1
+    return folder, mug
+
+
+@needs_chromium
+def test_a_person_says_which_object_is_the_mug_and_the_object_is_stored(clutter_run, browser, tmp_path):
+    run, mug = clutter_run
+    db = tmp_path / "memory.db"
+    with CorrectionServer(run, db, HashingTextEmbedder(), ColourShapeImageEmbedder()) as server:
+        browser.get(server.url)
+        image = browser.find_element(By.ID, "objects")
+        assert browser.execute_script("return arguments[0].complete && arguments[0].naturalWidth", image) == 640
+        assert len(browser.find_elements(By.NAME, "object")) >= 3
+        assert browser.find_element(By.ID, "name").get_attribute("value") == "mug"  # what the instruction named
+        browser.save_screenshot(str(tmp_path / "objects-page.png"))
+        browser.find_element(By.ID, f"object-{mug}").click()
+        browser.find_element(By.ID, "object-reason").send_keys("the blue one with the handle")
+        browser.find_element(By.ID, "submit-object").click()
+        stored = WebDriverWait(browser, 20).until(expected_conditions.presence_of_element_located((By.ID, "stored")))
+        assert f"object {mug} is the 'mug'" in stored.text
+    with ExperienceStore(db) as store:
+        (experience,) = store.all()
+        assert (experience.part_role, experience.target_object) == ("object", "mug")
+        assert experience.reasoning == "the blue one with the handle"
+        assert store.image_path(experience.experience_id) is not None
+
+
+def test_an_object_correction_without_an_object_name_or_reason_is_refused(clutter_run, tmp_path):
+    from http import HTTPStatus
+
+    run, mug = clutter_run
+    db = tmp_path / "m.db"
+    with _server(run, db) as server:
+        for form, why in (({"object": ["x"], "name": ["mug"], "reason": ["r"]}, "one object candidate number"),
+                          ({"object": [str(mug)], "name": [" "], "reason": ["r"]}, "what the object is"),
+                          ({"object": [str(mug)], "name": ["mug"], "reason": [""]}, "a few words on why"),
+                          ({"object": ["99"], "name": ["mug"], "reason": ["r"]}, "candidate_id: expected one of")):
+            status, page = server.submit(form)
+            assert status == HTTPStatus.BAD_REQUEST and why in page
+        status, _, body = _get(server, "/objects.png")
+        assert status == 200 and body.startswith("\ufffdPNG")
+    with ExperienceStore(db) as store:
+        assert len(store) == 0
+
+
 @needs_chromium
 def test_a_page_on_another_origin_cannot_store_through_the_browser(run_dir, browser, tmp_path):
     import http.server

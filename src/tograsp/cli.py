@@ -327,11 +327,20 @@ def _cmd_memory(args: argparse.Namespace) -> int:
     exit_status = 0
     with _store(args.db) as store:
         if args.memory_command == "add":
-            from tograsp.corrections import correction_from_run
+            from tograsp.corrections import correction_from_run, object_correction_from_run
 
-            ids = _part_ids(args.part)
-            experience, crop = correction_from_run(args.run, ids, args.reason, _text_embedder(args.text_embedder),
-                                                   _image_embedder(), args.role, args.scene, args.source)
+            if args.object is not None:
+                from tograsp.core.errors import InputError, describe
+
+                if args.name is not None and not args.name.strip():
+                    raise InputError(describe("--name", "what the object is", "an empty name"))
+                experience, crop = object_correction_from_run(args.run, args.object, args.reason,
+                                                              _text_embedder(args.text_embedder), _image_embedder(),
+                                                              args.name, args.scene, args.source)
+            else:
+                experience, crop = correction_from_run(args.run, _part_ids(args.part), args.reason,
+                                                       _text_embedder(args.text_embedder), _image_embedder(),
+                                                       args.role, args.scene, args.source)
             store.add(experience, crop)
             result: Any = _experience_row(experience)
         elif args.memory_command == "check":
@@ -763,9 +772,15 @@ def build_parser() -> argparse.ArgumentParser:
     memory.add_argument("--json", action="store_true")
     memory.set_defaults(handler=_cmd_memory)
     memory_commands = memory.add_subparsers(dest="memory_command", required=True, metavar="MEMORY_COMMAND")
-    add = memory_commands.add_parser("add", help="store a correction of a run: part N is the right one")
+    add = memory_commands.add_parser("add", help="store a correction of a run: part N is the right one, or object N "
+                                                 "is the named object")
     add.add_argument("--from", dest="run", required=True, help="folder of a demo or select run")
-    add.add_argument("--part", required=True, help="the part candidate ID(s) on parts.png, e.g. 2 or 1,2")
+    which = add.add_mutually_exclusive_group(required=True)
+    which.add_argument("--part", help="the part candidate ID(s) on parts.png, e.g. 2 or 1,2")
+    which.add_argument("--object", type=_positive, default=None,
+                       help="the object candidate ID on objects.png that the instruction meant (clutter)")
+    add.add_argument("--name", default=None, help="with --object: what it is (default: the object the instruction "
+                                                  "named)")
     add.add_argument("--reason", required=True, help="why, in words")
     add.add_argument("--role", default="grasp", choices=("grasp", "avoid"))
     add.add_argument("--scene", default=None, help="scene file of the run (default: FROM/scene.npz)")

@@ -5,8 +5,11 @@ page shows the instruction, what the reasoner chose, the numbered part candidate
 (``parts.png``) and one checkbox per candidate with its cue label. The person ticks the
 right candidate(s), says whether they are to be grasped or kept free, writes why, and
 submits; the correction is turned into an experience by
-:func:`tograsp.corrections.correction_from_run` and stored at once. Every text on the page
-is HTML-escaped.
+:func:`tograsp.corrections.correction_from_run` and stored at once. When several objects
+stood on the table, the page also shows the numbered object candidates (``objects.png``)
+with one radio button each: the person says which one the instruction meant ("this is the
+hammer"), and :func:`tograsp.corrections.object_correction_from_run` stores that object-only
+experience. Every text on the page is HTML-escaped.
 
 What a correction must pass before it reaches the memory
 ---------------------------------------------------------
@@ -348,8 +351,8 @@ class _Handler(BaseHTTPRequestHandler):
             return
         if url.path == "/":
             self._send(HTTPStatus.OK, self.app.page().encode(), "text/html; charset=utf-8")
-        elif url.path == "/parts.png" and (self.app.run_dir / "parts.png").is_file():
-            self._send(HTTPStatus.OK, (self.app.run_dir / "parts.png").read_bytes(), "image/png")
+        elif url.path in ("/parts.png", "/objects.png") and (self.app.run_dir / url.path[1:]).is_file():
+            self._send(HTTPStatus.OK, (self.app.run_dir / url.path[1:]).read_bytes(), "image/png")
         else:
             self._refuse(HTTPStatus.NOT_FOUND, "Not found", url.path)
 
@@ -486,7 +489,10 @@ class CorrectionServer:
                 "The correction page writes into the memory; to serve other machines pass allow_remote=True "
                 "(tograsp memory serve --allow-remote) and give them the URL with its access token."))
         self.run_dir = Path(run_dir)
-        self.record = read_run(self.run_dir).record
+        run = read_run(self.run_dir)
+        self.record = run.record
+        #: The run's object candidate IDs (empty: one object, or a run that did not keep them).
+        self.object_ids: tuple[int, ...] = tuple(int(i) for i in run.objects.ids) if run.objects is not None else ()
         self.db_path, self.scene_path = Path(db_path), scene_path
         ExperienceStore(self.db_path).close()  # a folder, a read-only file or a foreign file fails here, not later
         self.text_embedder, self.image_embedder = text_embedder, image_embedder
@@ -631,7 +637,7 @@ class CorrectionServer:
                          f"{esc(', '.join(task.grasp_parts))}; keep free "
                          f"{esc(', '.join(task.avoid_parts) or 'nothing')}")
         region_ids = list(chosen.region_ids) if chosen is not None else []
-        body = [f"<h1>Correct the part choice</h1><p id='instruction'><b>Instruction:</b> "
+        body = [f"<h1>Correct the run</h1><p id='instruction'><b>Instruction:</b> "
                 f"{esc(self.record.instruction)}</p><p><b>Task:</b> {task_line}</p>",
                 f"<p id='reasoner'><b>The reasoner chose:</b> parts {esc(str(region_ids))} "
                 f"({esc(chosen.source if chosen is not None else 'none')}): "
@@ -648,7 +654,28 @@ class CorrectionServer:
                         'grasp</label><label><input type="radio" name="role" value="avoid" id="role-avoid"> to keep '
                         'free</label></div><p><b>Why:</b></p><textarea name="reason" id="reason"></textarea>'
                         '<p><button type="submit" id="submit">Store the correction</button></p></form>')
+        if len(self.object_ids) > 1 and (self.run_dir / "objects.png").is_file():
+            # in clutter the object comes first: the parts below were read on the object the run took
+            body.insert(1, self._object_form(task.target_object if task is not None else "")
+                        + "<h2>Correct the part choice</h2>")
         return self._html("tograsp: correct the part choice", "".join(body))
+
+    def _object_form(self, target: str) -> str:
+        """The form that says which object candidate the instruction meant."""
+        esc = html.escape
+        objects = self.record.result("objects") if self.record.has_stage("objects") else None
+        chosen = getattr(objects, "target_id", None)
+        rows = "".join(f'<label><input type="radio" name="object" value="{i}" id="object-{i}"> <b>{i}</b></label>'
+                       for i in self.object_ids)
+        return (f"<h2>Correct the object choice</h2><p id='object-reasoner'><b>The target the run took:</b> "
+                f"{esc(str(chosen) if chosen is not None else 'none')}</p>"
+                f'<img id="objects" src="{esc(self._link("/objects.png"))}" alt="numbered object candidates">'
+                f'<form method="post" action="{esc(self._link("/correct"))}">'
+                f'<input type="hidden" name="csrf" value="{esc(self._new_csrf())}">'
+                f'<div class="choice"><b>The object the instruction means:</b>{rows}</div>'
+                f'<p><b>It is a</b> <input type="text" name="name" id="name" value="{esc(target)}"></p>'
+                '<p><b>Why:</b></p><textarea name="reason" id="object-reason"></textarea>'
+                '<p><button type="submit" id="submit-object">Store the object</button></p></form>')
 
     def message_page(self, title: str, text: str, element_id: str, back: bool = True) -> str:
         """A page with one message (and, with ``back``, a link to the form, holding the access token if any).
@@ -667,10 +694,13 @@ class CorrectionServer:
     def submit(self, form: dict[str, list[str]]) -> tuple[HTTPStatus, str]:
         """Store the correction in ``form`` (fields ``part``, ``role``, ``reason``); returns (status, page).
 
+        A form with an ``object`` field (and ``name``, ``reason``) stores an object-only correction.
         The request checks (Host, Origin, CSRF token) are the handler's; this only validates the fields.
         """
         from tograsp.corrections import correction_from_run
 
+        if "object" in form:
+            return self._submit_object(form)
         try:
             try:
                 ids = [int(v) for v in form.get("part", [])]
@@ -695,4 +725,30 @@ class CorrectionServer:
             return HTTPStatus.BAD_REQUEST, self.message_page("Not stored", str(exc), "error")
         text = (f"Stored experience {experience.experience_id}: {experience.part_role} the "
                 f"'{experience.part_cue}' for '{experience.instruction}'.")
+        return HTTPStatus.OK, self.message_page("Stored", text, "stored")
+
+    def _submit_object(self, form: dict[str, list[str]]) -> tuple[HTTPStatus, str]:
+        from tograsp.corrections import object_correction_from_run
+
+        try:
+            values = form.get("object", [])
+            if len(values) != 1 or not values[0].strip().isdigit():
+                raise InputError(describe("object", "one object candidate number", values,
+                                          "Choose the object the instruction means."))
+            name = (form.get("name") or [""])[0].strip()
+            if not name:
+                raise InputError(describe("name", "what the object is (e.g. hammer)", "nothing"))
+            reason = (form.get("reason") or [""])[0].strip()
+            if not reason:
+                raise InputError(describe("reason", "a few words on why", "nothing",
+                                          "Say why, so that the next person can judge the experience."))
+            experience, crop = object_correction_from_run(self.run_dir, int(values[0]), reason, self.text_embedder,
+                                                          self.image_embedder, name, self.scene_path)
+            with self._lock, ExperienceStore(self.db_path) as store:
+                store.add(experience, crop)
+        except ToGraspError as exc:
+            logger.warning("object correction refused: %s", exc)
+            return HTTPStatus.BAD_REQUEST, self.message_page("Not stored", str(exc), "error")
+        text = (f"Stored experience {experience.experience_id}: object {values[0]} is the "
+                f"'{experience.target_object}' for '{experience.instruction}'.")
         return HTTPStatus.OK, self.message_page("Stored", text, "stored")

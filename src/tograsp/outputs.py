@@ -6,9 +6,11 @@
 * ``parts.png``: the numbered part candidates, zoomed on the object in the scene (when the
   parts stage made candidates), for the person who corrects a run;
 * ``marks.png``: the same candidates exactly as the reasoner saw them (background whitened);
+* ``objects.png``: the numbered object candidates on the scene (when more than one stood on
+  the table), for the person who says which one the instruction meant;
 * ``masks.npz``: what a correction needs without recomputing anything: the target
   object's mask, the object region, the part candidate masks with their IDs and labels,
-  and the task region;
+  the object candidate masks with their IDs, the table height and the task region;
 * ``candidates.json``: the descriptor table the critic read;
 * ``selection.json``: the ranked grasps with pre-grasps and widths in the base frame,
   the decision and who made it (what a robot program executes);
@@ -88,6 +90,9 @@ def write_selection(out_dir: str | Path, selection: Selection, record: DecisionR
     if selection.marks_image is not None:
         Image.fromarray(selection.marks_image).save(out / "marks.png")
         written.append("marks.png")
+    if selection.objects is not None and len(selection.objects) > 1 and selection.rgb is not None:
+        Image.fromarray(draw_marks(selection.rgb, selection.objects)).save(out / "objects.png")
+        written.append("objects.png")
     _write_masks(out / MASKS_FILE, selection)
     (out / "candidates.json").write_text(json.dumps(descriptor_table(selection.descriptors), indent=2) + "\n")
     summary = {
@@ -116,7 +121,7 @@ def _parts_picture(parts: Candidates, observation_rgb: NDArray[np.uint8]) -> NDA
 def _write_masks(path: Path, selection: Selection) -> None:
     object_mask = selection.object_mask
     target = selection.target_mask if selection.target_mask is not None else object_mask
-    parts = selection.parts
+    parts, objects = selection.parts, selection.objects
     empty = np.zeros((0, *object_mask.shape), bool)
     np.savez_compressed(
         path,
@@ -127,6 +132,9 @@ def _write_masks(path: Path, selection: Selection) -> None:
         part_masks=parts.masks if parts is not None else empty,
         part_ids=parts.ids if parts is not None else np.zeros(0, np.int64),
         part_labels=np.array(parts.labels if parts is not None else (), dtype=str),
+        object_candidate_masks=objects.masks if objects is not None else empty,
+        object_candidate_ids=objects.ids if objects is not None else np.zeros(0, np.int64),
+        table_z_m=np.array(np.nan if selection.table_z_m is None else selection.table_z_m),
     )
 
 
@@ -157,6 +165,11 @@ class RunFolder:
     object_mask : numpy.ndarray of bool, shape (H, W)
     parts : Candidates or None
         The numbered part candidates as drawn on ``parts.png``.
+    objects : Candidates or None
+        The numbered object candidates as drawn on ``objects.png`` (None: none stood on the table, or
+        a run of a tograsp that did not keep them).
+    table_z_m : float or None
+        Height of the table plane in the base frame, metres (None: not known to the run).
     """
 
     path: Path
@@ -164,6 +177,8 @@ class RunFolder:
     target_mask: NDArray[np.bool_]
     object_mask: NDArray[np.bool_]
     parts: Candidates | None
+    objects: Candidates | None = None
+    table_z_m: float | None = None
 
 
 def read_run(run_dir: str | Path) -> RunFolder:
@@ -202,4 +217,12 @@ def read_run(run_dir: str | Path) -> RunFolder:
         if len(ids):
             parts = Candidates(part_masks, labels, np.ones(len(ids)), ("recorded",) * len(ids),
                                first_id=int(ids[0]), kind="part")
-        return RunFolder(folder, record, data["target_mask"].astype(bool), data["object_mask"].astype(bool), parts)
+        objects = None
+        if "object_candidate_ids" in data.files and len(data["object_candidate_ids"]):
+            object_ids = data["object_candidate_ids"].astype(np.int64)
+            objects = Candidates(data["object_candidate_masks"].astype(bool), ("object",) * len(object_ids),
+                                 np.ones(len(object_ids)), ("recorded",) * len(object_ids),
+                                 first_id=int(object_ids[0]), kind="object")
+        table_z = float(data["table_z_m"]) if "table_z_m" in data.files else float("nan")
+        return RunFolder(folder, record, data["target_mask"].astype(bool), data["object_mask"].astype(bool), parts,
+                         objects, table_z if np.isfinite(table_z) else None)

@@ -325,6 +325,12 @@ class Selection:
         The numbered part candidates exactly as the reasoner saw them (zoomed, background whitened).
     rgb : numpy.ndarray of uint8, shape (H, W, 3), or None
         The observation's image (for pictures of the decision).
+    objects : Candidates or None
+        The object candidates the segmenter made, numbered as the target was chosen among them
+        (what a person points at to say which one the instruction meant); None when none stood
+        on the table.
+    table_z_m : float or None
+        Height of the table plane in the base frame, metres (None: not known).
     """
 
     record: DecisionRecord
@@ -340,6 +346,8 @@ class Selection:
     target_mask: NDArray[np.bool_] | None = None
     marks_image: NDArray[np.uint8] | None = None
     rgb: NDArray[np.uint8] | None = None
+    objects: Candidates | None = None
+    table_z_m: float | None = None
 
     @property
     def final_grasp(self) -> FinalGrasp | None:
@@ -555,7 +563,8 @@ def _decide(observation: Observation, instruction: str, cfg: PipelineConfig, rea
     record = recorder.record(final_grasp=ranked[0] if ranked else None)
     return Selection(record, candidates, described.descriptors, decision, ranked, overlay, scene.object_mask,
                      grounding.parts, grounding.region_mask, grounding.part_region_mask, scene.target_mask,
-                     grounding.marks_image, observation.rgb)
+                     grounding.marks_image, observation.rgb,
+                     scene.segmentation.objects if len(scene.segmentation.objects) else None, scene.table_z_m)
 
 
 # ----------------------------------------------------------------------------------------------------------------

@@ -49,7 +49,10 @@ def test_experience_arrays_are_read_only_copies():
     ({"source": ""}, r"Experience\.source: expected a non-empty string"),
     ({"action": None}, r"Experience\.action: expected a string, got None"),
     ({"reasoning": 3}, r"Experience\.reasoning: expected a string, got 3"),
-    ({"part_role": "hold"}, r"Experience\.part_role: expected 'grasp' or 'avoid', got 'hold'"),
+    ({"part_role": "hold"}, r"Experience\.part_role: expected 'grasp', 'avoid' or 'object', got 'hold'"),
+    ({"part_role": "object"}, r"Experience\.part_cue: expected 'whole object' exactly when part_role is 'object'"),
+    ({"part_cue": "whole object"}, r"Experience\.part_cue: expected 'whole object' exactly when part_role is "
+                                   r"'object', got part_role 'grasp' with part_cue 'whole object'"),
     ({"object_shape": "round"}, r"Experience\.object_shape: expected 'elongated' or 'upright', got 'round'"),
     ({"elongation": 0.0}, r"Experience\.elongation: expected a ratio > 0, got 0\.0"),
     ({"elongation": -2.0}, r"Experience\.elongation: expected a ratio > 0"),

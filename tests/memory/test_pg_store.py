@@ -225,7 +225,7 @@ def test_two_processes_creating_the_store_at_once_both_succeed(pg_backend):
         problems = [errors.get(timeout=5) for p in processes if p.exitcode != 0]
         assert not problems, problems
         with pg_backend.raw(name) as db:
-            assert db.execute("SELECT key, value FROM meta") == [("schema_version", "1")]
+            assert db.execute("SELECT key, value FROM meta") == [("schema_version", pg_backend.version)]
             assert db.execute("SELECT count(*) FROM experiences") == [(2,)]
         assert pg_backend.tables(name) == pg_backend.expected_tables
 

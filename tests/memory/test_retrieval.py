@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 from tests.memory.helpers import FakeImage, FakeText, experience, unit
 from tograsp.core.errors import ConfigError
 from tograsp.memory.embedders import ImageEmbedder, TextEmbedder, cosine
+from tograsp.memory.experience import OBJECT_CUE
 from tograsp.memory.retrieval import Recall, Recaller, RetrievalConfig, instance_distance
 
 RGB = np.zeros((8, 8, 3), np.uint8)
@@ -299,3 +300,24 @@ def test_the_targets_exemplars_alone_recognise_nothing(backend):
     knife = experience(target_object="knife", image_embedding=unit(0.0))
     found = _recognise(backend, [*hammers, knife], [unit(0.1), unit(0.2)])  # both look like the knife
     assert found.chosen is None and "no candidate is nearer to a hammer exemplar" in found.reason
+
+
+@pytest.mark.parametrize("search", ["index", "scan"])
+def test_object_only_experiences_are_never_recalled_for_parts(backend, search):
+    config = RetrievalConfig(search=search)
+    taught = experience(part_role="object", part_cue=OBJECT_CUE, elongation=4.0, text_embedding=unit(1.0),
+                        image_embedding=unit(1.0), created_utc="2030-01-01T00:00:00+00:00")
+    alone = recall(backend, taught, config=config)
+    assert alone.level == "none" and alone.experience is None
+    assert "no part experience embedded with fake-text" in alone.reason and "only object-only ones" in alone.reason
+    part = experience(elongation=4.0 * math.exp(0.2))  # less like the query in text, image and shape, and older
+    r = recall(backend, taught, part, config=config)
+    assert r.activated and r.experience is not None and r.experience.experience_id == part.experience_id
+    assert {row["experience_id"] for row in r.candidates} == {part.experience_id}
+
+
+def test_an_object_only_experience_recognises_the_object_it_names(backend):
+    hammer = experience(part_role="object", part_cue=OBJECT_CUE, target_object="hammer", image_embedding=unit(1.0))
+    knife = experience(target_object="knife", image_embedding=unit(0.0))
+    found = _recognise(backend, [hammer, knife], [unit(0.1), unit(0.95)])
+    assert found.chosen == 1 and found.exemplar_id == hammer.experience_id

@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from tests.memory.helpers import experience, unit
 from tests.memory.store_backends import open_store
 from tograsp.core.errors import FileFormatError, InputError
-from tograsp.memory.experience import Experience
+from tograsp.memory.experience import OBJECT_CUE, Experience
 from tograsp.memory.store import SCHEMA_VERSION, ExperienceStore, StoreCheck
 
 
@@ -535,6 +535,87 @@ def test_a_version_1_store_is_upgraded_and_its_crops_registered(tmp_path):
     db = sqlite3.connect(path)
     assert db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() == (str(SCHEMA_VERSION),)
     db.close()
+
+
+def _insert_raw(db, e: Experience, rowid: int) -> None:
+    db.execute("INSERT INTO experiences (rowid, experience_id, created_utc, source, instruction, action, "
+               "target_object, part_cue, part_role, object_shape, elongation, reasoning, text_embedder, "
+               "text_embedding, image_embedder, image_embedding) VALUES (" + ", ".join("?" * 16) + ")",
+               (rowid, e.experience_id, e.created_utc, e.source, e.instruction, e.action, e.target_object, e.part_cue,
+                e.part_role, e.object_shape, e.elongation, e.reasoning, e.text_embedder,
+                np.asarray(e.text_embedding, "<f4").tobytes(), e.image_embedder,
+                np.asarray(e.image_embedding, "<f4").tobytes()))
+
+
+def test_a_version_2_store_is_upgraded_to_take_object_only_experiences_keeping_its_rows(tmp_path):
+    path = tmp_path / "v2.sqlite"
+    old = experience(part_cue="head")
+    db = sqlite3.connect(path)
+    db.executescript(_V1_SCHEMA + "CREATE TABLE crops (experience_id TEXT PRIMARY KEY, sha256 TEXT NOT NULL, "
+                                  "size_bytes INTEGER NOT NULL);")
+    db.execute("INSERT INTO meta VALUES ('schema_version', '2')")
+    _insert_raw(db, old, 7)
+    db.commit()
+    with pytest.raises(sqlite3.IntegrityError, match="CHECK constraint failed"):  # what version 2 allows
+        _insert_raw(db, experience(part_role="object", part_cue=OBJECT_CUE), 8)
+    db.close()
+    with ExperienceStore(path, read_only=True) as reader:  # read as it is, not changed
+        assert_same(reader.get(old.experience_id), old)
+    db = sqlite3.connect(path)
+    assert db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() == ("2",)
+    db.close()
+    taught = experience(part_role="object", part_cue=OBJECT_CUE, reasoning="this is the hammer")
+    with ExperienceStore(path) as store:
+        assert_same(store.get(old.experience_id), old)
+        store.add(taught)
+        assert_same(store.get(taught.experience_id), taught)
+        assert store.rowids_of_role("grasp").tolist() == [7]  # the row number the index knows it by is kept
+    db = sqlite3.connect(path)
+    assert db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() == (str(SCHEMA_VERSION),)
+    indexes = {row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type = 'index'")}
+    assert {"experiences_by_action", "experiences_by_role"} <= indexes
+    db.close()
+
+
+def test_an_object_only_experience_is_stored_and_found_by_its_role(backend):
+    part = experience()
+    taught = experience(part_role="object", part_cue=OBJECT_CUE, target_object="hammer", reasoning="this one")
+    with backend.open("m") as store:
+        store.add(part, crop())
+        store.add(taught, crop())
+        assert_same(store.get(taught.experience_id), taught)
+        with store.reading():
+            rows = store.rowids_of_role("object")
+            assert [v[0] for v in store.fields(rows, ("experience_id",)).values()] == [taught.experience_id]
+            assert len(store.rowids_of_role("grasp")) == 1 and len(store.rowids_of_role("avoid")) == 0
+
+
+def test_a_postgres_version_1_store_is_upgraded_by_its_owner_and_read_as_it_is_by_others(pg_backend, monkeypatch):
+    old = experience(part_cue="head")
+    with pg_backend.open("v1") as store:
+        store.add(old)
+    with pg_backend.raw("v1") as raw:  # what version 1 made
+        raw.execute("ALTER TABLE experiences DROP CONSTRAINT experiences_part_role_check")
+        raw.execute("ALTER TABLE experiences ADD CHECK (part_role IN ('grasp', 'avoid'))")
+        raw.execute("DROP INDEX experiences_by_role")
+        raw.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")
+    reader_url, _ = pg_backend.deny_writes("v1", monkeypatch)
+    with open_store("postgres", reader_url, read_only=True, **pg_backend.options("v1")) as reader:
+        assert_same(reader.get(old.experience_id), old)
+    with pg_backend.raw("v1") as raw:
+        assert raw.execute("SELECT value FROM meta WHERE key = 'schema_version'") == [("1",)]
+        role = reader_url.split("//")[1].split(":")[0]
+        raw.execute(f'GRANT INSERT, DELETE ON ALL TABLES IN SCHEMA public TO "{role}"')
+    with pytest.raises(InputError, match=r"expected a role that owns the table experiences, to upgrade the store "
+                                         r"from schema version 1, got role .* which does not"):
+        open_store("postgres", reader_url, **pg_backend.options("v1"))
+    taught = experience(part_role="object", part_cue=OBJECT_CUE)
+    with pg_backend.open("v1") as store:
+        assert_same(store.get(old.experience_id), old)
+        store.add(taught)
+        assert_same(store.get(taught.experience_id), taught)
+    with pg_backend.raw("v1") as raw:
+        assert raw.execute("SELECT value FROM meta WHERE key = 'schema_version'") == [("2",)]
 
 
 # ---------------------------------------------------------------------------------------- bulk adds

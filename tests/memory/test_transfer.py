@@ -112,7 +112,7 @@ def good(**changes) -> str:
     ("[1, 2]", r"line 2: line: expected a JSON object, got list"),
     (json.dumps({"instruction": "x"}), r"line 2: fields: expected \[.*, got missing \['experience_id'"),
     (good(colour="red"), r"line 2: fields: expected .*got unknown \['colour'\]"),
-    (good(part_role="hold"), r"line 2: Experience.part_role: expected 'grasp' or 'avoid', got 'hold'"),
+    (good(part_role="hold"), r"line 2: Experience.part_role: expected 'grasp', 'avoid' or 'object', got 'hold'"),
     (good(instruction=7), r"line 2: instruction: expected a string, got int 7"),
     (good(elongation="4"), r"line 2: elongation: expected a finite number, got str '4'"),
     (good(elongation=-1.0), r"line 2: Experience.elongation: expected a ratio > 0"),

@@ -7,6 +7,11 @@ object looked like (an image embedding and the crop on disk), its geometry (shap
 class and elongation, for the activation gate), which **cue** the right part carried
 (so the choice transfers to other views and instances, where IDs differ) and the
 person's reason.
+
+A correction may also name only the object ("this is the hammer", ``part_role="object"``,
+``part_cue`` :data:`OBJECT_CUE`): the person pointed at the object candidate the instruction
+meant. Such an experience teaches recognition in clutter (its image is an exemplar of
+``target_object``) and says nothing about parts, so part recall never returns it.
 """
 
 from __future__ import annotations
@@ -23,7 +28,12 @@ from tograsp.core._arrays import frozen, set_field
 from tograsp.core.errors import InputError, describe
 from tograsp.core.geometry import check_finite
 
-__all__ = ["Experience", "new_experience_id"]
+__all__ = ["OBJECT_CUE", "PART_ROLES", "Experience", "new_experience_id"]
+
+#: What an experience says about its part: grasp it, keep it free, or (``"object"``) only which object it is.
+PART_ROLES: tuple[str, ...] = ("grasp", "avoid", "object")
+#: The ``part_cue`` of an object-only experience (``part_role="object"``).
+OBJECT_CUE = "whole object"
 
 
 def new_experience_id() -> str:
@@ -48,9 +58,11 @@ class Experience:
     target_object : str
         The object's name as the person or reasoner gave it.
     part_cue : str
-        Label of the part candidate the person chose (``"wide thick end"``).
-    part_role : {"grasp", "avoid"}
-        Whether the chosen part is where to grasp, or a part to keep free.
+        Label of the part candidate the person chose (``"wide thick end"``); :data:`OBJECT_CUE` for an
+        object-only experience.
+    part_role : {"grasp", "avoid", "object"}
+        Whether the chosen part is where to grasp, or a part to keep free; ``"object"``: the person
+        named only which object candidate is ``target_object`` (recognition uses it, part recall does not).
     object_shape : {"elongated", "upright"}
         Shape class of the object (the activation gate compares it).
     elongation : float
@@ -77,7 +89,7 @@ class Experience:
     action: str
     target_object: str
     part_cue: str
-    part_role: Literal["grasp", "avoid"]
+    part_role: Literal["grasp", "avoid", "object"]
     object_shape: Literal["elongated", "upright"]
     elongation: float
     text_embedding: NDArray[np.float32]
@@ -98,8 +110,11 @@ class Experience:
         for name in ("action", "reasoning", "created_utc"):
             if not isinstance(getattr(self, name), str):
                 raise InputError(describe(f"Experience.{name}", "a string", repr(getattr(self, name))))
-        if self.part_role not in ("grasp", "avoid"):
-            raise InputError(describe("Experience.part_role", "'grasp' or 'avoid'", repr(self.part_role)))
+        if self.part_role not in PART_ROLES:
+            raise InputError(describe("Experience.part_role", "'grasp', 'avoid' or 'object'", repr(self.part_role)))
+        if (self.part_role == "object") != (self.part_cue == OBJECT_CUE):
+            raise InputError(describe("Experience.part_cue", f"{OBJECT_CUE!r} exactly when part_role is 'object'",
+                                      f"part_role {self.part_role!r} with part_cue {self.part_cue!r}"))
         if self.object_shape not in ("elongated", "upright"):
             raise InputError(describe("Experience.object_shape", "'elongated' or 'upright'", repr(self.object_shape)))
         elongation = float(check_finite(self.elongation, "Experience.elongation", ()))

@@ -7,6 +7,11 @@ was made on: the chosen candidates' cue (not their numbers, which change from vi
 view): the label of one candidate, or the words that the labels of several share
 ("lower body" + "upper body" -> "body"), the object's shape class and elongation, and
 the text and image embeddings.
+
+In clutter the person may instead name which numbered object candidate (``objects.png``) the
+instruction meant ("this is the hammer"): :func:`make_object_experience` builds the
+object-only experience (``part_role="object"``) from that candidate, which later runs use to
+recognise the object among candidates (:meth:`tograsp.memory.retrieval.Recaller.recognise`).
 """
 
 from __future__ import annotations
@@ -20,9 +25,9 @@ from tograsp.core.errors import InputError, describe
 from tograsp.core.geometry import check_mask, check_rgb
 from tograsp.core.records import Candidates
 from tograsp.memory.embedders import ImageEmbedder, TextEmbedder
-from tograsp.memory.experience import Experience
+from tograsp.memory.experience import OBJECT_CUE, Experience
 
-__all__ = ["make_experience", "object_crop", "shared_cue"]
+__all__ = ["make_experience", "make_object_experience", "object_crop", "shared_cue"]
 
 
 #: The tint of a corrected part on a stored crop (what a VLM is told to look for in the exemplar's image).
@@ -111,4 +116,44 @@ def make_experience(instruction: str, action: str, target_object: str, parts: Ca
         part_role=part_role, object_shape=object_shape, elongation=elongation,  # type: ignore[arg-type]
         text_embedding=text_embedder.embed([instruction])[0], text_embedder=text_embedder.name,
         image_embedding=image_embedder.embed(rgb, object_mask), image_embedder=image_embedder.name,
+        reasoning=reasoning, source=source)
+
+
+def make_object_experience(instruction: str, action: str, target_object: str, rgb: NDArray[np.uint8],
+                           object_mask: NDArray[np.bool_], object_shape: str, elongation: float,
+                           text_embedder: TextEmbedder, image_embedder: ImageEmbedder, reasoning: str = "",
+                           source: str = "human") -> Experience:
+    """Build the object-only experience "the object in ``object_mask`` is the ``target_object``".
+
+    Parameters
+    ----------
+    instruction, action : str
+        The task as given and parsed.
+    target_object : str
+        The object's name (what the instruction called it, or what the person says it is).
+    rgb : numpy.ndarray of uint8, shape (H, W, 3)
+    object_mask : numpy.ndarray of bool, shape (H, W)
+        The object candidate the person pointed at.
+    object_shape : {"elongated", "upright"}
+    elongation : float
+        As measured on that candidate.
+    text_embedder, image_embedder
+        The embedders the store will be searched with.
+    reasoning : str
+        The person's reason.
+    source : str
+
+    Raises
+    ------
+    InputError
+        For an empty mask or a blank name.
+    """
+    mask = check_mask(object_mask, "object_mask", check_rgb(rgb).shape[:2])
+    if not mask.any():
+        raise InputError(describe("object_mask", "the pixels of the object named", "an empty mask"))
+    return Experience(
+        instruction=instruction, action=action, target_object=target_object, part_cue=OBJECT_CUE,
+        part_role="object", object_shape=object_shape, elongation=elongation,  # type: ignore[arg-type]
+        text_embedding=text_embedder.embed([instruction])[0], text_embedder=text_embedder.name,
+        image_embedding=image_embedder.embed(rgb, mask), image_embedder=image_embedder.name,
         reasoning=reasoning, source=source)

@@ -115,8 +115,9 @@ __all__ = ["PG_SCHEMA_VERSION", "INSTALL_HINT", "URL_SCHEMES", "PostgresStoreCon
 
 logger = logging.getLogger(__name__)
 
-#: Version of the PostgreSQL layout; a store refuses schemas of other versions.
-PG_SCHEMA_VERSION = 1
+#: Version of the PostgreSQL layout; a store refuses schemas of other versions (version 1 is upgraded: its
+#: ``part_role`` allowed only 'grasp' and 'avoid'; version 2 adds 'object', object-only corrections).
+PG_SCHEMA_VERSION = 2
 #: How to install the driver.
 INSTALL_HINT = "pip install 'tograsp[postgres]' (psycopg[binary]>=3.1)"
 #: URL schemes that name a PostgreSQL store.
@@ -136,7 +137,8 @@ _TABLES = {
     action TEXT NOT NULL,
     target_object TEXT NOT NULL,
     part_cue TEXT NOT NULL,
-    part_role TEXT NOT NULL CHECK (part_role IN ('grasp', 'avoid')),
+    part_role TEXT NOT NULL CONSTRAINT experiences_part_role_check
+        CHECK (part_role IN ('grasp', 'avoid', 'object')),
     object_shape TEXT NOT NULL CHECK (object_shape IN ('elongated', 'upright')),
     elongation DOUBLE PRECISION NOT NULL,
     reasoning TEXT NOT NULL,
@@ -156,11 +158,22 @@ _TABLES = {
     rowid BIGINT NOT NULL
 )""",
 }
+#: Object-only experiences are few and part recall leaves them out: found through this index.
+_BY_ROLE = "CREATE INDEX IF NOT EXISTS experiences_by_role ON experiences (part_role, rowid)"
+#: Version 1 -> 2: ``part_role`` may also be 'object' (PostgreSQL names a column's CHECK table_column_check).
+_UPGRADE_FROM_1 = (
+    "ALTER TABLE experiences DROP CONSTRAINT IF EXISTS experiences_part_role_check",
+    "ALTER TABLE experiences ADD CONSTRAINT experiences_part_role_check CHECK (part_role IN ('grasp', 'avoid', "
+    "'object'))",
+    _BY_ROLE,
+    "UPDATE meta SET value = '2' WHERE key = 'schema_version'",
+)
 _INDEXES = (
     "CREATE INDEX experiences_by_action ON experiences (action)",
     "CREATE INDEX experiences_by_time ON experiences (created_utc, rowid)",
     "CREATE INDEX experiences_by_text_embedder ON experiences (text_embedder, rowid)",
     "CREATE INDEX experiences_by_image_embedder ON experiences (image_embedder, rowid)",
+    _BY_ROLE,
 )
 _TABLE_COLUMNS = {"meta": ("key", "value"), "experiences": ("rowid", *_COLUMNS),
                   "crops": ("experience_id", "sha256", "size_bytes", "png"), "deletions": ("generation", "rowid")}
@@ -434,13 +447,20 @@ class PostgresExperienceStore:
         if action == "ok":
             return
         with self._transaction("create the store", write=True):
-            if self._inspect() == "create":
+            action = self._inspect()
+            if action == "create":
                 self._require_create_privilege()
                 for statement in (*_TABLES.values(), *_INDEXES):
                     self._db.execute(statement)
                 _write_version(self._db)
                 logger.info("created experience store %s (schema %s, version %d)", self._where, self.schema,
                             PG_SCHEMA_VERSION)
+            elif action == "upgrade":
+                self._require_owner("upgrade the store from schema version 1")
+                for statement in _UPGRADE_FROM_1:
+                    self._db.execute(statement)
+                logger.info("experience store %s (schema %s) upgraded from schema version 1 to %d", self._where,
+                            self.schema, PG_SCHEMA_VERSION)
 
     def _one(self, sql: str, params: Sequence[Any] | None = None) -> tuple[Any, ...]:
         """The one row that ``sql`` returns (an aggregate, a RETURNING of a row just written)."""
@@ -483,9 +503,9 @@ class PostgresExperienceStore:
                 f"tograsp's tables {'with rows' if rows else '(empty)'} but no schema version",
                 "tograsp writes the version in the transaction that creates the tables, so another program "
                 "changed them; restore the database from a backup or give a new one."))
-        if version[0] != str(PG_SCHEMA_VERSION):
-            raise FileFormatError(describe(where, f"schema version {PG_SCHEMA_VERSION}", f"version {version[0]}",
-                                           "Use a tograsp version that wrote it."))
+        if version[0] not in (str(PG_SCHEMA_VERSION), "1"):
+            raise FileFormatError(describe(where, f"schema version {PG_SCHEMA_VERSION} (or 1, upgraded on opening)",
+                                           f"version {version[0]}", "Use a tograsp version that wrote it."))
         wrong = [t for t in _TABLES if layout.get(t) != _TABLE_COLUMNS[t]]
         if wrong:
             raise FileFormatError(describe(where, "tograsp's tables with their columns",
@@ -493,6 +513,8 @@ class PostgresExperienceStore:
                                            "Restore the database from a backup or give a new one."))
         if not self.read_only:
             self._require_write_privilege()
+            if version[0] == "1":
+                return "upgrade"
         return "ok"
 
     def _require_create_privilege(self) -> None:
@@ -503,6 +525,17 @@ class PostgresExperienceStore:
                 f"role {self._db.info.user!r} without that privilege",
                 f"Have the owner grant it (GRANT CREATE ON SCHEMA {self.schema} TO {self._db.info.user}) or open "
                 "the store once as a role that has it."))
+
+    def _require_owner(self, doing: str) -> None:
+        (owner,) = self._one("SELECT pg_has_role(current_user, c.relowner, 'USAGE') AND "
+                             "has_table_privilege(quote_ident(current_schema()) || '.meta', 'UPDATE') FROM pg_class c "
+                             "WHERE c.oid = (quote_ident(current_schema()) || '.experiences')::regclass")
+        if not owner:
+            raise InputError(describe(
+                f"experience store {self._where}", f"a role that owns the table experiences, to {doing}",
+                f"role {self._db.info.user!r}, which does not",
+                "Open the store once as its owner (the upgrade is one transaction), or read it read-only "
+                "(PostgresExperienceStore(url, read_only=True))."))
 
     def _require_write_privilege(self) -> None:
         checks = " AND ".join(f"has_table_privilege(quote_ident(current_schema()) || '.{t}', '{p}')"
@@ -1002,6 +1035,17 @@ class PostgresExperienceStore:
                 yield _experience(row)
 
     @_translated("read rows")
+    def rowids_of_role(self, role: str) -> NDArray[np.int64]:
+        """The row numbers of the experiences whose ``part_role`` is ``role``, ascending.
+
+        Part recall leaves out the object-only experiences (``"object"``) with it; an index on the
+        column keeps it quick when they are few. Call it inside :meth:`reading` to read the same
+        state as an index.
+        """
+        rows = self._db.execute("SELECT rowid FROM experiences WHERE part_role = %s ORDER BY rowid",
+                                (_encode_text(role),))
+        return np.array([int(row[0]) for row in rows], np.int64)
+
     def fields(self, rowids: Sequence[int] | NDArray[np.int64], columns: Sequence[str]) -> dict[int, tuple]:
         """Some columns of the rows with these row numbers (see :attr:`EmbeddingIndex.rowids`).
 

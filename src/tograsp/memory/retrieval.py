@@ -162,7 +162,8 @@ class Recaller:
 
         Every stored experience whose image embedding was made by this recaller's image embedder is
         an exemplar of the object it names (``target_object``: the person corrected a part of that
-        object, so its crop shows it); :func:`~tograsp.memory.recognition.recognise_target` labels
+        object, or said which candidate it was (an object-only experience), so its crop shows it);
+        :func:`~tograsp.memory.recognition.recognise_target` labels
         each candidate by its nearest exemplar. With no experience of the target, or only the
         target's (no other object taught to compete: every candidate would be labelled the target),
         nothing is chosen and the reason says so.
@@ -233,9 +234,10 @@ class Recaller:
                      object_mask: NDArray[np.bool_], object_shape: str, elongation: float) -> Recall:
         """The cascade by a linear scan over every stored experience (the reference of the indexed one)."""
         cfg = self.config
-        stored = [e for e in self.store.all() if e.text_embedder == self.text_embedder.name]
+        embedded = [e for e in self.store.all() if e.text_embedder == self.text_embedder.name]
+        stored = [e for e in embedded if e.part_role != "object"]  # object-only ones say nothing about parts
         if not stored:
-            return _empty(self.text_embedder.name)
+            return _empty(self.text_embedder.name, objects_only=bool(embedded))
         query = self.text_embedder.embed([instruction])[0]
         texts = {e.experience_id: cosine(query, e.text_embedding) for e in stored}
         best = max(stored, key=lambda e: (texts[e.experience_id], e.created_utc))
@@ -270,15 +272,17 @@ class Recaller:
         """The cascade through the store's embedding indexes (inside the caller's read transaction)."""
         cfg, store = self.config, self.store
         texts = store.embedding_index("text", self.text_embedder.name)
-        if not len(texts):
-            return _empty(self.text_embedder.name)
+        object_rows = store.rowids_of_role("object")  # they say nothing about parts: never recalled
+        part_rows = ~np.isin(texts.rowids, object_rows) if len(object_rows) else np.ones(len(texts), bool)
+        if not part_rows.any():
+            return _empty(self.text_embedder.name, objects_only=bool(len(texts)))
         query = self.text_embedder.embed([instruction])[0]
 
         # level 1: every stored instruction in one product; the best (ties: newest, then first stored) exactly
         def exact_text(rowids: NDArray[np.int64]) -> NDArray[np.float64]:
             return _exact_scores(store, rowids, "text_embedding", query)
 
-        approx = texts.scores(query).astype(np.float64)
+        approx = np.where(part_rows, texts.scores(query).astype(np.float64), -np.inf)
         near = np.flatnonzero(approx >= approx.max() - 2 * texts.score_error)
         near_rowids = texts.rowids[near]
         exact_near = dict(zip(near_rowids.tolist(), exact_text(near_rowids).tolist(), strict=True))
@@ -291,7 +295,7 @@ class Recaller:
 
         # the best task's exemplars: the index's task codes, their fields from SQLite, oldest first
         code = texts.task_codes[int(texts.positions([best_rowid])[0])]
-        members = texts.rowids[np.flatnonzero(texts.task_codes == code)]
+        members = texts.rowids[np.flatnonzero((texts.task_codes == code) & part_rows)]
         info = store.fields(members, ("created_utc", "experience_id", "target_object", "object_shape", "elongation"))
         exemplars = np.asarray(sorted(info, key=lambda r: (info[r][0], r)), np.int64)
         text_values = texts.scores_at(texts.positions(exemplars), query)
@@ -341,7 +345,11 @@ class Recaller:
 # ------------------------------------------------------------------------------------------ the outcomes
 
 
-def _empty(embedder: str) -> Recall:
+def _empty(embedder: str, objects_only: bool = False) -> Recall:
+    if objects_only:
+        return Recall(None, "none", False, None, None, None,
+                      f"no part experience embedded with {embedder} in the store (only object-only ones, which "
+                      "teach recognition)")
     return Recall(None, "none", False, None, None, None, f"no experience embedded with {embedder} in the store")
 
 

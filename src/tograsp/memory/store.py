@@ -21,8 +21,11 @@ Durability and concurrency
   its row commits; when the write or the commit fails, neither stays. A process killed
   between the rename and the commit leaves a crop file that no row owns, which
   :meth:`ExperienceStore.check` reports and :meth:`ExperienceStore.repair` removes.
-* Schema version 1 (no ``crops`` table) is upgraded in place when opened for writing: the
-  crop files present and readable are registered, so that later losses are detected.
+* Older schema versions are upgraded in place, in one transaction, when opened for writing
+  (opened read-only they are read as they are): version 1 (no ``crops`` table) gets it, with
+  the crop files present and readable registered, so that later losses are detected; version
+  2 (whose ``part_role`` allowed only ``'grasp'`` and ``'avoid'``) gets the table rebuilt with
+  ``'object'`` allowed (object-only corrections), every row and its rowid kept.
 
 Embedding index and bulk writes
 -------------------------------
@@ -71,8 +74,10 @@ __all__ = ["SCHEMA_VERSION", "BulkAdd", "ExperienceStore", "StoreCheck"]
 
 logger = logging.getLogger(__name__)
 
-#: Version of the database layout; a store refuses files of other versions (version 1 is upgraded).
-SCHEMA_VERSION = 2
+#: Version of the database layout; a store refuses files of other versions (versions 1 and 2 are upgraded).
+SCHEMA_VERSION = 3
+#: The older versions a store opens (read-only as they are; for writing, upgraded first).
+_OLDER_VERSIONS = ("1", "2")
 
 _COLUMNS = ("experience_id", "created_utc", "source", "instruction", "action", "target_object", "part_cue",
             "part_role", "object_shape", "elongation", "reasoning", "text_embedder", "text_embedding",
@@ -89,7 +94,7 @@ _TABLES = {
     action TEXT NOT NULL,
     target_object TEXT NOT NULL,
     part_cue TEXT NOT NULL,
-    part_role TEXT NOT NULL CHECK (part_role IN ('grasp', 'avoid')),
+    part_role TEXT NOT NULL CHECK (part_role IN ('grasp', 'avoid', 'object')),
     object_shape TEXT NOT NULL CHECK (object_shape IN ('elongated', 'upright')),
     elongation REAL NOT NULL,
     reasoning TEXT NOT NULL,
@@ -104,7 +109,9 @@ _TABLES = {
     size_bytes INTEGER NOT NULL
 )""",
 }
-_INDEX = "CREATE INDEX IF NOT EXISTS experiences_by_action ON experiences (action)"
+_INDEXES = ("CREATE INDEX IF NOT EXISTS experiences_by_action ON experiences (action)",
+            # object-only experiences are few and part recall leaves them out: found through this index
+            "CREATE INDEX IF NOT EXISTS experiences_by_role ON experiences (part_role)")
 _TABLE_COLUMNS = {"meta": ("key", "value"), "experiences": _COLUMNS,
                   "crops": ("experience_id", "sha256", "size_bytes")}
 
@@ -124,9 +131,8 @@ def _vector(blob: bytes, what: str) -> NDArray[np.float32]:
 
 def _create_schema(db: sqlite3.Connection) -> None:
     """Every table and index (each only if missing), inside the caller's transaction."""
-    for statement in _TABLES.values():
+    for statement in (*_TABLES.values(), *_INDEXES):
         db.execute(statement)
-    db.execute(_INDEX)
 
 
 def _write_version(db: sqlite3.Connection) -> None:
@@ -376,8 +382,8 @@ class ExperienceStore:
                 _write_version(self._db)
                 if action == "create":
                     logger.info("created experience store %s (schema version %d)", self._where, SCHEMA_VERSION)
-            elif action == "upgrade":
-                self._upgrade_from_1()
+            elif action.startswith("upgrade from "):
+                self._upgrade(int(action.removeprefix("upgrade from ")))
         except BaseException:
             self._db.execute("ROLLBACK")
             raise
@@ -415,18 +421,18 @@ class ExperienceStore:
                 where, "a tograsp experience database (tables meta and experiences)",
                 f"a SQLite file with tables {sorted(tables)}",
                 "Give a new file name; tograsp does not write into other databases."))
-        if version[0] not in (str(SCHEMA_VERSION), "1"):
-            raise FileFormatError(describe(where, f"schema version {SCHEMA_VERSION} (or 1, upgraded on opening)",
+        if version[0] not in (str(SCHEMA_VERSION), *_OLDER_VERSIONS):
+            raise FileFormatError(describe(where, f"schema version {SCHEMA_VERSION} (or 1 or 2, upgraded on opening)",
                                            f"version {version[0]}", "Use a tograsp version that wrote it."))
         if "experiences" not in tables or self._columns("experiences") != _COLUMNS:
             raise FileFormatError(describe(where, "a tograsp experience database (tables meta and experiences)",
                                            f"a SQLite file with tables {sorted(tables)}",
                                            "Give a new file name; tograsp does not write into other databases."))
-        if version[0] == "1":
+        if version[0] in _OLDER_VERSIONS:
             if self.read_only:
                 self._registry = "crops" in tables
                 return "ok"
-            return "upgrade"
+            return f"upgrade from {version[0]}"
         return "ok"
 
     def _columns(self, table: str) -> tuple[str, ...]:
@@ -443,21 +449,31 @@ class ExperienceStore:
                 return False
         return True
 
-    def _upgrade_from_1(self) -> None:
-        """Version 1 -> 2 inside the opening transaction: add ``crops``, register the readable crop files."""
-        self._db.execute(_TABLES["crops"])
+    def _upgrade(self, version: int) -> None:
+        """Version ``version`` -> :data:`SCHEMA_VERSION` inside the opening transaction (see the module docstring)."""
         registered = 0
-        if self.images_dir is not None and self.images_dir.is_dir():
-            ids = {row[0] for row in self._db.execute("SELECT experience_id FROM experiences")}
-            for file in sorted(self.images_dir.glob("*.png")):
-                if file.stem in ids and _FILE_ID.fullmatch(file.stem) and _png_readable(file):
-                    data = file.read_bytes()
-                    self._db.execute("INSERT OR REPLACE INTO crops VALUES (?, ?, ?)",
-                                     (file.stem, hashlib.sha256(data).hexdigest(), len(data)))
-                    registered += 1
+        if version == 1:  # add ``crops``, register the readable crop files
+            self._db.execute(_TABLES["crops"])
+            if self.images_dir is not None and self.images_dir.is_dir():
+                ids = {row[0] for row in self._db.execute("SELECT experience_id FROM experiences")}
+                for file in sorted(self.images_dir.glob("*.png")):
+                    if file.stem in ids and _FILE_ID.fullmatch(file.stem) and _png_readable(file):
+                        data = file.read_bytes()
+                        self._db.execute("INSERT OR REPLACE INTO crops VALUES (?, ?, ?)",
+                                         (file.stem, hashlib.sha256(data).hexdigest(), len(data)))
+                        registered += 1
+        # SQLite cannot change a CHECK constraint: the table is made again with the new one, rowids kept
+        columns = ", ".join(_COLUMNS)
+        self._db.execute(_TABLES["experiences"].replace("IF NOT EXISTS experiences", "experiences_upgraded", 1))
+        self._db.execute(f"INSERT INTO experiences_upgraded (rowid, {columns}) "
+                         f"SELECT rowid, {columns} FROM experiences")
+        self._db.execute("DROP TABLE experiences")
+        self._db.execute("ALTER TABLE experiences_upgraded RENAME TO experiences")
+        for statement in _INDEXES:
+            self._db.execute(statement)
         _write_version(self._db)
-        logger.info("experience store %s upgraded from schema version 1 to %d (%d crops registered)",
-                    self._where, SCHEMA_VERSION, registered)
+        logger.info("experience store %s upgraded from schema version %d to %d (%d crops registered)",
+                    self._where, version, SCHEMA_VERSION, registered)
 
     # -- resource handling
     def close(self) -> None:
@@ -866,6 +882,16 @@ class ExperienceStore:
             cursor = self._db.execute(f"SELECT {', '.join(_COLUMNS)} FROM experiences ORDER BY created_utc, rowid")
             for row in cursor:
                 yield self._experience(row)
+
+    def rowids_of_role(self, role: str) -> NDArray[np.int64]:
+        """The row numbers of the experiences whose ``part_role`` is ``role``, ascending.
+
+        Part recall leaves out the object-only experiences (``"object"``) with it; an index on the
+        column keeps it quick when they are few. Call it inside :meth:`reading` to read the same
+        state as an index.
+        """
+        rows = self._db.execute("SELECT rowid FROM experiences WHERE part_role = ? ORDER BY rowid", (role,))
+        return np.array([int(row[0]) for row in rows], np.int64)
 
     def fields(self, rowids: Sequence[int] | NDArray[np.int64], columns: Sequence[str]) -> dict[int, tuple]:
         """Some columns of the rows with these SQLite row numbers (see :attr:`EmbeddingIndex.rowids`).
