@@ -74,7 +74,7 @@ from tograsp.grasping.hold import HoldConfig, MassEstimate, target_hold_model
 from tograsp.grasping.kinematics import ArmFeasibilityConfig, arm_preset, check_arm_feasibility
 from tograsp.grasping.overlay import draw_candidate_overlay, overlay_crop_box
 from tograsp.grasping.reachability import ReachabilityConfig, apply_gate, check_reachable
-from tograsp.grasping.region import RegionFilterConfig, filter_by_region, hand_clearance
+from tograsp.grasping.region import RegionFilterConfig, filter_by_region, hand_above, hand_clearance
 from tograsp.memory.recognition import RecognitionConfig
 from tograsp.perception.marks import draw_marks, draw_marks_zoomed, whiten_background
 from tograsp.perception.parts import BAND_CUES, GeometricParts, PartsConfig, clear_of, measure_object
@@ -689,7 +689,8 @@ class _Grounding:
     """The parts stage's masks (pipeline-internal); ``avoid_mask`` the parts to keep free, ``clear_mask`` those of
     them the whole hand keeps its distance from (the touch-only ones left out), ``clear_part_mask`` those of them
     that are the part itself rather than a band of a body (kept farther, ``avoid_part_clearance_m``), ``declined``
-    why no part the task allows can be held (then no grasp is offered)."""
+    why no part the task allows can be held (then no grasp is offered), ``kept_clear_ids`` the part candidates of
+    ``clear_mask`` (the descriptors say which of them the hand covers from above)."""
 
     parts: Candidates | None
     region_mask: NDArray[np.bool_]
@@ -699,6 +700,7 @@ class _Grounding:
     declined: str | None = None
     clear_mask: NDArray[np.bool_] | None = None
     clear_part_mask: NDArray[np.bool_] | None = None
+    kept_clear_ids: tuple[int, ...] = ()
 
 
 def _ground_task_region(slot: _Slot, recorder: _Recorder, observation: Observation, scene: _SceneObjects,
@@ -784,13 +786,15 @@ def _ground_task_region(slot: _Slot, recorder: _Recorder, observation: Observati
         return _Grounding(parts, region, region, marks, avoid, capacity.reason, clear, clear_parts)
     if not region.any():
         slot.fall_back("the selected region is empty; region = whole object")
-        return dataclasses.replace(whole_object, avoid_mask=avoid, clear_mask=clear, clear_part_mask=clear_parts)
+        return dataclasses.replace(whole_object, avoid_mask=avoid, clear_mask=clear, clear_part_mask=clear_parts,
+                                   kept_clear_ids=kept_clear)
     slot.fall_back(choice.fallback_reason)
     cleared = _keep_clear(slot, observation, region, parts, choice, kept_clear, found.shape, cfg, scene.table_z_m)
     untouched = tuple(i for i in choice.avoid_ids if parts.labels[parts.index_of(i)] in touch_only)
     if untouched and found.shape == "upright" and found.height_m is not None:
         cleared = _below_untouched_top(slot, observation, cleared, found.height_m, cfg, scene.table_z_m)
-    return _Grounding(parts, cleared, region, marks, avoid, clear_mask=clear, clear_part_mask=clear_parts)
+    return _Grounding(parts, cleared, region, marks, avoid, clear_mask=clear, clear_part_mask=clear_parts,
+                      kept_clear_ids=kept_clear)
 
 
 def _part_candidates(slot: _Slot, observation: Observation, scene: _SceneObjects, cfg: PipelineConfig
@@ -1057,6 +1061,26 @@ def _arm_feasible(slot: _Slot, reachable: GraspSet, gripper: GripperGeometry, cf
     return shortlist.subset(np.flatnonzero(feasibility.feasible))
 
 
+def _with_covers(descriptors: tuple[Descriptor, ...], candidates: GraspSet, observation: Observation,
+                 grounding: _Grounding, gripper: GripperGeometry) -> tuple[Descriptor, ...]:
+    """The descriptors with the labels of the parts kept clear that each hand lies above (base-frame grasps)."""
+    parts = grounding.parts
+    if parts is None or not grounding.kept_clear_ids:
+        return descriptors
+    up = np.array([0.0, 0.0, 1.0])
+    covered: list[list[str]] = [[] for _ in descriptors]
+    for part_id in grounding.kept_clear_ids:
+        label = parts.labels[parts.index_of(part_id)]
+        _, points = observation.points_cam(parts.mask_of(part_id))
+        if not len(points):
+            continue
+        above = hand_above(candidates, transform_points(observation.T_base_from_cam, points), gripper, up)
+        for i in np.flatnonzero(above):
+            if label not in covered[i]:
+                covered[i].append(label)
+    return tuple(dataclasses.replace(d, covers=tuple(c)) if c else d for d, c in zip(descriptors, covered, strict=True))
+
+
 @dataclass(frozen=True, eq=False)
 class _Described:
     descriptors: tuple[Descriptor, ...]
@@ -1094,6 +1118,7 @@ def _describe(slot: _Slot, observation: Observation, candidates: GraspSet, scene
                                    clear, gripper)
         descriptors = tuple(dataclasses.replace(d, keep_free_clearance_m=float(c)) if np.isfinite(c) else d
                             for d, c in zip(descriptors, clearance, strict=True))
+        descriptors = _with_covers(descriptors, candidates, observation, grounding, gripper)
     crop = None
     if cfg.overlay_zoom and descriptors:
         v, u = np.nonzero(scene.object_mask)

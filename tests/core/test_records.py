@@ -73,6 +73,10 @@ def test_descriptor_validation():
     for name, bad in (("hold_margin", -1.0), ("com_offset_m", float("nan")), ("hold_limiting", "gravity")):
         with pytest.raises(InputError, match=name):
             Descriptor(1, (1, 2), 0.5, 10.0, "neutral", 0.1, "upper", **{name: bad})
+    covering = Descriptor(1, (1, 2), 0.5, 10.0, "neutral", 0.1, "upper", covers=["top", "spout-like protrusion"])
+    assert covering.covers == ("top", "spout-like protrusion") and d.covers == ()
+    with pytest.raises(InputError, match=r"covers: expected a sequence of strings \(not one string\)"):
+        Descriptor(1, (1, 2), 0.5, 10.0, "neutral", 0.1, "upper", covers="top")  # type: ignore[arg-type]
 
 
 def test_decision_rules():

@@ -163,3 +163,31 @@ def test_bad_region_filter_settings_are_refused_with_the_field_and_its_default(f
         RegionFilterConfig(**{field: value})
     assert "default" in str(caught.value)
     RegionFilterConfig(**{field: getattr(RegionFilterConfig(), field)})  # the default itself is accepted
+
+
+def test_hand_above_tells_which_grasps_have_their_hand_over_the_points():
+    from tograsp.core.gripper import gripper_preset
+    from tograsp.grasping.region import hand_above
+
+    franka = gripper_preset("franka")
+    down = np.column_stack([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # approach -z, closing along x
+    level = np.column_stack([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])  # approach +x, closing along y
+    poses = np.repeat(np.eye(4)[None], 3, axis=0)
+    poses[0, :3, :3], poses[0, :3, 3] = down, (0.0, 0.0, 0.10)
+    poses[1, :3, :3], poses[1, :3, 3] = level, (0.0, 0.60, 0.10)
+    poses[2, :3, :3], poses[2, :3, 3] = down, (0.0, 0.30, 0.10)
+    grasps = GraspSet(poses, np.full(3, 0.03), frame="base")
+    spout = np.array([[0.0, 0.0, 0.02]])  # straight below the first hand's fingertips
+    assert hand_above(grasps, spout, franka).tolist() == [True, False, False]
+    assert hand_above(grasps, spout + [0.02, 0.60, 0.0], franka).tolist() == [False] * 3  # before the level tips
+    # the level hand's palm sits behind its fingertips along -x: a point under it is covered
+    behind = np.array([[-franka.finger_length_m - franka.palm_depth_m / 2, 0.60, 0.0]])
+    assert hand_above(grasps, behind, franka).tolist() == [False, True, False]
+    # the open fingers reach farther out than the closed ones: they count (they arrive open)
+    beside = np.array([[franka.max_width_m / 2 + franka.finger_thickness_m / 2, 0.0, 0.0]])
+    assert hand_above(grasps, beside, franka)[0]
+    above = np.array([[0.0, 0.0, 0.5]])  # over the hand, not under it
+    assert not hand_above(grasps, above, franka).any()
+    assert not hand_above(grasps, np.zeros((0, 3)), franka).any()
+    tilted_up = hand_above(grasps, spout, franka, up=np.array([1.0, 0.0, 0.0]))  # "up" along +x: nothing
+    assert tilted_up.tolist() == [False, False, False]

@@ -532,3 +532,24 @@ def test_the_centre_of_mass_bonus_prefers_the_grasp_nearer_the_centre_of_mass():
     assert rule_critic(HAMMER, [far, near], RuleCriticConfig(com_bonus=0.2)).decision.ranked_ids == (2, 1)
     with pytest.raises(ConfigError):
         RuleCriticConfig(com_scale_m=0.0)
+
+
+def test_a_hand_over_the_spout_ranks_after_one_over_the_lid_only():
+    kettle = parse_instruction("Pour water from the kettle.")
+    assert kettle.avoid_parts[:2] == ("spout", "lid")  # the spout first: what a pour leaves by
+    handle = next(label for label in ("arched handle-like protrusion", "handle-like protrusion")
+                  if part_roles_by_label(kettle, [label])[label] == "grasp:handle")
+    spout, lid = "spout-like protrusion", "top"
+    assert part_roles_by_label(kettle, [spout, lid]) == {spout: "avoid:spout", lid: "avoid:lid"}
+    over_spout = dataclasses.replace(desc(1, score=0.9, tilt=10, z=0.2, tag="upper", part=handle), covers=(spout,))
+    over_both = dataclasses.replace(desc(2, score=0.8, tilt=10, z=0.2, tag="upper", part=handle), covers=(lid, spout))
+    over_lid = dataclasses.replace(desc(3, score=0.5, tilt=10, z=0.2, tag="upper", part=handle), covers=(lid,))
+    clear = desc(4, score=0.3, tilt=10, z=0.2, tag="upper", part=handle)
+    result = rule_critic(kettle, [over_spout, over_both, over_lid, clear])
+    assert result.decision.ranked_ids == (4, 3, 1, 2)  # nothing covered, then the lid only, then the spout
+    assert audit_of(result, 1).covers == ("spout",) and audit_of(result, 2).covers == ("lid", "spout")
+    assert "the hand above the spout (spout-like protrusion), to keep free" in audit_of(result, 1).reason
+    off = rule_critic(kettle, [over_spout, over_both, over_lid, clear], RuleCriticConfig(cover_rule=False))
+    assert off.decision.ranked_ids == (1, 2, 3, 4)  # by score alone: the rule is what reorders them
+    with pytest.raises(ConfigError, match="RuleCriticConfig.cover_rule"):
+        RuleCriticConfig(cover_rule="yes")  # type: ignore[arg-type]

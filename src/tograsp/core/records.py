@@ -236,6 +236,10 @@ class Descriptor:
         (too few seen points between the pads).
     com_offset_m : float or None
         Distance from the fingertip centre to the estimated centre of mass, metres.
+    covers : tuple of str
+        Labels of the part candidates to keep free that the hand lies above (a ray up from one
+        of their seen points meets it: :func:`tograsp.grasping.region.hand_above`); empty when
+        it covers none or no part is kept free.
     """
 
     id: int
@@ -251,8 +255,10 @@ class Descriptor:
     hold_margin: float | None = None
     hold_limiting: str | None = None
     com_offset_m: float | None = None
+    covers: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        set_field(self, "covers", _check_texts(self.covers, "covers"))
         if not isinstance(self.id, (int, np.integer)) or self.id < 0:
             raise InputError(describe("id", "an integer >= 0", self.id))
         set_field(self, "id", int(self.id))

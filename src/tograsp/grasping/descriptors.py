@@ -219,6 +219,7 @@ def descriptor_table(descriptors: tuple[Descriptor, ...]) -> list[dict]:
                else {"predicted_hold": d.predicted_hold, "hold_margin": round(d.hold_margin or 0.0, 2),
                      "hold_limited_by": d.hold_limiting,
                      "com_distance_cm": None if d.com_offset_m is None else round(d.com_offset_m * 100, 1)}),
+            **({"covers": list(d.covers)} if d.covers else {}),
         }
         for d in descriptors
     ]

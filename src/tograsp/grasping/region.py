@@ -39,7 +39,7 @@ from tograsp.core.grasps import GraspSet
 from tograsp.core.gripper import GripperGeometry
 from tograsp.core.observation import Observation
 
-__all__ = ["RegionFilterConfig", "RegionFilterResult", "filter_by_region", "hand_clearance"]
+__all__ = ["RegionFilterConfig", "RegionFilterResult", "filter_by_region", "hand_above", "hand_clearance"]
 
 logger = logging.getLogger(__name__)
 
@@ -339,4 +339,57 @@ def hand_clearance(grasps: GraspSet, observation: Observation, avoid_mask: NDArr
         local = np.concatenate([_box_samples(b.center, b.half_extents, spacing_m) for b in boxes])
         distance, _ = tree.query(local @ pose[:3, :3].T + pose[:3, 3])
         result[i] = float(distance.min())
+    return result
+
+
+def hand_above(grasps: GraspSet, points: NDArray[np.float64], gripper: GripperGeometry,
+               up: NDArray[np.float64] | None = None, max_points: int = 400) -> NDArray[np.bool_]:
+    """Whether each grasp's hand lies above some of ``points``: a ray from a point straight up meets it.
+
+    The hand is the two fingers open to the full stroke (as they arrive) and closed to the
+    grasp's width, and the palm, at the grasp pose (the pre-grasp and the lift move it along
+    the approach and up, over much the same ground). A part under the hand is covered from
+    above: whatever leaves it (the pour from a spout, steam) meets the hand.
+
+    Parameters
+    ----------
+    grasps : GraspSet
+        Grasps in the frame of ``points`` (the base frame: z up, unless ``up`` says otherwise).
+    points : numpy.ndarray, shape (P, 3)
+        Seen points of a part, metres.
+    gripper : GripperGeometry
+    up : numpy.ndarray, shape (3,), optional
+        The upward direction in that frame (default +z).
+    max_points : int
+        At most this many points are tested (evenly spaced in their order).
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (N,)
+        False for every grasp when there are no points.
+    """
+    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    result = np.zeros(len(grasps), bool)
+    if len(pts) == 0 or len(grasps) == 0:
+        return result
+    if len(pts) > max_points:
+        pts = pts[np.linspace(0, len(pts) - 1, max_points).astype(np.int64)]
+    direction = np.array([0.0, 0.0, 1.0]) if up is None else np.asarray(up, np.float64) / np.linalg.norm(up)
+    open_fingers = gripper.boxes(gripper.max_width_m)[:2]
+    for i, (pose, width) in enumerate(zip(grasps.poses, grasps.widths_m, strict=True)):
+        R, t = pose[:3, :3], pose[:3, 3]
+        local_dir = R.T @ direction
+        for box in (*open_fingers, *gripper.boxes(float(np.clip(width, 0.0, gripper.max_width_m)))):
+            half = np.asarray(box.half_extents)
+            origin = (pts - (R @ np.asarray(box.center) + t)) @ R  # the points in the box's axes
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t1 = (-half - origin) / local_dir
+                t2 = (half - origin) / local_dir
+            parallel = np.abs(local_dir) < 1e-12
+            low = np.where(parallel, np.where(np.abs(origin) <= half, -np.inf, np.inf), np.minimum(t1, t2))
+            high = np.where(parallel, np.where(np.abs(origin) <= half, np.inf, -np.inf), np.maximum(t1, t2))
+            enter, leave = low.max(axis=1), high.min(axis=1)
+            if np.any(leave >= np.maximum(enter, 0.0)):
+                result[i] = True
+                break
     return result

@@ -17,6 +17,10 @@ the paper's hierarchy in order:
    each, when the height fraction shortened the top clearance (a short container),
    grasps that keep the full ``top_clearance_m`` below the top rank before those that
    keep only the shortened one (the hand's palm may reach a lid the depth did not find).
+   Within a tier, the grasps whose hand lies above none of the parts to keep free (the
+   descriptor's ``covers``) rank first, compared part by part in the task's order of them
+   (the first is what the task is about: the spout a pour leaves by, before the lid): a hand
+   holding a kettle's bail over its spout ranks after one over its lid only (``cover_rule``).
 3. **Hold**: a candidate the hold model (:mod:`tograsp.grasping.hold`, the descriptor's
    ``predicted_hold``) predicts to slip, or to close on too few seen points, is rejected with
    its margin and what limits it (rule ``"hold:slip_margin"`` or ``"hold:contact"``); it stays
@@ -158,6 +162,10 @@ class RuleCriticConfig:
     com_scale_m : float
         The distance from the centre of mass at which the bonus is gone: 10 cm, a third of a
         claw hammer (a design choice).
+    cover_rule : bool
+        Rank, within a tier, the grasps whose hand lies above the task's parts to keep free after
+        those whose hand does not (step 2; ``CandidateAudit.covers``); off, ``covers`` is only
+        reported.
     """
 
     max_tilt_deg: float = 110.0
@@ -177,6 +185,7 @@ class RuleCriticConfig:
     hold_rule: bool = True
     com_bonus: float = 0.0
     com_scale_m: float = 0.1
+    cover_rule: bool = True
 
     @classmethod
     def for_gripper(cls, gripper: str | GripperGeometry, **overrides: Any) -> RuleCriticConfig:
@@ -199,8 +208,9 @@ class RuleCriticConfig:
         if self.when_none_valid not in ("fallback", "abstain"):
             raise ConfigError(describe("RuleCriticConfig.when_none_valid", "'fallback' or 'abstain'",
                                        repr(self.when_none_valid)))
-        if not isinstance(self.hold_rule, bool):
-            raise ConfigError(describe("RuleCriticConfig.hold_rule", "true or false", repr(self.hold_rule)))
+        for name in ("hold_rule", "cover_rule"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(describe(f"RuleCriticConfig.{name}", "true or false", repr(getattr(self, name))))
         if isinstance(self.com_scale_m, bool) or not isinstance(self.com_scale_m, (int, float)) \
                 or not self.com_scale_m > 0:
             raise ConfigError(describe("RuleCriticConfig.com_scale_m", "a distance > 0 in metres", self.com_scale_m))
@@ -254,6 +264,10 @@ class CandidateAudit:
         gives the numbers and the limit that decided it.
     slips : bool
         Rejected by the hold rule: ranked after every candidate of its tier predicted to hold.
+    covers : tuple of str
+        The task's parts to keep free its hand lies above (accepted candidates): with
+        ``cover_rule``, within a tier, those covering none first, compared part by part in the
+        order of ``TaskSpec.avoid_parts``, before the hold verdict.
     """
 
     id: int
@@ -264,6 +278,7 @@ class CandidateAudit:
     near_top: bool = False
     rule: str = ""
     slips: bool = False
+    covers: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -338,8 +353,9 @@ def _covers_top(d: Descriptor, task: TaskSpec, side_only: bool, object_height_m:
     return None
 
 
-def _audit(d: Descriptor, task: TaskSpec, role: str, side_only: bool, heights: tuple[str, ...],
+def _audit(d: Descriptor, task: TaskSpec, roles: dict[str, str], side_only: bool, heights: tuple[str, ...],
            object_height_m: float | None, cfg: RuleCriticConfig) -> CandidateAudit:
+    role = roles.get(d.part_label or "", "other")
     where = f"on the {d.part_label}" if d.part_label else "part unknown"
     if d.approach_tilt_deg > cfg.max_tilt_deg:
         return CandidateAudit(d.id, 1, 0, 0.0, f"approaches from below ({d.approach_tilt_deg:.0f} deg, more than "
@@ -372,10 +388,13 @@ def _audit(d: Descriptor, task: TaskSpec, role: str, side_only: bool, heights: t
     reason = (f"{what}, tilt {d.approach_tilt_deg:.0f} deg, {d.z_tag} third, {d.arm_alignment.replace('_', ' ')}"
               + (f", {(object_height_m or 0.0) * 100 - d.z_m * 100:.1f} cm below the top (less than "
                  f"{cfg.top_clearance_m * 100:.1f} cm)" if near_top else ""))
+    covered = tuple(dict.fromkeys(roles[c][6:] for c in d.covers if roles.get(c, "").startswith("avoid:")))
+    if covered:
+        reason += f", the hand above the {', '.join(covered)} ({', '.join(d.covers)}), to keep free"
     slip = _slip(d) if cfg.hold_rule else None
     if slip is not None:
-        return CandidateAudit(d.id, 3, tier, utility, f"{reason}; {slip[1]}", near_top, slip[0], True)
-    return CandidateAudit(d.id, 3, tier, utility, reason, near_top)
+        return CandidateAudit(d.id, 3, tier, utility, f"{reason}; {slip[1]}", near_top, slip[0], True, covered)
+    return CandidateAudit(d.id, 3, tier, utility, reason, near_top, covers=covered)
 
 
 def _slip(d: Descriptor) -> tuple[str, str] | None:
@@ -428,13 +447,15 @@ def rule_critic(task: TaskSpec, descriptors: Sequence[Descriptor], config: RuleC
     action = ACTIONS.get(task.action)
     side_only = action is not None and action.approach_for(task.target_object) == "side"
     heights = action.preferred_heights if action is not None else ()
-    roles = part_roles_by_label(task, [d.part_label for d in descriptors if d.part_label])
     ordered = sorted(descriptors, key=lambda d: d.id)
-    audits = tuple(_audit(d, task, roles.get(d.part_label or "", "other"), side_only, heights, object_height_m,
-                          cfg) for d in ordered)
+    roles = part_roles_by_label(task, [label for d in descriptors for label in (d.part_label, *d.covers) if label])
+    audits = tuple(_audit(d, task, roles, side_only, heights, object_height_m, cfg) for d in ordered)
     # task validity before hold: the task's part tiers first, then the hold verdict within a tier
+    def covered(a: CandidateAudit) -> tuple[bool, ...]:
+        return tuple(part in a.covers for part in task.avoid_parts) if cfg.cover_rule else ()
+
     accepted = sorted((a for a in audits if a.level == 3),
-                      key=lambda a: (a.tier, a.slips, a.near_top, -a.utility, a.id))
+                      key=lambda a: (a.tier, covered(a), a.slips, a.near_top, -a.utility, a.id))
     keep = list(task.avoid_parts)
     constraint = (f"keep the {', '.join(keep)} of the {task.target_object} free" if keep
                   else f"hold the {task.target_object} stably")
