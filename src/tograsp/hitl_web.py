@@ -63,9 +63,13 @@ from http.server import BaseHTTPRequestHandler, HTTPServer
 from pathlib import Path
 from typing import Any, cast
 
+import numpy as np
+from numpy.typing import NDArray
+
 from tograsp.core.errors import InputError, ToGraspError, describe
 from tograsp.core.stage_results import ParseResult, PartsResult
 from tograsp.memory.embedders import ImageEmbedder, TextEmbedder
+from tograsp.memory.experience import Experience
 from tograsp.memory.store import ExperienceStore
 from tograsp.outputs import read_run
 
@@ -712,20 +716,19 @@ class CorrectionServer:
             role = (form.get("role") or ["grasp"])[0]
             if role not in ("grasp", "avoid"):
                 raise InputError(describe("role", "'grasp' or 'avoid'", repr(role)))
-            reason = (form.get("reason") or [""])[0].strip()
-            if not reason:
-                raise InputError(describe("reason", "a few words on why", "nothing",
-                                          "Say why, so that the next person can judge the experience."))
-            experience, crop = correction_from_run(self.run_dir, ids, reason, self.text_embedder,
+            experience, crop = correction_from_run(self.run_dir, ids, _reason(form), self.text_embedder,
                                                    self.image_embedder, role, self.scene_path)  # type: ignore[arg-type]
-            with self._lock, ExperienceStore(self.db_path) as store:
-                store.add(experience, crop)
+            self._store(experience, crop)
         except ToGraspError as exc:
             logger.warning("correction refused: %s", exc)
             return HTTPStatus.BAD_REQUEST, self.message_page("Not stored", str(exc), "error")
         text = (f"Stored experience {experience.experience_id}: {experience.part_role} the "
                 f"'{experience.part_cue}' for '{experience.instruction}'.")
         return HTTPStatus.OK, self.message_page("Stored", text, "stored")
+
+    def _store(self, experience: Experience, crop: NDArray[np.uint8]) -> None:
+        with self._lock, ExperienceStore(self.db_path) as store:
+            store.add(experience, crop)
 
     def _submit_object(self, form: dict[str, list[str]]) -> tuple[HTTPStatus, str]:
         from tograsp.corrections import object_correction_from_run
@@ -738,17 +741,22 @@ class CorrectionServer:
             name = (form.get("name") or [""])[0].strip()
             if not name:
                 raise InputError(describe("name", "what the object is (e.g. hammer)", "nothing"))
-            reason = (form.get("reason") or [""])[0].strip()
-            if not reason:
-                raise InputError(describe("reason", "a few words on why", "nothing",
-                                          "Say why, so that the next person can judge the experience."))
-            experience, crop = object_correction_from_run(self.run_dir, int(values[0]), reason, self.text_embedder,
-                                                          self.image_embedder, name, self.scene_path)
-            with self._lock, ExperienceStore(self.db_path) as store:
-                store.add(experience, crop)
+            experience, crop = object_correction_from_run(self.run_dir, int(values[0]), _reason(form),
+                                                          self.text_embedder, self.image_embedder, name,
+                                                          self.scene_path)
+            self._store(experience, crop)
         except ToGraspError as exc:
             logger.warning("object correction refused: %s", exc)
             return HTTPStatus.BAD_REQUEST, self.message_page("Not stored", str(exc), "error")
         text = (f"Stored experience {experience.experience_id}: object {values[0]} is the "
                 f"'{experience.target_object}' for '{experience.instruction}'.")
         return HTTPStatus.OK, self.message_page("Stored", text, "stored")
+
+
+def _reason(form: dict[str, list[str]]) -> str:
+    """The form's ``reason``, which a correction must give."""
+    reason = (form.get("reason") or [""])[0].strip()
+    if not reason:
+        raise InputError(describe("reason", "a few words on why", "nothing",
+                                  "Say why, so that the next person can judge the experience."))
+    return reason
