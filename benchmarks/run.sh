@@ -7,7 +7,7 @@
 #   ONLY="protocol_test_split object_set_own_test" bash benchmarks/run.sh   # a subset, by file name
 #
 # Run on an otherwise idle machine: some results report wall-clock times. The whole set takes
-# about an hour and forty minutes on one core (the object sets ~5 min each, the protocol ~7, s2 ~25, the s2
+# about an hour and fifty minutes on one core (the object sets ~5 min each, the protocol ~7, s2 ~25, the s2
 # threshold sweep ~10, clutter ~3 a split).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -33,6 +33,9 @@ run object_set_own_tune bench objects --set own --split tune --trials 20 --json 
 run object_set_robosuite bench objects --set robosuite --trials 20 --json --per-trial
 run protocol_test_split bench protocol --split test --trials 20 --json --per-trial
 run protocol_test_split_panda bench protocol --split test --trials 20 --arm panda --json
+# a second camera decides when the first view offers no grasp (select_grasp_views; the headline is one camera)
+run object_set_own_test_views2 bench objects --set own --split test --trials 20 --views 2 --json --per-trial
+run protocol_test_split_views2 bench protocol --split test --trials 20 --views 2 --json --per-trial
 run task_regions bench task-regions --scenes-per-task 10 --json
 run s2_test bench s2 --split test --trials 20 --json --per-trial
 run s2_sweep bench s2-sweep --trials 10 --json

@@ -870,3 +870,31 @@ def test_in_clutter_a_stored_experience_recognises_the_target_the_reasoner_decli
     declined = select_grasp(observation, "Pour water from the mug.", config, recaller=only_box)
     assert "no stored experience shows a mug" in declined.record.fallbacks["objects"]  # then the reasoner chose
     assert declined.record.stage("objects").output["recognised_by"] is None
+
+
+def test_a_second_camera_decides_when_the_first_cannot_see_the_kettles_handle():
+    from tograsp.pipeline import select_grasp_views
+    from tograsp.sim.world import SceneConfig, SimWorld
+
+    instruction = "Pour water from the kettle."
+    # a jug kettle whose handle points away from the angled camera (its mirror, angled_far, sees it)
+    with SimWorld.from_seed(6, "kettle", scene=SceneConfig(family="kettle", split="tune")) as world:
+        near, far = (world.render(camera).observation for camera in ("angled", "angled_far"))
+        truth = world.render("angled_far").ground_truth
+    config = _config(near, semantic_isolation=True, critic=True)
+    alone = select_grasp(near, instruction, config)
+    assert not alone.ranked and "no part candidate looks like one" in alone.record.fallbacks["parts"]
+    both = select_grasp_views([near, far], instruction, config)
+    assert both.ranked and both.record.notes[-1] == "decided on view 2 of 2 (angled_far_optical_frame)"
+    assert "view 1 (angled_optical_frame) offered no grasp: no reachable candidate (the parts stage declined" \
+        in both.record.notes[0]
+    handle = truth.part_mask == next(k for k, name in truth.part_names.items() if name.endswith("/handle"))
+    assert (both.region_mask & handle).sum() > 0.5 * both.region_mask.sum()  # grounded on the handle it now sees
+    only_far = select_grasp_views([far], instruction, config)
+    assert only_far.ranked and not only_far.record.notes  # one view: no notes, as select_grasp
+    neither = select_grasp_views([near, near], instruction, config)
+    assert not neither.ranked and len(neither.record.notes) == 2  # the first view's decision, both conclusions
+    with pytest.raises(InputError, match="observations: expected one or more Observation objects, got none"):
+        select_grasp_views([], instruction, config)
+    with pytest.raises(InputError, match="observations: expected views in one base frame"):
+        select_grasp_views([near, replace(far, base_frame="elsewhere")], instruction, config)

@@ -518,7 +518,7 @@ def _cmd_bench_object_sets(args: argparse.Namespace) -> int:
     from tograsp.bench.object_sets import ObjectSetBenchConfig, run_object_set_benchmark
 
     result = run_object_set_benchmark(ObjectSetBenchConfig(object_set=args.set, trials=args.trials, seed=args.seed,
-                                                           split=args.split, masses=args.masses))
+                                                           split=args.split, masses=args.masses, views=args.views))
     lines = [f"{task:<20} task-valid {row['task_valid']}, held {row['held']}"
              + (f", pipeline errors {row['errors']}" if row["errors"] else "")
              for task, row in [*result["per_task"].items(), ("overall", result["overall"])]]
@@ -587,7 +587,7 @@ def _cmd_bench_protocol(args: argparse.Namespace) -> int:
     seed = args.seed if args.seed is not None else (1000 if args.split == "test" else 0)
     result = run_protocol(ProtocolConfig(groups=tuple(args.groups.split(",")), trials=args.trials, seed=seed,
                                          camera=args.camera, split=args.split, max_attempts=args.attempts,
-                                         retry_attempts=args.retry, arm=args.arm))
+                                         retry_attempts=args.retry, arm=args.arm, views=args.views))
     lines = [f"{task:<18} " + "  ".join(f"{g}: {c}" for g, c in cells.items())
              for task, cells in result["task_valid_counts"].items()]
     for group, cells in result["rates"].items():
@@ -903,6 +903,8 @@ def build_parser() -> argparse.ArgumentParser:
                                help="--set robosuite: masses from the files' volumes and real densities (default), or "
                                     "as the files state them (robosuite's props weigh a few grams)")
     objects_bench.add_argument("--seed", type=_count, default=None, help="first seed (default: the split's first)")
+    objects_bench.add_argument("--views", type=int, choices=(1, 2), default=1,
+                               help="--set: 2 lets a second camera decide when the first view offers no grasp")
     objects_bench.add_argument("--per-trial", action="store_true", help="include every trial in the output")
     objects_bench.add_argument("--json", action="store_true")
     objects_bench.set_defaults(handler=_cmd_bench_objects)
@@ -950,6 +952,9 @@ def build_parser() -> argparse.ArgumentParser:
     protocol.add_argument("--seed", type=_count, default=None, help="first seed (default: the split's first)")
     protocol.add_argument("--arm", default=None, choices=("panda", "tm5_700", "ur5e"),
                           help="check the shortlist with this arm's IK in every group and count its rejections")
+    protocol.add_argument("--views", type=int, choices=(1, 2), default=1,
+                          help="2: when the camera's view offers no grasp, a second camera (the angled one's mirror) "
+                               "decides (default 1, the paper's one camera)")
     protocol.add_argument("--per-trial", action="store_true", help="include every trial in the output")
     protocol.add_argument("--json", action="store_true")
     protocol.set_defaults(handler=_cmd_bench_protocol)

@@ -37,7 +37,7 @@ import hashlib
 import io
 import logging
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -103,7 +103,8 @@ if TYPE_CHECKING:
     from tograsp.execution.routine import ExecutionReport
     from tograsp.memory.retrieval import Recaller
 
-__all__ = ["GROUPS", "PipelineConfig", "Selection", "group_config", "select_grasp", "execute_selection"]
+__all__ = ["GROUPS", "PipelineConfig", "Selection", "group_config", "select_grasp", "select_grasp_views",
+           "execute_selection"]
 
 logger = logging.getLogger(__name__)
 
@@ -484,6 +485,65 @@ def select_grasp(observation: Observation, instruction: str, config: PipelineCon
         raise
     except Exception as exc:
         raise recorder.failure(exc) from exc
+
+
+def select_grasp_views(observations: Sequence[Observation], instruction: str, config: PipelineConfig | None = None,
+                       *, client: ChatClient | None = None, recaller: Recaller | None = None) -> Selection:
+    """Choose ranked grasps from the first of several views that offers one (a second camera for hidden parts).
+
+    Each observation is decided on alone, in the order given (:func:`select_grasp`), until one
+    ranks a grasp; that decision is returned, and its record's ``notes`` say what each earlier
+    view concluded. The views are not fused: a part hidden from the first camera (a kettle's
+    handle behind its body) is only used when another camera sees it whole. When no view offers a
+    grasp, the first view's decision is returned with the others' conclusions in its notes.
+    Grasps are in the base frame, so a decision from any view executes the same way.
+
+    Parameters
+    ----------
+    observations : sequence of Observation
+        At least one, all in the same base frame (e.g. two fixed cameras of one cell).
+    instruction : str
+    config : PipelineConfig, optional
+        Its reachability gate's ``base_frame`` must be the observations'.
+    client, recaller
+        As for :func:`select_grasp`.
+
+    Returns
+    -------
+    Selection
+
+    Raises
+    ------
+    InputError
+        For no observations, or observations in different base frames.
+    ToGraspError
+        Any error of a stage, as :func:`select_grasp` raises it (the view's record attached).
+    """
+    views = list(observations)
+    if not views or not all(isinstance(o, Observation) for o in views):
+        raise InputError(describe("observations", "one or more Observation objects",
+                                  f"{len(views)} items" if views else "none"))
+    frames = {o.base_frame for o in views}
+    if len(frames) > 1:
+        raise InputError(describe("observations", "views in one base frame", sorted(frames),
+                                  "Express every camera's T_base_from_cam in the robot's base frame."))
+    notes: list[str] = []
+    first: Selection | None = None
+    for k, observation in enumerate(views, start=1):
+        selection = select_grasp(observation, instruction, config, client=client, recaller=recaller)
+        if selection.ranked:
+            if k > 1:
+                notes.append(f"decided on view {k} of {len(views)} ({observation.camera_frame})")
+                record = dataclasses.replace(selection.record, notes=(*selection.record.notes, *notes))
+                return dataclasses.replace(selection, record=record)
+            return selection
+        why = selection.record.fallbacks.get("critic") or selection.decision.reasoning or "nothing ranked"
+        notes.append(f"view {k} ({observation.camera_frame}) offered no grasp: {why}")
+        first = first or selection
+    assert first is not None
+    if len(views) == 1:
+        return first
+    return dataclasses.replace(first, record=dataclasses.replace(first.record, notes=(*first.record.notes, *notes)))
 
 
 def _check_arguments(observation: Observation, cfg: PipelineConfig, recaller: Recaller | None) -> None:

@@ -106,3 +106,25 @@ def test_the_cli_offers_every_arm_preset():
     assert parser.parse_args(["bench", "protocol"]).arm is None
     with pytest.raises(SystemExit):
         parser.parse_args(["bench", "protocol", "--arm", "kuka"])
+
+
+def test_a_second_view_is_one_of_two_counts_and_needs_a_camera_that_has_one():
+    from tograsp.bench.object_sets import ObjectSetBenchConfig
+
+    for make in (ProtocolConfig, lambda **kw: ObjectSetBenchConfig(object_set="own", **kw)):
+        for views in (0, 3, True, "2"):
+            with pytest.raises(InputError, match=r"\.views: expected 1 or 2"):
+                make(views=views)
+        with pytest.raises(InputError, match=r"\.camera: expected one of \['angled'\] with views=2, got 'overhead'"):
+            make(views=2, camera="overhead")
+        assert make(views=2).views == 2
+
+
+def test_with_two_views_the_far_camera_decides_a_kettle_whose_handle_the_first_cannot_see():
+    one = run_protocol(ProtocolConfig(tasks=("pour_kettle",), groups=("D",), trials=1, seed=6, split="tune",
+                                      retry_attempts=0))
+    two = run_protocol(ProtocolConfig(tasks=("pour_kettle",), groups=("D",), trials=1, seed=6, split="tune",
+                                      retry_attempts=0, views=2))
+    assert two["config"]["views"] == 2 and one["config"]["views"] == 1
+    assert one["trials"][0]["failure_mode"] == "no reachable candidate"
+    assert two["trials"][0]["failure_mode"] != "no reachable candidate" and two["trials"][0]["attempts"] == 1

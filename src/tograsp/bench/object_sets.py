@@ -45,9 +45,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from tograsp.bench.protocol import SECOND_VIEW, check_views
 from tograsp.bench.tasks import TASKS, TaskDefinition
 from tograsp.core.errors import FileFormatError, InputError, ToGraspError, describe
-from tograsp.pipeline import GROUPS, PipelineConfig, Selection, execute_selection, group_config, select_grasp
+from tograsp.pipeline import GROUPS, PipelineConfig, Selection, execute_selection, group_config, select_grasp_views
 
 if TYPE_CHECKING:
     from tograsp.sim.objects import ObjectSpec
@@ -307,6 +308,10 @@ class ObjectSetBenchConfig:
         model rather than the pipeline); the own set ignores it.
     pipeline : PipelineConfig
         Base settings of the decision (offline reasoners by default); the group sets its two switches.
+    views : int
+        1 (default): the one camera. 2: when ``camera``'s view offers no grasp, the same scene's
+        :data:`SECOND_VIEW` camera decides (:func:`tograsp.pipeline.select_grasp_views`; the views
+        are not fused).
     """
 
     object_set: str = "robosuite"
@@ -319,8 +324,10 @@ class ObjectSetBenchConfig:
     split: str | None = None
     masses: str = "plausible"
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    views: int = 1
 
     def __post_init__(self) -> None:
+        check_views(self.views, self.camera, "ObjectSetBenchConfig")
         set_tasks(self.object_set)
         if self.tasks is not None:
             if not self.tasks:
@@ -390,8 +397,9 @@ def _run_trial(object_set: str, row: TaskDefinition, seed: int, cfg: ObjectSetBe
         trial["task_possible"] = all(part in world.objects[0].part_roles for part in row.required_parts)
         observation = world.render(cfg.camera).observation
         gate = replace(pipeline_cfg.reachability, base_frame=observation.base_frame)
+        views = [observation] + [world.render(SECOND_VIEW[cfg.camera]).observation for _ in range(cfg.views - 1)]
         try:
-            selection = select_grasp(observation, row.instruction, replace(pipeline_cfg, reachability=gate))
+            selection = select_grasp_views(views, row.instruction, replace(pipeline_cfg, reachability=gate))
         except ToGraspError as exc:
             record = exc.record
             stage = "?"
@@ -526,7 +534,8 @@ def run_object_set_benchmark(config: ObjectSetBenchConfig | None = None) -> dict
                         trial["held"], trial["task_valid"], trial["reasons"])
     per_task = {row.name: _summary([t for t in trials if t["task"] == row.name]) for row in rows}
     return {"config": {"object_set": cfg.object_set, "tasks": [row.name for row in rows], "trials": cfg.trials,
-                       "seed": first, "camera": cfg.camera, "group": cfg.group, "max_attempts": cfg.max_attempts,
+                       "seed": first, "camera": cfg.camera, "views": cfg.views, "group": cfg.group,
+                       "max_attempts": cfg.max_attempts,
                        "split": cfg.split, "split_applied": split_applied,
                        "masses": cfg.masses if cfg.object_set == "robosuite" else "generator",
                        "instructions": {row.name: row.instruction for row in rows}},

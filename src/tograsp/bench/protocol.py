@@ -31,11 +31,25 @@ from tograsp.bench.tasks import judge, task_definition
 from tograsp.core.errors import InputError, describe
 from tograsp.execution.routine import execute_ranked
 from tograsp.grasping.kinematics import arm_preset
-from tograsp.pipeline import GROUPS, PipelineConfig, group_config, select_grasp
+from tograsp.pipeline import GROUPS, PipelineConfig, group_config, select_grasp_views
 
 __all__ = ["GROUPS", "FAILURE_MODES", "ProtocolConfig", "run_protocol"]
 
 logger = logging.getLogger(__name__)
+
+
+#: The camera that decides, with ``views=2``, when the first camera's view offers no grasp: the
+#: mirror image of the angled camera through the table's centre (:func:`tograsp.sim.camera.default_cameras`).
+SECOND_VIEW: dict[str, str] = {"angled": "angled_far"}
+
+
+def check_views(views: object, camera: str, owner: str) -> None:
+    """Refuse a number of views other than 1 or 2, and a second view for a camera that has none."""
+    if isinstance(views, bool) or views not in (1, 2):
+        raise InputError(describe(f"{owner}.views", "1 or 2", repr(views)))
+    if views == 2 and camera not in SECOND_VIEW:
+        raise InputError(describe(f"{owner}.camera", f"one of {sorted(SECOND_VIEW)} with views=2", repr(camera),
+                                  "A second view is defined for the angled camera (its mirror, angled_far)."))
 
 
 @dataclass(frozen=True)
@@ -72,6 +86,10 @@ class ProtocolConfig:
         the critic paper's motion-planning extension would; None leaves it to ``pipeline``.
         A trial whose every reachable candidate the arm cannot reach fails as
         ``"kinematically infeasible"``.
+    views : int
+        1 (default; the paper's one camera) or 2: when the first camera's view offers no grasp,
+        the :data:`SECOND_VIEW` camera's view of the same scene decides
+        (:func:`tograsp.pipeline.select_grasp_views`; not fused).
     """
 
     tasks: tuple[str, ...] = ("pour_travel_mug", "pour_kettle", "hammer_nail")
@@ -84,6 +102,10 @@ class ProtocolConfig:
     retry_attempts: int = 3
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
     arm: str | None = None
+    views: int = 1
+
+    def __post_init__(self) -> None:
+        check_views(self.views, self.camera, "ProtocolConfig")
 
 
 #: Failure modes of a trial, after the paper's failure analysis (S1 IV-C), from what the record and physics say.
@@ -150,7 +172,9 @@ def run_protocol(config: ProtocolConfig | None = None) -> dict[str, Any]:
                 with SimWorld.from_seed(seed, family, scene=SceneConfig(family=family, split=cfg.split)) as world:
                     observation = world.render(cfg.camera).observation
                     gate = replace(pipeline_cfg.reachability, base_frame=observation.base_frame)
-                    selection = select_grasp(observation, task.instruction, replace(pipeline_cfg, reachability=gate))
+                    views = [observation] + [world.render(SECOND_VIEW[cfg.camera]).observation
+                                             for _ in range(cfg.views - 1)]
+                    selection = select_grasp_views(views, task.instruction, replace(pipeline_cfg, reachability=gate))
                     row: dict[str, Any] = {"task": task_name, "group": group, "seed": seed,
                                            "selected_id": selection.decision.selected_id,
                                            "decision_source": selection.decision.source, "attempts": 0,
@@ -218,7 +242,7 @@ def _summarise(cfg: ProtocolConfig, rows: list[dict[str, Any]], total_s: float) 
     overall_rates = {g: cell(of(None, g)) for g in cfg.groups}
     result: dict[str, Any] = {
         "config": {"tasks": list(cfg.tasks), "groups": list(cfg.groups), "trials": cfg.trials, "seed": cfg.seed,
-                   "camera": cfg.camera, "split": cfg.split, "max_attempts": cfg.max_attempts,
+                   "camera": cfg.camera, "views": cfg.views, "split": cfg.split, "max_attempts": cfg.max_attempts,
                    "retry_attempts": cfg.retry_attempts, "arm": cfg.arm if cfg.arm is not None else cfg.pipeline.arm},
         "task_valid_counts": counts,
         "overall": {g: f"{r.successes}/{r.trials}" for g, r in overall_rates.items()},

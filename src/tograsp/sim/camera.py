@@ -102,9 +102,16 @@ def look_at_rotation(position: object, target: object, up_hint: object) -> NDArr
     return np.stack([x, y, z], axis=1)
 
 
-def default_cameras(width: int = 640, height: int = 480) -> tuple[CameraConfig, CameraConfig]:
-    """The fixed overhead camera and the angled camera over the default table (centre x = 0.5 m)."""
+def default_cameras(width: int = 640, height: int = 480) -> tuple[CameraConfig, ...]:
+    """The fixed cameras over the default table (centre x = 0.5 m).
+
+    ``overhead`` looks straight down; ``angled`` looks down at about 50 degrees from the robot's
+    left (the protocol's camera); ``angled_far`` is its mirror image through the table's centre,
+    looking back from the far right corner, so that it sees the sides the first one cannot (a
+    second fixed camera of a cell, for :func:`tograsp.pipeline.select_grasp_views`).
+    """
     return (
         CameraConfig("overhead", (0.5, 0.0, 0.6), (0.5, 0.0, 0.0), (1.0, 0.0, 0.0), width, height, 50.0),
         CameraConfig("angled", (0.05, 0.35, 0.55), (0.5, 0.0, 0.03), (0.0, 0.0, 1.0), width, height, 50.0),
+        CameraConfig("angled_far", (0.95, -0.35, 0.55), (0.5, 0.0, 0.03), (0.0, 0.0, 1.0), width, height, 50.0),
     )
