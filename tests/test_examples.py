@@ -45,3 +45,11 @@ def test_example_04_recalls_a_correction():
     assert "stored: grasp the 'wide thick end'" in done.stdout and "geometry gate passed" in done.stdout
     share = int(done.stdout.split("task region on the head: ")[1].split("%")[0])
     assert share > 60
+
+
+def test_example_05_lets_the_second_camera_decide():
+    done = subprocess.run([sys.executable, str(EXAMPLES / "05_two_cameras.py"), "--seed", "6"], capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "view 1 (angled_optical_frame) offered no grasp" in done.stdout
+    assert "decided on view 2 of 2 (angled_far_optical_frame)" in done.stdout and "candidate 1: held" in done.stdout
