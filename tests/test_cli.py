@@ -135,6 +135,27 @@ def test_memory_add_object_stores_what_the_object_is(tmp_path, capsys):
     assert [row["part_role"] for row in json.loads(capsys.readouterr().out)] == ["object", "object"]
 
 
+def test_select_with_a_second_scene_decides_on_it_when_the_first_offers_no_grasp(tmp_path, capsys):
+    pytest.importorskip("mujoco")
+    from tograsp.io.scene import save_scene
+    from tograsp.sim.world import SceneConfig, SimWorld
+
+    with SimWorld.from_seed(6, "kettle", scene=SceneConfig(family="kettle", split="tune")) as world:
+        for camera in ("angled", "angled_far"):  # the kettle's handle faces away from the first camera
+            rendered = world.render(camera)
+            save_scene(tmp_path / f"{camera}.npz", rendered.observation, rendered.ground_truth)
+    first, second = str(tmp_path / "angled.npz"), str(tmp_path / "angled_far.npz")
+    instruction = "Pour water from the kettle."
+    assert main(["select", first, instruction, "--out", str(tmp_path / "one"), "--json"]) == 1  # no grasp
+    alone = json.loads(capsys.readouterr().out)
+    assert alone["ranked_grasps"] == [] and alone["notes"] == []
+    assert main(["select", first, instruction, "--also-scene", second, "--out", str(tmp_path / "two"), "--json"]) == 0
+    both = json.loads(capsys.readouterr().out)
+    assert both["ranked_grasps"] and both["notes"][-1] == "decided on view 2 of 2 (angled_far_optical_frame)"
+    assert main(["select", first, instruction, "--also-scene", str(tmp_path / "missing.npz"),
+                 "--out", str(tmp_path / "three")]) == 2  # a scene that is not there: a typed error
+
+
 def test_the_readme_toml_example_is_a_valid_pipeline_config():
     import re
     import tomllib

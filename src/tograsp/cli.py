@@ -224,11 +224,12 @@ def _cmd_select(args: argparse.Namespace) -> int:
     from tograsp.core.config import load_toml_config, write_resolved_config
     from tograsp.io.scene import load_scene
     from tograsp.outputs import write_failure, write_selection
-    from tograsp.pipeline import PipelineConfig, select_grasp
+    from tograsp.pipeline import PipelineConfig, select_grasp_views
 
     _check_out_folder(args.out)
     scene = load_scene(args.scene)
     observation = scene.observation
+    views = [observation] + [load_scene(path).observation for path in args.also_scene or ()]
     config = PipelineConfig(semantic_isolation=True, critic=True) if args.config is None else load_toml_config(
         PipelineConfig, args.config, args.section)
     if args.config is None or config.reachability.base_frame != observation.base_frame:
@@ -239,8 +240,8 @@ def _cmd_select(args: argparse.Namespace) -> int:
         recaller = _recaller(args.memory, args.text_embedder)
         config = replace(config, memory=True)
     try:
-        selection = select_grasp(observation, _clean_text(args.instruction), config, client=client,
-                                 recaller=recaller)
+        selection = select_grasp_views(views, _clean_text(args.instruction), config, client=client,
+                                       recaller=recaller)
     except ToGraspError as exc:
         write_failure(args.out, exc)
         write_resolved_config(config, args.out)
@@ -250,7 +251,8 @@ def _cmd_select(args: argparse.Namespace) -> int:
     written.append("config.resolved.json")
     if args.json:
         _write_json({"decision": selection.decision, "ranked_grasps": [g.to_json() for g in selection.ranked],
-                     "fallbacks": selection.record.fallbacks, "files": sorted(written)})
+                     "fallbacks": selection.record.fallbacks, "notes": list(selection.record.notes),
+                     "files": sorted(written)})
     else:
         decision = selection.decision
         sys.stdout.write(f"task: {_task_line(selection.record.result('parse').task)}\n"
@@ -258,6 +260,8 @@ def _cmd_select(args: argparse.Namespace) -> int:
                          f"{decision.source}\n")
         for stage, reason in selection.record.fallbacks.items():
             sys.stdout.write(f"fallback in {stage}: {reason}\n")
+        for note in selection.record.notes:
+            sys.stdout.write(f"note: {note}\n")
         sys.stdout.write(f"wrote: {', '.join(sorted(written))} in {args.out}\n")
     return 0 if selection.ranked else 1
 
@@ -759,6 +763,9 @@ def build_parser() -> argparse.ArgumentParser:
     select.add_argument("scene", help="scene .npz (rgb, depth, K, T_base_from_cam; see tograsp.io.scene)")
     select.add_argument("instruction", help='the task sentence, e.g. "Pour water from the travel mug."')
     select.add_argument("--out", required=True, help="output folder")
+    select.add_argument("--also-scene", action="append", metavar="SCENE", default=None,
+                        help="the same scene from another camera (same base frame), used when the views before it "
+                             "offer no grasp; repeatable (not fused: the first view that offers a grasp decides)")
     select.add_argument("--config", default=None, help="TOML file with PipelineConfig settings")
     select.add_argument("--section", default=None, help="table of the TOML file to read (default: the whole file)")
     _add_group_arguments(select)
