@@ -57,7 +57,7 @@ import sys
 import threading
 import time
 import urllib.parse
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, HTTPServer
 from pathlib import Path
@@ -701,57 +701,53 @@ class CorrectionServer:
         A form with an ``object`` field (and ``name``, ``reason``) stores an object-only correction.
         The request checks (Host, Origin, CSRF token) are the handler's; this only validates the fields.
         """
+        if "object" in form:
+            return self._store_answer(lambda: self._object_correction(form), "object correction",
+                                      lambda e: f"object {form['object'][0]} is the '{e.target_object}'")
+        return self._store_answer(lambda: self._part_correction(form), "correction",
+                                  lambda e: f"{e.part_role} the '{e.part_cue}'")
+
+    def _store_answer(self, build: Callable[[], tuple[Experience, NDArray[np.uint8]]], kind: str,
+                      said: Callable[[Experience], str]) -> tuple[HTTPStatus, str]:
+        """Build the experience (a refusal is answered 400 with its reason), store it, answer with what it says."""
+        try:
+            experience, crop = build()
+            with self._lock, ExperienceStore(self.db_path) as store:
+                store.add(experience, crop)
+        except ToGraspError as exc:
+            logger.warning("%s refused: %s", kind, exc)
+            return HTTPStatus.BAD_REQUEST, self.message_page("Not stored", str(exc), "error")
+        text = f"Stored experience {experience.experience_id}: {said(experience)} for '{experience.instruction}'."
+        return HTTPStatus.OK, self.message_page("Stored", text, "stored")
+
+    def _part_correction(self, form: dict[str, list[str]]) -> tuple[Experience, NDArray[np.uint8]]:
         from tograsp.corrections import correction_from_run
 
-        if "object" in form:
-            return self._submit_object(form)
         try:
-            try:
-                ids = [int(v) for v in form.get("part", [])]
-            except ValueError as exc:
-                raise InputError(describe("part", "candidate numbers", form.get("part"))) from exc
-            if not ids:
-                raise InputError(describe("part", "at least one ticked candidate", "none",
-                                          "Tick the candidate(s) the task should use."))
-            role = (form.get("role") or ["grasp"])[0]
-            if role not in ("grasp", "avoid"):
-                raise InputError(describe("role", "'grasp' or 'avoid'", repr(role)))
-            experience, crop = correction_from_run(self.run_dir, ids, _reason(form), self.text_embedder,
-                                                   self.image_embedder, role, self.scene_path)  # type: ignore[arg-type]
-            self._store(experience, crop)
-        except ToGraspError as exc:
-            logger.warning("correction refused: %s", exc)
-            return HTTPStatus.BAD_REQUEST, self.message_page("Not stored", str(exc), "error")
-        text = (f"Stored experience {experience.experience_id}: {experience.part_role} the "
-                f"'{experience.part_cue}' for '{experience.instruction}'.")
-        return HTTPStatus.OK, self.message_page("Stored", text, "stored")
+            ids = [int(v) for v in form.get("part", [])]
+        except ValueError as exc:
+            raise InputError(describe("part", "candidate numbers", form.get("part"))) from exc
+        if not ids:
+            raise InputError(describe("part", "at least one ticked candidate", "none",
+                                      "Tick the candidate(s) the task should use."))
+        role = (form.get("role") or ["grasp"])[0]
+        if role not in ("grasp", "avoid"):
+            raise InputError(describe("role", "'grasp' or 'avoid'", repr(role)))
+        return correction_from_run(self.run_dir, ids, _reason(form), self.text_embedder, self.image_embedder,
+                                   role, self.scene_path)  # type: ignore[arg-type]
 
-    def _store(self, experience: Experience, crop: NDArray[np.uint8]) -> None:
-        with self._lock, ExperienceStore(self.db_path) as store:
-            store.add(experience, crop)
-
-    def _submit_object(self, form: dict[str, list[str]]) -> tuple[HTTPStatus, str]:
+    def _object_correction(self, form: dict[str, list[str]]) -> tuple[Experience, NDArray[np.uint8]]:
         from tograsp.corrections import object_correction_from_run
 
-        try:
-            values = form.get("object", [])
-            if len(values) != 1 or not values[0].strip().isdigit():
-                raise InputError(describe("object", "one object candidate number", values,
-                                          "Choose the object the instruction means."))
-            name = (form.get("name") or [""])[0].strip()
-            if not name:
-                raise InputError(describe("name", "what the object is (e.g. hammer)", "nothing"))
-            experience, crop = object_correction_from_run(self.run_dir, int(values[0]), _reason(form),
-                                                          self.text_embedder, self.image_embedder, name,
-                                                          self.scene_path)
-            self._store(experience, crop)
-        except ToGraspError as exc:
-            logger.warning("object correction refused: %s", exc)
-            return HTTPStatus.BAD_REQUEST, self.message_page("Not stored", str(exc), "error")
-        text = (f"Stored experience {experience.experience_id}: object {values[0]} is the "
-                f"'{experience.target_object}' for '{experience.instruction}'.")
-        return HTTPStatus.OK, self.message_page("Stored", text, "stored")
-
+        values = form.get("object", [])
+        if len(values) != 1 or not values[0].strip().isdigit():
+            raise InputError(describe("object", "one object candidate number", values,
+                                      "Choose the object the instruction means."))
+        name = (form.get("name") or [""])[0].strip()
+        if not name:
+            raise InputError(describe("name", "what the object is (e.g. hammer)", "nothing"))
+        return object_correction_from_run(self.run_dir, int(values[0]), _reason(form), self.text_embedder,
+                                          self.image_embedder, name, self.scene_path)
 
 def _reason(form: dict[str, list[str]]) -> str:
     """The form's ``reason``, which a correction must give."""
