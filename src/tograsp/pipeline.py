@@ -539,7 +539,8 @@ def select_grasp_views(observations: Sequence[Observation], instruction: str, co
             return selection
         why = selection.record.fallbacks.get("critic") or selection.decision.reasoning or "nothing ranked"
         notes.append(f"view {k} ({observation.camera_frame}) offered no grasp: {why}")
-        first = first or selection
+        if first is None:
+            first = selection
     assert first is not None
     if len(views) == 1:
         return first

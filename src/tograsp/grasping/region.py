@@ -36,7 +36,7 @@ from scipy.ndimage import binary_dilation
 from tograsp.core.errors import ConfigError, InputError, describe
 from tograsp.core.geometry import depth_to_points, project_points
 from tograsp.core.grasps import GraspSet
-from tograsp.core.gripper import GripperGeometry
+from tograsp.core.gripper import Box, GripperGeometry
 from tograsp.core.observation import Observation
 
 __all__ = ["RegionFilterConfig", "RegionFilterResult", "filter_by_region", "hand_above", "hand_clearance"]
@@ -294,6 +294,11 @@ def _box_samples(center, half, spacing: float) -> NDArray[np.float64]:
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
 
 
+def _arriving_hand(gripper: GripperGeometry, width: float) -> tuple[Box, ...]:
+    """The hand as it arrives and closes: both fingers open to the full stroke and at ``width``, and the palm."""
+    return (*gripper.boxes(gripper.max_width_m)[:2], *gripper.boxes(float(np.clip(width, 0.0, gripper.max_width_m))))
+
+
 def hand_clearance(grasps: GraspSet, observation: Observation, avoid_mask: NDArray[np.bool_],
                    gripper: GripperGeometry, spacing_m: float = 0.004) -> NDArray[np.float64]:
     """Least distance from each grasp's hand to the seen points of the parts to keep free, metres.
@@ -333,9 +338,8 @@ def hand_clearance(grasps: GraspSet, observation: Observation, avoid_mask: NDArr
     if len(points) == 0 or len(grasps) == 0:
         return result
     tree = cKDTree(points)
-    open_fingers = gripper.boxes(gripper.max_width_m)[:2]
     for i, (pose, width) in enumerate(zip(grasps.poses, grasps.widths_m, strict=True)):
-        boxes = (*open_fingers, *gripper.boxes(float(np.clip(width, 0.0, gripper.max_width_m))))
+        boxes = _arriving_hand(gripper, width)
         local = np.concatenate([_box_samples(b.center, b.half_extents, spacing_m) for b in boxes])
         distance, _ = tree.query(local @ pose[:3, :3].T + pose[:3, 3])
         result[i] = float(distance.min())
@@ -375,11 +379,10 @@ def hand_above(grasps: GraspSet, points: NDArray[np.float64], gripper: GripperGe
     if len(pts) > max_points:
         pts = pts[np.linspace(0, len(pts) - 1, max_points).astype(np.int64)]
     direction = np.array([0.0, 0.0, 1.0]) if up is None else np.asarray(up, np.float64) / np.linalg.norm(up)
-    open_fingers = gripper.boxes(gripper.max_width_m)[:2]
     for i, (pose, width) in enumerate(zip(grasps.poses, grasps.widths_m, strict=True)):
         R, t = pose[:3, :3], pose[:3, 3]
         local_dir = R.T @ direction
-        for box in (*open_fingers, *gripper.boxes(float(np.clip(width, 0.0, gripper.max_width_m)))):
+        for box in _arriving_hand(gripper, width):
             half = np.asarray(box.half_extents)
             origin = (pts - (R @ np.asarray(box.center) + t)) @ R  # the points in the box's axes
             with np.errstate(divide="ignore", invalid="ignore"):
