@@ -14,6 +14,7 @@ from tograsp.grasping.hold import (
     GRAVITY_M_S2,
     HoldConfig,
     MassEstimate,
+    contact_tilt_deg,
     densities_for,
     estimate_mass,
     predict_holds,
@@ -137,3 +138,59 @@ def test_the_default_pad_friction_is_the_simulated_pads_so_the_model_predicts_th
 
     sliding, torsional, _ = GripperSimConfig().finger_friction
     assert (HoldConfig().friction_coefficient, HoldConfig().torsional_friction_m) == (sliding, torsional)
+
+
+def lying_rod_points(radius, axis_z, length=0.2, step=0.001, seed=0, noise=0.0):
+    """The upper half of a rod lying along base y (axis at height ``axis_z``, x = 0.4): what a camera above sees."""
+    rng = np.random.default_rng(seed)
+    angles = np.arange(0.0, math.pi + 1e-9, step / radius)  # 0 .. 180 deg over the top
+    ys = np.arange(-length / 2, length / 2, step)
+    a, y = np.meshgrid(angles, ys, indexing="ij")
+    pts = np.column_stack([0.4 + radius * np.cos(a).ravel(), y.ravel(), axis_z + radius * np.sin(a).ravel()])
+    return pts + rng.normal(0.0, noise, pts.shape)
+
+
+def in_grasp_frame(points, grasps):
+    pose = grasps.poses[0]
+    return (points - pose[:3, 3]) @ pose[:3, :3]
+
+
+@pytest.mark.parametrize("above_axis", [0.0, 0.004, 0.008])
+def test_a_round_section_centred_beyond_the_fingertips_tilts_the_contacts_by_asin_of_its_offset(above_axis):
+    radius, axis_z = 0.015, 0.015
+    rod = lying_rod_points(radius, axis_z, noise=0.0003)
+    grasp = top_down((0.40, 0.0, axis_z + above_axis), (1, 0, 0), 2 * radius + 0.006)
+    tilt = contact_tilt_deg(in_grasp_frame(rod, grasp), 2 * radius + 0.006, FRANKA, 0.0015)
+    assert tilt == pytest.approx(math.degrees(math.asin(above_axis / radius)), abs=1.5)
+
+
+def test_a_flat_sided_section_or_a_centre_behind_the_tips_gets_no_tilt():
+    bar = np.vstack([box_points((0.385, -0.1, 0.0), (0.415, 0.1, 0.03)),  # the top face and both vertical sides
+                     *[np.column_stack([np.full(400, x), np.repeat(np.linspace(-0.1, 0.1, 20), 20),
+                                        np.tile(np.linspace(0.0, 0.03, 20), 20)]) for x in (0.385, 0.415)]])
+    grasp = top_down((0.40, 0.0, 0.02), (1, 0, 0), 0.036)
+    assert contact_tilt_deg(in_grasp_frame(bar, grasp), 0.036, FRANKA, 0.0015) == 0.0
+    rod = lying_rod_points(0.015, 0.015)
+    below_axis = top_down((0.40, 0.0, 0.010), (1, 0, 0), 0.036)  # tips below the axis: the section holds it in
+    assert contact_tilt_deg(in_grasp_frame(rod, below_axis), 0.036, FRANKA, 0.0015) == 0.0
+
+
+def test_pads_closing_high_on_a_lying_handle_are_predicted_to_slip_where_the_same_grasp_at_its_axis_holds():
+    radius, axis_z = 0.015, 0.015
+    rod = lying_rod_points(radius, axis_z)
+    mass = MassEstimate(0.8, (0.40, 0.06, 0.015), 1e-4, "given")  # a hammer: its head 6 cm along the handle
+    width = 2 * radius + 0.006
+    (level,) = predict_holds(top_down((0.40, 0.0, axis_z), (1, 0, 0), width), rod, mass, FRANKA)
+    (high,) = predict_holds(top_down((0.40, 0.0, axis_z + 0.012), (1, 0, 0), width), rod, mass, FRANKA)
+    assert level.holds and level.contact_tilt_deg < 2.0
+    phi = math.atan(HoldConfig().friction_coefficient)
+    assert high.contact_tilt_deg == pytest.approx(math.degrees(math.asin(0.8)), abs=2.0)  # 53 deg: beyond the cone
+    assert high.torsion_capacity_nm == 0.0 and high.sliding_capacity_n == 0.0
+    (middle,) = predict_holds(top_down((0.40, 0.0, axis_z + 0.006), (1, 0, 0), width), rod, mass, FRANKA)
+    usable = math.tan(phi - math.radians(middle.contact_tilt_deg)) / math.tan(phi)  # 24 deg: part of the cone left
+    assert 0.2 < usable < 0.6
+    assert middle.torsion_capacity_nm == pytest.approx(usable * level.torsion_capacity_nm, rel=1e-6)
+    assert not high.holds and "face back" in high.reason and "of the friction usable" in high.reason
+    (off,) = predict_holds(top_down((0.40, 0.0, axis_z + 0.012), (1, 0, 0), width), rod, mass, FRANKA,
+                           HoldConfig(round_fit_rms_m=None))
+    assert off.holds and off.contact_tilt_deg == 0.0

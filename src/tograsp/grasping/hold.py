@@ -27,7 +27,19 @@ functions, no simulator):
    with opposed friction forces ``w`` apart (a couple ``mu N w``, ``w`` the grasp width) plus the
    normal force shifted across each contact patch, ``2 N e`` with ``e`` the patch's half extent
    across the tipping axis (from the seen points between the jaws, at most half the pad).
-4. **Verdict**. The slip margin is the smallest capacity/load ratio; a grasp is predicted to
+4. **Contact tilt** (:func:`contact_tilt_deg`). A pad touches the object at the widest section
+   between the jaws. A round section whose centre lies beyond the fingertips (a handle lying on
+   the table taken above its axis) is met on its far flanks: the surface at each contact faces
+   back towards the palm by ``theta``, ``sin(theta) = x_c / r`` (``x_c`` the centre's distance
+   beyond the tips along the approach, ``r`` its radius), and the squeeze itself pushes the object
+   out of the hand. Friction inside a cone of half-angle ``phi = atan(mu)`` about a normal tilted
+   by ``theta`` leaves ``tan(phi - theta)`` of the grip force usable against a load (zero when
+   ``theta >= phi``), so every friction capacity above is scaled by ``tan(phi - theta) / mu``.
+   The section is the seen points in the pads' slab, from the palm end of the pads to one finger
+   length beyond the tips, in the approach-closing plane; a least-squares circle fitted to them
+   counts when it fits within ``round_fit_rms_m`` and fits in the opening. Anything else (a flat
+   side, a section too poorly seen to fit) gets ``theta = 0``: the model does not guess a tilt.
+5. **Verdict**. The slip margin is the smallest capacity/load ratio; a grasp is predicted to
    hold when the margin is at least ``min_margin`` and at least ``min_jaw_points`` seen points
    of the target lie between the pads (jaws closing on nothing hold nothing).
 
@@ -53,7 +65,7 @@ from tograsp.core.observation import Observation
 from tograsp.core.records import Candidates
 
 __all__ = ["HoldConfig", "MassEstimate", "HoldPrediction", "estimate_mass", "predict_holds", "densities_for",
-           "target_hold_model", "GRAVITY_M_S2", "MARGIN_CAP"]
+           "target_hold_model", "contact_tilt_deg", "GRAVITY_M_S2", "MARGIN_CAP"]
 
 #: Standard gravity, m/s^2.
 GRAVITY_M_S2 = 9.80665
@@ -92,6 +104,12 @@ class HoldConfig:
     min_jaw_points : int
         Fewest seen target points between the pads for the jaws to close on the object: a
         5 mm patch of 3 x 3 points. A stated design choice, measured by the confusion table.
+    round_fit_rms_m : float or None
+        Largest RMS residual, metres, of the circle fitted to the section between the jaws for it
+        to count as round (step 4 of the module docstring: the contact tilt); None switches the
+        tilt off. Default 1.5 mm, chosen on the tune split's every-candidate table (hammers,
+        kettles, travel mugs, tune seeds 0-119; docs/benchmarks.md): 1 mm accepted almost no seen
+        handle section (depth noise), 2 mm gave the same table as 1.5 mm.
     """
 
     friction_coefficient: float = 1.2
@@ -100,12 +118,13 @@ class HoldConfig:
     default_density_kg_m3: float | None = None
     min_margin: float = 1.0
     min_jaw_points: int = 9
+    round_fit_rms_m: float | None = 0.0015
 
     def __post_init__(self) -> None:
         for name in ("friction_coefficient", "torsional_friction_m", "voxel_m", "default_density_kg_m3",
-                     "min_margin"):
+                     "min_margin", "round_fit_rms_m"):
             value = getattr(self, name)
-            if value is None and name == "default_density_kg_m3":
+            if value is None and name in ("default_density_kg_m3", "round_fit_rms_m"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                     or value <= 0:
@@ -169,6 +188,9 @@ class HoldPrediction:
         Seen target points between the pads.
     reason : str
         The verdict with the numbers that decided it.
+    contact_tilt_deg : float
+        How far the contact faces back towards the palm (step 4 of the module docstring),
+        degrees in [0, 90); the friction capacities above already include it.
     """
 
     holds: bool
@@ -183,6 +205,7 @@ class HoldPrediction:
     tipping_capacity_nm: float
     jaw_points: int
     reason: str
+    contact_tilt_deg: float = 0.0
 
     @property
     def reported_margin(self) -> float:
@@ -197,7 +220,7 @@ class HoldPrediction:
                 "sliding_capacity_n": round(self.sliding_capacity_n, 2),
                 "torsion_capacity_nm": round(self.torsion_capacity_nm, 4),
                 "tipping_capacity_nm": round(self.tipping_capacity_nm, 4), "jaw_points": self.jaw_points,
-                "reason": self.reason}
+                "contact_tilt_deg": round(self.contact_tilt_deg, 1), "reason": self.reason}
 
 
 def estimate_mass(points_m: NDArray[np.float64], densities_kg_m3: NDArray[np.float64], table_z_m: float,
@@ -259,6 +282,43 @@ def estimate_mass(points_m: NDArray[np.float64], densities_kg_m3: NDArray[np.flo
     return MassEstimate(total, (float(com[0]), float(com[1]), float(com[2])), float(volume.sum()), how)
 
 
+def contact_tilt_deg(local_points_m: NDArray[np.float64], width_m: float, gripper: GripperGeometry,
+                     max_rms_m: float) -> float:
+    """How far a grasp's contacts face back towards the palm, from a round section (module docstring, step 4).
+
+    Parameters
+    ----------
+    local_points_m : numpy.ndarray, shape (N, 3)
+        The target's seen points in the grasp frame (x approach, fingertips at x = 0; y closing; z across).
+    width_m : float
+        The grasp's opening.
+    gripper : GripperGeometry
+    max_rms_m : float
+        Largest RMS residual of the fitted circle for the section to count as round.
+
+    Returns
+    -------
+    float
+        ``theta`` in degrees, [0, 90]; 0 when the section is not round, not seen well enough (fewer than
+        20 points), or its centre does not lie beyond the fingertips.
+    """
+    pts = np.asarray(local_points_m, dtype=np.float64).reshape(-1, 3)
+    section = pts[(np.abs(pts[:, 2]) <= gripper.finger_width_m / 2) & (np.abs(pts[:, 1]) <= width_m / 2 + 0.003)
+                  & (pts[:, 0] >= -gripper.finger_length_m) & (pts[:, 0] <= gripper.finger_length_m)][:, :2]
+    if len(section) < 20:
+        return 0.0
+    # algebraic circle fit: x^2 + y^2 = 2 a x + 2 b y + c, r^2 = c + a^2 + b^2
+    design = np.column_stack([2 * section, np.ones(len(section))])
+    (a, b, c), *_ = np.linalg.lstsq(design, (section ** 2).sum(axis=1), rcond=None)
+    radius = math.sqrt(max(float(c + a * a + b * b), 0.0))
+    if not 0.0 < radius <= 1.2 * width_m / 2 or a <= 0:
+        return 0.0
+    rms = float(np.sqrt(np.mean((np.hypot(section[:, 0] - a, section[:, 1] - b) - radius) ** 2)))
+    if rms > max_rms_m:
+        return 0.0
+    return math.degrees(math.asin(min(float(a) / radius, 1.0)))
+
+
 def predict_holds(grasps_base: GraspSet, target_points_m: NDArray[np.float64], mass: MassEstimate,
                   gripper: GripperGeometry, config: HoldConfig | None = None) -> tuple[HoldPrediction, ...]:
     """The hold model's verdict per grasp, in input order (see the module docstring).
@@ -291,6 +351,9 @@ def predict_holds(grasps_base: GraspSet, target_points_m: NDArray[np.float64], m
                    & (np.abs(local[:, 2]) <= gripper.finger_width_m / 2))
         jaw = local[between]
         n_jaw = int(len(jaw))
+        tilt = contact_tilt_deg(local, float(width), gripper, cfg.round_fit_rms_m) if cfg.round_fit_rms_m else 0.0
+        # the friction usable against a load once the contact faces back by ``tilt`` (module docstring, step 4)
+        usable = math.tan(max(math.atan(cfg.friction_coefficient) - math.radians(tilt), 0.0)) / cfg.friction_coefficient
         r = com - centre
         tau = np.cross(r, force) @ R  # torque in grasp axes
         torsion = abs(float(tau[1]))
@@ -301,13 +364,14 @@ def predict_holds(grasps_base: GraspSet, target_points_m: NDArray[np.float64], m
         half_x = min(float(np.ptp(jaw[:, 0])) / 2 if n_jaw else 0.0, gripper.finger_length_m / 2)
         tip_x, tip_z = abs(float(tau[0])), abs(float(tau[2]))
         tipping = math.hypot(tip_x, tip_z)
-        couple = cfg.friction_coefficient * grip * float(width)
+        couple = usable * cfg.friction_coefficient * grip * float(width)
         cap_x, cap_z = couple + 2 * grip * half_z, couple + 2 * grip * half_x
         # the capacity along the load's own direction in the pads' plane (an ellipse through the two axes' capacities)
         tipping_cap = (tipping / math.hypot(tip_x / max(cap_x, 1e-9), tip_z / max(cap_z, 1e-9)) if tipping > 0
                        else min(cap_x, cap_z))
-        ratios = {"sliding": sliding_cap / load if load > 0 else math.inf,
-                  "torsion": torsion_cap / torsion if torsion > 1e-12 else math.inf,
+        slide_cap, twist_cap = usable * sliding_cap, usable * torsion_cap
+        ratios = {"sliding": slide_cap / load if load > 0 else math.inf,
+                  "torsion": twist_cap / torsion if torsion > 1e-12 else math.inf,
                   "tipping": tipping_cap / tipping if tipping > 1e-12 else math.inf}
         limiting = min(ratios, key=ratios.__getitem__)
         margin = ratios[limiting]
@@ -318,14 +382,17 @@ def predict_holds(grasps_base: GraspSet, target_points_m: NDArray[np.float64], m
                       "the jaws may close on nothing")
         else:
             holds = margin >= cfg.min_margin
-            loads = {"sliding": f"weight {load:.2f} N vs {sliding_cap:.0f} N of friction",
-                     "torsion": f"torsion {torsion:.3f} N m vs {torsion_cap:.3f} N m",
+            loads = {"sliding": f"weight {load:.2f} N vs {slide_cap:.0f} N of friction",
+                     "torsion": f"torsion {torsion:.3f} N m vs {twist_cap:.3f} N m",
                      "tipping": f"tipping {tipping:.3f} N m vs {tipping_cap:.3f} N m"}[limiting]
             reason = (f"{'holds' if holds else 'slips'}: margin {min(margin, MARGIN_CAP):.2f} "
                       f"({'at least' if holds else 'below'} min_margin {cfg.min_margin:g}), {loads}, "
                       f"centre of mass {offset * 100:.1f} cm away")
-        out.append(HoldPrediction(holds, margin, limiting, offset, load, torsion, tipping, sliding_cap, torsion_cap,
-                                  tipping_cap, n_jaw, reason))
+            if tilt > 0:
+                reason += (f"; contacts face back {tilt:.0f} deg towards the palm (a round section centred "
+                           f"beyond the fingertips): {usable:.2f} of the friction usable")
+        out.append(HoldPrediction(holds, margin, limiting, offset, load, torsion, tipping, slide_cap, twist_cap,
+                                  tipping_cap, n_jaw, reason, tilt))
     return tuple(out)
 
 
