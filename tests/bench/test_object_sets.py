@@ -348,19 +348,19 @@ def test_the_milk_cartons_slices_seen_from_inside_raise_no_warning_in_the_round_
 def test_a_trial_that_executed_nothing_says_why_in_the_words_of_the_stage_that_stopped_it():
     from types import SimpleNamespace
 
-    from tograsp.bench.object_sets import _why_not_executed
+    from tograsp.bench.object_sets import why_not_executed
 
     def selection(critic_note: str | None, analysis: str = "") -> SimpleNamespace:
         fallbacks = {} if critic_note is None else {"critic": critic_note}
         return SimpleNamespace(record=SimpleNamespace(fallbacks=fallbacks),
                                decision=SimpleNamespace(kinematic_analysis=analysis))
 
-    assert _why_not_executed(selection("no reachable candidate (the parts stage declined: x); nothing to execute")) \
+    assert why_not_executed(selection("no reachable candidate (the parts stage declined: x); nothing to execute")) \
         == "no reachable candidate (the parts stage declined: x)"
-    rejected = _why_not_executed(selection("the rule critic rejected every candidate",
+    rejected = why_not_executed(selection("the rule critic rejected every candidate",
                                            "1: rejected (task) - on the top, which is the opening to keep free"))
     assert rejected == ("the rule critic rejected every candidate: 1: rejected (task) - on the top, which is the "
                         "opening to keep free")
-    long = _why_not_executed(selection("the rule critic rejected every candidate", "; ".join(["2: rejected"] * 60)))
+    long = why_not_executed(selection("the rule critic rejected every candidate", "; ".join(["2: rejected"] * 60)))
     assert long.endswith("...") and len(long) < 300
-    assert _why_not_executed(selection(None)) == "no reachable candidate"
+    assert why_not_executed(selection(None)) == "no reachable candidate"

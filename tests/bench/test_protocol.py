@@ -127,4 +127,6 @@ def test_with_two_views_the_far_camera_decides_a_kettle_whose_handle_the_first_c
                                       retry_attempts=0, views=2))
     assert two["config"]["views"] == 2 and one["config"]["views"] == 1
     assert one["trials"][0]["failure_mode"] == "no reachable candidate"
+    # the row says why, as the record does: the parts stage declined (the handle is not seen)
+    assert one["trials"][0]["reasons"][0].startswith("no reachable candidate (the parts stage declined")
     assert two["trials"][0]["failure_mode"] != "no reachable candidate" and two["trials"][0]["attempts"] == 1

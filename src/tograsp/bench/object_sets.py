@@ -45,10 +45,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from tograsp.bench.protocol import SECOND_VIEW, check_views
+from tograsp.bench.protocol import SECOND_VIEW, check_views, why_not_executed
 from tograsp.bench.tasks import TASKS, TaskDefinition
 from tograsp.core.errors import FileFormatError, InputError, ToGraspError, describe
-from tograsp.pipeline import GROUPS, PipelineConfig, Selection, execute_selection, group_config, select_grasp_views
+from tograsp.pipeline import GROUPS, PipelineConfig, execute_selection, group_config, select_grasp_views
 
 if TYPE_CHECKING:
     from tograsp.sim.objects import ObjectSpec
@@ -370,21 +370,6 @@ def _gist(message: str, limit: int = 160) -> str:
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
-def _why_not_executed(selection: Selection) -> str:
-    """The failure reason of a trial that executed nothing: why no candidate was left, or what the critic said.
-
-    When the critic rejected every candidate, its per-candidate analysis is quoted (e.g. "1: rejected (task) -
-    on the top, which is the opening to keep free"), shortened to 240 characters.
-    """
-    critic_note = str(selection.record.fallbacks.get("critic", ""))
-    if critic_note.startswith("no reachable candidate ("):
-        return critic_note.removesuffix("; nothing to execute")
-    if "rejected every candidate" in critic_note:
-        analysis = selection.decision.kinematic_analysis.strip()
-        return f"{critic_note}: {analysis}" if len(analysis) <= 240 else f"{critic_note}: {analysis[:237]}..."
-    return "no reachable candidate"
-
-
 def _run_trial(object_set: str, row: TaskDefinition, seed: int, cfg: ObjectSetBenchConfig,
                pipeline_cfg: PipelineConfig, objects: Mapping[str, ObjectSpec]) -> dict[str, Any]:
     from tograsp.sim.robot import SimRobot
@@ -421,7 +406,7 @@ def _run_trial(object_set: str, row: TaskDefinition, seed: int, cfg: ObjectSetBe
                          reasons=[f"execution error: {type(exc).__name__}: {_gist(str(exc))}"])
             return trial
         if report is None:
-            trial["reasons"] = [_why_not_executed(selection)]
+            trial["reasons"] = [why_not_executed(selection)]
             return trial
         verdict = row.judge(robot.outcomes[-1])
         trial.update(executed=True, attempts=len(report.attempts), held=bool(report.success),

@@ -33,7 +33,7 @@ from tograsp.execution.routine import execute_ranked
 from tograsp.grasping.kinematics import arm_preset
 from tograsp.pipeline import GROUPS, PipelineConfig, group_config, select_grasp_views
 
-__all__ = ["GROUPS", "FAILURE_MODES", "ProtocolConfig", "run_protocol"]
+__all__ = ["GROUPS", "FAILURE_MODES", "ProtocolConfig", "run_protocol", "why_not_executed"]
 
 logger = logging.getLogger(__name__)
 
@@ -121,6 +121,21 @@ def _arm_counts(selection: Any) -> tuple[int, int]:
     return (int(result.checked), int(result.feasible)) if result is not None else (0, 0)
 
 
+def why_not_executed(selection: Any) -> str:
+    """The failure reason of a trial that executed nothing: why no candidate was left, or what the critic said.
+
+    When the critic rejected every candidate, its per-candidate analysis is quoted (e.g. "1: rejected (task) -
+    on the top, which is the opening to keep free"), shortened to 240 characters.
+    """
+    critic_note = str(selection.record.fallbacks.get("critic", ""))
+    if critic_note.startswith("no reachable candidate ("):
+        return critic_note.removesuffix("; nothing to execute")
+    if "rejected every candidate" in critic_note:
+        analysis = selection.decision.kinematic_analysis.strip()
+        return f"{critic_note}: {analysis}" if len(analysis) <= 240 else f"{critic_note}: {analysis[:237]}..."
+    return "no reachable candidate"
+
+
 def _failure_mode(selection: Any, held: bool, valid: bool) -> str | None:
     """The failure mode of one trial (None for a task-valid one)."""
     if valid:
@@ -178,7 +193,8 @@ def run_protocol(config: ProtocolConfig | None = None) -> dict[str, Any]:
                     row: dict[str, Any] = {"task": task_name, "group": group, "seed": seed,
                                            "selected_id": selection.decision.selected_id,
                                            "decision_source": selection.decision.source, "attempts": 0,
-                                           "held": False, "task_valid": False, "reasons": ["no reachable candidate"],
+                                           "held": False, "task_valid": False,
+                                           "reasons": [why_not_executed(selection)],
                                            "task_valid_with_retry": False}
                     row.update(_predicted_hold(selection))
                     if selection.ranked:
