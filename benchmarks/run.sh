@@ -7,8 +7,8 @@
 #   ONLY="protocol_test_split object_set_own_test" bash benchmarks/run.sh   # a subset, by file name
 #
 # Run on an otherwise idle machine: some results report wall-clock times. The whole set takes
-# about an hour and fifty minutes on one core (the object sets ~5 min each, the protocol ~7, s2 ~25, the s2
-# threshold sweep ~10, clutter ~3 a split).
+# about two hours and twenty minutes on one core (the object sets ~5 min each, the protocol ~7, the hold
+# benchmark ~7 a run, s2 ~25, the s2 threshold sweep ~10, clutter ~3 a split).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export OPENBLAS_NUM_THREADS=1 MUJOCO_GL=${MUJOCO_GL:-egl}
@@ -33,6 +33,11 @@ run object_set_own_tune bench objects --set own --split tune --trials 20 --json 
 run object_set_robosuite bench objects --set robosuite --trials 20 --json --per-trial
 run protocol_test_split bench protocol --split test --trials 20 --json --per-trial
 run protocol_test_split_panda bench protocol --split test --trials 20 --arm panda --json
+# the hold model's verdict on every ranked candidate, each executed alone (tune: where its settings were chosen)
+run holds_tune bench holds --split tune --trials 60 --candidates 10 --json
+run holds_tune_no_tilt bench holds --split tune --trials 60 --candidates 10 --no-contact-tilt --json
+run holds_test bench holds --split test --trials 60 --candidates 10 --json
+run holds_test_no_tilt bench holds --split test --trials 60 --candidates 10 --no-contact-tilt --json
 # a second camera decides when the first view offers no grasp (select_grasp_views; the headline is one camera)
 run object_set_own_test_views2 bench objects --set own --split test --trials 20 --views 2 --json --per-trial
 run protocol_test_split_views2 bench protocol --split test --trials 20 --views 2 --json --per-trial

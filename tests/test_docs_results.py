@@ -12,7 +12,8 @@ the threshold sweep (``tograsp bench s2-sweep``), one row per setting, named as 
 successes per split in the file's order (tune, then test). A protocol table whose header has the column
 "predicted hold, held" is the hold model's confusion table instead: one row per group (and "all") of the
 file's ``hold_confusion``, its four counts in the order predicted hold held / dropped, predicted slip held /
-dropped. Other rows are free text.
+dropped; for the every-candidate hold benchmark (``tograsp bench holds``) the same columns, one row per task,
+"overall" and "first ranked". Other rows are free text.
 """
 
 from __future__ import annotations
@@ -29,8 +30,15 @@ MARKER = re.compile(r"<!--\s*results:\s*(\S+\.json)\s*-->")
 COUNT = re.compile(r"\b(\d+)/(\d+)\b")
 
 
+def holds_benchmark(data: dict) -> bool:
+    """Whether ``data`` is a ``tograsp bench holds`` file."""
+    return "first_ranked" in data and "by_task" in data
+
+
 def expected_rows(data: dict) -> dict[str, list[str]]:
     """Row name -> the k/n counts the docs must show for it, from one results file."""
+    if holds_benchmark(data):
+        return {name: [str(n) for n in counts] for name, counts in confusion_rows(data).items()}
     if "task_valid_counts" in data:
         groups = data["config"]["groups"]
         rows = {task: [counts[g] for g in groups] for task, counts in data["task_valid_counts"].items()}
@@ -82,15 +90,18 @@ def check_table(path: str, rows: list[list[str]]) -> int:
 
 
 def confusion_rows(data: dict) -> dict[str, list[int]]:
-    """Group (or "all") -> the hold confusion counts the docs must show."""
+    """Group (or "all"; for the holds benchmark: task, "overall", "first ranked") -> the confusion counts shown."""
+    cells = data["hold_confusion"] if "hold_confusion" in data else \
+        {**data["by_task"], "overall": data["overall"], "first ranked": data["first_ranked"]}
     return {name: [cell["predicted_hold"]["held"], cell["predicted_hold"]["dropped"], cell["predicted_slip"]["held"],
-                   cell["predicted_slip"]["dropped"]] for name, cell in data["hold_confusion"].items()}
+                   cell["predicted_slip"]["dropped"]] for name, cell in cells.items()}
 
 
 def check_rows(path: str, data: dict, rows: list[list[str]]) -> int:
     """How many of ``rows`` name a row of ``data`` (each must show its counts); ``path`` names it in errors."""
     if rows and "predicted hold, held" in rows[0]:
-        assert "hold_confusion" in data, f"{path}: a hold confusion table, but the file has no hold_confusion"
+        assert "hold_confusion" in data or holds_benchmark(data), \
+            f"{path}: a hold confusion table, but the file has no hold_confusion"
         confusion = confusion_rows(data)
         compared = 0
         for cells in rows[1:]:
@@ -146,6 +157,20 @@ def test_a_hold_confusion_table_that_disagrees_with_its_file_is_caught():
     wrong = [header, ["all", *(str(n + 1) for n in confusion_rows(data)["all"]), "-"]]
     with pytest.raises(AssertionError, match="the file says"):
         check_table(path, wrong)
+
+
+def test_an_every_candidate_hold_table_is_read_per_task_overall_and_first_ranked():
+    def cell(a, b, c, d):
+        return {"predicted_hold": {"held": a, "dropped": b}, "predicted_slip": {"held": c, "dropped": d}}
+
+    data = {"by_task": {"hammer_nail": cell(10, 2, 0, 3)}, "overall": cell(10, 2, 0, 3), "first_ranked": cell(4, 1, 0, 0)}
+    header = ["task", "predicted hold, held", "predicted hold, dropped", "predicted slip, held",
+              "predicted slip, dropped", "slips caught"]
+    right = [header, ["hammer_nail", "10", "2", "0", "3", "3/5"], ["overall", "10", "2", "0", "3", "-"],
+             ["first ranked", "4", "1", "0", "0", "-"]]
+    assert check_rows("holds.json", data, right) == 3
+    with pytest.raises(AssertionError, match="the file says"):
+        check_rows("holds.json", data, [header, ["first ranked", "4", "0", "0", "1", "-"]])
 
 
 def _sweep_row(name: str, tune: str, test: str, **keys: float) -> dict:

@@ -585,6 +585,31 @@ def _cmd_bench_segmentation(args: argparse.Namespace) -> int:
     return _bench_report(args, result, args.per_trial, lines)
 
 
+def _cmd_bench_holds(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from tograsp.bench.holds import HoldsBenchConfig, run_holds_benchmark
+    from tograsp.pipeline import PipelineConfig
+
+    seed = args.seed if args.seed is not None else (1000 if args.split == "test" else 0)
+    pipeline = PipelineConfig()
+    if args.no_contact_tilt:  # the hold model as it was before the contact tilt (HoldConfig.round_fit_rms_m)
+        pipeline = replace(pipeline, hold=replace(pipeline.hold, round_fit_rms_m=None))
+    result = run_holds_benchmark(HoldsBenchConfig(trials=args.trials, seed=seed, split=args.split,
+                                                  candidates=args.candidates, group=args.group, pipeline=pipeline))
+    result["config"]["contact_tilt"] = not args.no_contact_tilt
+
+    def line(name: str, table: dict[str, Any]) -> str:
+        hold, slip = table["predicted_hold"], table["predicted_slip"]
+        agreement = "-" if table["agreement"] is None else f"{table['agreement'] * 100:.1f}%"
+        return (f"{name:<18} {table['executed']} executed: predicted hold {hold['held']} held / {hold['dropped']} "
+                f"dropped, predicted slip {slip['held']} held / {slip['dropped']} dropped; agreement {agreement}")
+
+    lines = [line(task, table) for task, table in result["by_task"].items()]
+    lines += [line("overall", result["overall"]), line("first ranked", result["first_ranked"])]
+    return _bench_report(args, result, args.per_trial, lines)
+
+
 def _cmd_bench_protocol(args: argparse.Namespace) -> int:
     from tograsp.bench.protocol import ProtocolConfig, run_protocol
 
@@ -945,6 +970,18 @@ def build_parser() -> argparse.ArgumentParser:
     segmentation.add_argument("--per-trial", action="store_true", help="include every scene in the output")
     segmentation.add_argument("--json", action="store_true")
     segmentation.set_defaults(handler=_cmd_bench_segmentation)
+    holds = bench.add_parser("holds", help="the hold model's verdict on every ranked candidate, each executed alone")
+    holds.add_argument("--trials", type=_positive, default=20, help="scenes per task (default 20)")
+    holds.add_argument("--candidates", type=_positive, default=10, help="ranked grasps executed per scene (default 10)")
+    holds.add_argument("--split", choices=("tune", "test"), default=None,
+                       help="generator split of the objects (seeds: tune 0-999, test 1000-1999)")
+    holds.add_argument("--seed", type=_count, default=None, help="first seed (default: the split's first)")
+    holds.add_argument("--group", default="D", choices=("A", "B", "C", "D"), help="pipeline group that ranks")
+    holds.add_argument("--no-contact-tilt", action="store_true",
+                       help="the hold model without its contact tilt (HoldConfig.round_fit_rms_m = None), to compare")
+    holds.add_argument("--per-trial", action="store_true", help="include every executed candidate in the output")
+    holds.add_argument("--json", action="store_true")
+    holds.set_defaults(handler=_cmd_bench_holds)
     protocol = bench.add_parser("protocol", help="task-valid executed selections: tasks x ablation groups x trials")
     protocol.add_argument("--groups", default="A,B,C,D", help="comma-separated groups among A-D")
     protocol.add_argument("--camera", default="angled", choices=("angled", "overhead"),
