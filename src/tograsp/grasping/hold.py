@@ -69,6 +69,14 @@ __all__ = ["HoldConfig", "MassEstimate", "HoldPrediction", "estimate_mass", "pre
 
 #: Standard gravity, m/s^2.
 GRAVITY_M_S2 = 9.80665
+#: The contact tilt's section (:func:`contact_tilt_deg`): seen points up to this far outside the opening along the
+#: closing axis still belong to it (about the depth noise at a handle's flank), metres.
+SECTION_MARGIN_M = 0.003
+#: Fewest seen points for a section's circle fit (a handle's flank seen over a few millimetres).
+MIN_SECTION_POINTS = 20
+#: A fitted circle counts only when its radius is at most this share of half the opening (the pads close on it;
+#: the share allows the opening's margin to be measured short).
+MAX_SECTION_RADIUS_SHARE = 1.2
 #: Largest margin reported (records and descriptors are JSON: a grasp with no load about an axis has an infinite
 #: ratio there, and a margin this large says no more than "far from slipping").
 MARGIN_CAP = 1000.0
@@ -286,6 +294,12 @@ def contact_tilt_deg(local_points_m: NDArray[np.float64], width_m: float, grippe
                      max_rms_m: float) -> float:
     """How far a grasp's contacts face back towards the palm, from a round section (module docstring, step 4).
 
+    The section is the seen points within half a finger's width across the jaws, within the opening (plus
+    :data:`SECTION_MARGIN_M`) along the closing axis, from the palm end of the pads to one finger length beyond
+    the tips, in the approach-closing plane. An algebraic least-squares circle (``x^2 + y^2 = 2 a x + 2 b y + c``)
+    is fitted to it; with centre ``(a, b)`` beyond the tips (``a > 0``), radius ``r`` and an RMS residual within
+    ``max_rms_m``, the tilt is ``asin(a / r)``.
+
     Parameters
     ----------
     local_points_m : numpy.ndarray, shape (N, 3)
@@ -300,18 +314,19 @@ def contact_tilt_deg(local_points_m: NDArray[np.float64], width_m: float, grippe
     -------
     float
         ``theta`` in degrees, [0, 90]; 0 when the section is not round, not seen well enough (fewer than
-        20 points), or its centre does not lie beyond the fingertips.
+        :data:`MIN_SECTION_POINTS` points), or its centre does not lie beyond the fingertips.
     """
     pts = np.asarray(local_points_m, dtype=np.float64).reshape(-1, 3)
-    section = pts[(np.abs(pts[:, 2]) <= gripper.finger_width_m / 2) & (np.abs(pts[:, 1]) <= width_m / 2 + 0.003)
+    section = pts[(np.abs(pts[:, 2]) <= gripper.finger_width_m / 2)
+                  & (np.abs(pts[:, 1]) <= width_m / 2 + SECTION_MARGIN_M)
                   & (pts[:, 0] >= -gripper.finger_length_m) & (pts[:, 0] <= gripper.finger_length_m)][:, :2]
-    if len(section) < 20:
+    if len(section) < MIN_SECTION_POINTS:
         return 0.0
     # algebraic circle fit: x^2 + y^2 = 2 a x + 2 b y + c, r^2 = c + a^2 + b^2
     design = np.column_stack([2 * section, np.ones(len(section))])
     (a, b, c), *_ = np.linalg.lstsq(design, (section ** 2).sum(axis=1), rcond=None)
     radius = math.sqrt(max(float(c + a * a + b * b), 0.0))
-    if not 0.0 < radius <= 1.2 * width_m / 2 or a <= 0:
+    if not 0.0 < radius <= MAX_SECTION_RADIUS_SHARE * width_m / 2 or a <= 0:
         return 0.0
     rms = float(np.sqrt(np.mean((np.hypot(section[:, 0] - a, section[:, 1] - b) - radius) ** 2)))
     if rms > max_rms_m:
