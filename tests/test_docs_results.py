@@ -163,7 +163,8 @@ def test_an_every_candidate_hold_table_is_read_per_task_overall_and_first_ranked
     def cell(a, b, c, d):
         return {"predicted_hold": {"held": a, "dropped": b}, "predicted_slip": {"held": c, "dropped": d}}
 
-    data = {"by_task": {"hammer_nail": cell(10, 2, 0, 3)}, "overall": cell(10, 2, 0, 3), "first_ranked": cell(4, 1, 0, 0)}
+    data = {"by_task": {"hammer_nail": cell(10, 2, 0, 3)}, "overall": cell(10, 2, 0, 3),
+            "first_ranked": cell(4, 1, 0, 0)}
     header = ["task", "predicted hold, held", "predicted hold, dropped", "predicted slip, held",
               "predicted slip, dropped", "slips caught"]
     right = [header, ["hammer_nail", "10", "2", "0", "3", "3/5"], ["overall", "10", "2", "0", "3", "-"],

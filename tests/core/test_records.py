@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -70,7 +72,10 @@ def test_descriptor_validation():
                       hold_limiting="torsion", com_offset_m=0.04)
     assert (held.predicted_hold, held.hold_margin, held.hold_limiting, held.com_offset_m) == (True, 2.5, "torsion",
                                                                                              0.04)
-    for name, bad in (("hold_margin", -1.0), ("com_offset_m", float("nan")), ("hold_limiting", "gravity")):
+    assert held.contact_tilt_deg is None
+    assert dataclasses.replace(held, contact_tilt_deg=31.5).contact_tilt_deg == 31.5
+    for name, bad in (("hold_margin", -1.0), ("com_offset_m", float("nan")), ("hold_limiting", "gravity"),
+                      ("contact_tilt_deg", -2.0), ("contact_tilt_deg", 95.0)):
         with pytest.raises(InputError, match=name):
             Descriptor(1, (1, 2), 0.5, 10.0, "neutral", 0.1, "upper", **{name: bad})
     covering = Descriptor(1, (1, 2), 0.5, 10.0, "neutral", 0.1, "upper", covers=["top", "spout-like protrusion"])

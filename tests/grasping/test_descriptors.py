@@ -59,6 +59,11 @@ def test_hand_made_poses(observation):
     assert "keep_free_clearance_cm" not in table[0]  # nothing kept free was measured
     measured = descriptor_table((dataclasses.replace(d[0], keep_free_clearance_m=0.0234),))
     assert measured[0]["keep_free_clearance_cm"] == 2.3
+    assert "contact_tilt_deg" not in table[0]  # the hold model did not run
+    slipping = dataclasses.replace(d[0], predicted_hold=False, hold_margin=0.4, hold_limiting="torsion",
+                                   contact_tilt_deg=33.26)
+    modelled = descriptor_table((slipping,))
+    assert modelled[0]["contact_tilt_deg"] == 33.3 and modelled[0]["predicted_hold"] is False
 
 
 def test_descriptor_input_checks(observation):

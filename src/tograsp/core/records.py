@@ -236,6 +236,11 @@ class Descriptor:
         (too few seen points between the pads).
     com_offset_m : float or None
         Distance from the fingertip centre to the estimated centre of mass, metres.
+    contact_tilt_deg : float or None
+        How far the pads' contacts face back towards the palm (a round section centred beyond
+        the fingertips; :func:`tograsp.grasping.hold.contact_tilt_deg`), degrees in [0, 90];
+        0 where no such section is seen, None when the hold model did not run. The hold
+        margin already includes it.
     covers : tuple of str
         Labels of the part candidates to keep free that the hand lies above (a ray up from one
         of their seen points meets it: :func:`tograsp.grasping.region.hand_above`); empty when
@@ -256,6 +261,7 @@ class Descriptor:
     hold_limiting: str | None = None
     com_offset_m: float | None = None
     covers: tuple[str, ...] = ()
+    contact_tilt_deg: float | None = None
 
     def __post_init__(self) -> None:
         set_field(self, "covers", _check_texts(self.covers, "covers"))
@@ -290,6 +296,11 @@ class Descriptor:
                 set_field(self, name, number)
         if self.hold_limiting not in (None, *_HOLD_LIMITS):
             raise InputError(describe("hold_limiting", f"one of {_HOLD_LIMITS} or None", repr(self.hold_limiting)))
+        if self.contact_tilt_deg is not None:
+            tilt_deg = float(check_finite(self.contact_tilt_deg, "contact_tilt_deg", ()))
+            if not 0.0 <= tilt_deg <= 90.0:
+                raise InputError(describe("contact_tilt_deg", "an angle in [0, 90] degrees, or None", tilt_deg))
+            set_field(self, "contact_tilt_deg", tilt_deg)
 
 
 @dataclass(frozen=True)
