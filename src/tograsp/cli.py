@@ -597,7 +597,6 @@ def _cmd_bench_holds(args: argparse.Namespace) -> int:
         pipeline = replace(pipeline, hold=replace(pipeline.hold, round_fit_rms_m=None))
     result = run_holds_benchmark(HoldsBenchConfig(trials=args.trials, seed=seed, split=args.split,
                                                   candidates=args.candidates, group=args.group, pipeline=pipeline))
-    result["config"]["contact_tilt"] = not args.no_contact_tilt
 
     def line(name: str, table: dict[str, Any]) -> str:
         hold, slip = table["predicted_hold"], table["predicted_slip"]

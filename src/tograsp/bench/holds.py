@@ -23,6 +23,7 @@ from collections import Counter
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from tograsp.bench.protocol import confusion_cells
 from tograsp.bench.tasks import judge, task_definition
 from tograsp.core.errors import InputError, describe
 from tograsp.pipeline import GROUPS, PipelineConfig, group_config, select_grasp
@@ -87,8 +88,7 @@ def confusion(rows: list[dict[str, Any]]) -> dict[str, Any]:
         ``slip_precision`` (dropped / predicted to slip); a share is None where its denominator is 0.
     """
     judged = [r for r in rows if r["predicted_hold"] is not None]
-    table = {f"predicted_{p}": {o: sum(r["predicted_hold"] is (p == "hold") and r["held"] is (o == "held")
-                                       for r in judged) for o in ("held", "dropped")} for p in ("hold", "slip")}
+    table = confusion_cells([(r["predicted_hold"], r["held"]) for r in judged])
     caught = table["predicted_slip"]["dropped"]
     dropped = caught + table["predicted_hold"]["dropped"]
     flagged = caught + table["predicted_slip"]["held"]
@@ -138,7 +138,8 @@ def run_holds_benchmark(config: HoldsBenchConfig | None = None) -> dict[str, Any
                                                                                      cfg.candidates))
     wrong = [r for r in rows if r["predicted_hold"] is not None and r["predicted_hold"] is not r["held"]]
     return {"config": {"tasks": list(cfg.tasks), "trials": cfg.trials, "seed": cfg.seed, "split": cfg.split,
-                       "candidates": cfg.candidates, "group": cfg.group, "camera": cfg.camera},
+                       "candidates": cfg.candidates, "group": cfg.group, "camera": cfg.camera,
+                       "contact_tilt": cfg.pipeline.hold.round_fit_rms_m is not None},
             "overall": confusion(rows),
             "by_task": {t: confusion([r for r in rows if r["task"] == t]) for t in cfg.tasks},
             "first_ranked": confusion([r for r in rows if r["rank"] == 0]),

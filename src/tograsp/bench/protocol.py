@@ -224,6 +224,14 @@ def _predicted_hold(selection: Any) -> dict[str, Any]:
             "hold_limited_by": None if d is None else d.hold_limiting}
 
 
+def confusion_cells(verdicts: list[tuple[bool, bool]]) -> dict[str, dict[str, int]]:
+    """The 2 x 2 table of (predicted to hold, held) pairs: ``{"predicted_hold": {"held": n, "dropped": n},
+    "predicted_slip": {...}}``."""
+    return {f"predicted_{p}": {o: sum(predicted is (p == "hold") and held is (o == "held")
+                                      for predicted, held in verdicts)
+                               for o in ("held", "dropped")} for p in ("hold", "slip")}
+
+
 def hold_confusion(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Predicted hold / slip against held / dropped, over the rows whose first grasp was executed and judged.
 
@@ -234,8 +242,7 @@ def hold_confusion(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "agreement": share or None}``.
     """
     judged = [r for r in rows if r.get("first_held") is not None and r.get("predicted_hold") is not None]
-    table = {f"predicted_{p}": {o: sum((r["predicted_hold"] is (p == "hold")) and (r["first_held"] is (o == "held"))
-                                       for r in judged) for o in ("held", "dropped")} for p in ("hold", "slip")}
+    table = confusion_cells([(r["predicted_hold"], r["first_held"]) for r in judged])
     agree = table["predicted_hold"]["held"] + table["predicted_slip"]["dropped"]
     return {**table, "executed": len(judged), "agreement": agree / len(judged) if judged else None}
 
