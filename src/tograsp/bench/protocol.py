@@ -31,7 +31,7 @@ from tograsp.bench.tasks import judge, task_definition
 from tograsp.core.errors import InputError, describe
 from tograsp.execution.routine import execute_ranked
 from tograsp.grasping.kinematics import arm_preset
-from tograsp.pipeline import GROUPS, PipelineConfig, group_config, select_grasp_views
+from tograsp.pipeline import GROUPS, PipelineConfig, Selection, group_config, select_grasp_views
 
 __all__ = ["GROUPS", "FAILURE_MODES", "ProtocolConfig", "run_protocol", "why_not_executed"]
 
@@ -121,7 +121,7 @@ def _arm_counts(selection: Any) -> tuple[int, int]:
     return (int(result.checked), int(result.feasible)) if result is not None else (0, 0)
 
 
-def why_not_executed(selection: Any) -> str:
+def why_not_executed(selection: Selection) -> str:
     """The failure reason of a trial that executed nothing: why no candidate was left, or what the critic said.
 
     When the critic rejected every candidate, its per-candidate analysis is quoted (e.g. "1: rejected (task) -
