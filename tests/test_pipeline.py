@@ -860,6 +860,7 @@ def test_in_clutter_a_stored_experience_recognises_the_target_the_reasoner_decli
     assert "no candidate clearly looks like a mug" in stage.output["reasoning"] and stage.output["scores"]
     assert stage.output["target_id"] == target and stage.output["recognised_by"] == taught[0].experience_id
     assert taught[0].experience_id in stage.output["recognition"] and stage.backend.endswith(f"experience:{image.name}")
+    assert "by its look and size" in stage.output["recognition"]  # the reasoner's size cue weighed with the look
     assert "objects" not in selection.record.fallbacks
     np.testing.assert_array_equal(selection.target_mask, objects.mask_of(target))
     off = select_grasp(observation, "Pour water from the mug.", replace(config, recognise_objects=False),
@@ -871,6 +872,30 @@ def test_in_clutter_a_stored_experience_recognises_the_target_the_reasoner_decli
     declined = select_grasp(observation, "Pour water from the mug.", config, recaller=only_box)
     assert "no stored experience shows a mug" in declined.record.fallbacks["objects"]  # then the reasoner chose
     assert declined.record.stage("objects").output["recognised_by"] is None
+
+
+def test_recognition_decides_first_and_the_reasoner_only_where_it_declines_when_asked(offline_embedders):
+    from tests.memory.helpers import experience
+    from tograsp.perception.tabletop import segment_tabletop
+    from tograsp.sim.world import SceneConfig, SimWorld
+
+    with SimWorld.from_seed(1, "kettle", scene=SceneConfig(family="kettle", clutter=True)) as world:
+        observation = world.render("angled").observation
+    objects = segment_tabletop(observation).objects
+    text, image = offline_embedders
+    # a person said "this is the kettle" of candidate 6 and "this is the box" of candidate 2
+    taught = [experience(target_object=name, image_embedding=image.embed(observation.rgb, objects.mask_of(cid)),
+                         image_embedder=image.name) for name, cid in (("kettle", 6), ("box", 2))]
+    recaller = _recaller(*taught, text=text, image=image)
+    config = _config(observation, semantic_isolation=True, memory=True)
+    assert config.recognise_first
+    first = select_grasp(observation, "Pour water from the kettle.", config, recaller=recaller).record.stage("objects")
+    assert first.output["reasoning"].startswith("candidate 1 is most probably the kettle by its shape and size")
+    assert first.output["target_id"] == 6 and first.output["recognised_by"] == taught[0].experience_id
+    later = select_grasp(observation, "Pour water from the kettle.", replace(config, recognise_first=False),
+                         recaller=recaller).record.stage("objects")
+    assert later.output["target_id"] == 1 and later.output["recognised_by"] is None  # the reasoner chose: it stands
+    assert later.output["recognition"] == ""
 
 
 def test_a_second_camera_decides_when_the_first_cannot_see_the_kettles_handle():

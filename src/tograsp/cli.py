@@ -570,9 +570,11 @@ def _cmd_bench_clutter(args: argparse.Namespace) -> int:
                   for variant, row in result["target_choice"].items()]
     if result.get("taught"):
         taught = result["taught"]
-        lines.append(f"taught ({taught['views_per_family']} view(s) a family, {taught['embedder']}) chose "
-                     f"{taught['chose']}, correct {taught['correct']} (ceiling {taught['ceiling']}); then the reasoner "
-                     f"where it declines: correct {taught['then_reasoner']['correct']}")
+        for variant, row in taught["readings"].items():
+            lines.append(f"taught {variant:<6} ({taught['views_per_family']} view(s) a family, {taught['embedder']}) "
+                         f"by look: correct {row['look']['correct']}, by look and size: correct "
+                         f"{row['look_and_size']['correct']} (chose {row['look_and_size']['chose']}); the reasoner, "
+                         f"then look and size: correct {row['reasoner_then_look_and_size']['correct']}")
     return _bench_report(args, result, args.per_trial, lines)
 
 

@@ -92,7 +92,7 @@ from tograsp.reasoning.knowledge import (
     part_cue,
     touch_only_cues,
 )
-from tograsp.reasoning.objects import ObjectChoice, ObjectSize
+from tograsp.reasoning.objects import ObjectChoice, ObjectSize, size_likelihoods
 from tograsp.reasoning.reasoners import Critic, Reasoner
 from tograsp.reasoning.rule_critic import RuleCriticConfig
 from tograsp.reasoning.select import part_roles_by_label
@@ -104,7 +104,7 @@ if TYPE_CHECKING:
     from tograsp.memory.retrieval import Recaller
 
 __all__ = ["GROUPS", "PipelineConfig", "Selection", "group_config", "select_grasp", "select_grasp_views",
-           "execute_selection"]
+           "execute_selection", "measure_object_candidates"]
 
 logger = logging.getLogger(__name__)
 
@@ -132,17 +132,21 @@ class PipelineConfig:
         region (needs a ``recaller`` in :func:`select_grasp`); an activated exemplar's
         part cue replaces the rule reasoner's.
     recognise_objects : bool
-        With ``memory`` and several object candidates, when the reasoner declines to choose the
-        target, recognise it among them by the stored experiences' object images
-        (:meth:`tograsp.memory.retrieval.Recaller.recognise`: each candidate takes the name of its
-        nearest exemplar). The record's objects stage says what recognition found (``recognition``)
-        and which experience recognised the target (``recognised_by``). The reasoner goes first
-        because a store rarely holds every object on the table: a candidate nearest to the target's
-        exemplar among the few objects taught may be none of them (on the S2 test scenes, with the
-        knife and fork experiences of its base, recognition first lost 5 of 55 grasps); on the clutter
-        tune split with every family taught, the reasoner first gives 26 of 45 right targets,
-        recognition first 27, the reasoner alone 20 (``tograsp bench clutter --split tune
-        --taught-views 1``).
+        With ``memory`` and several object candidates, recognise the target among them by the
+        stored experiences' object images and the candidates' sizes
+        (:meth:`tograsp.memory.retrieval.Recaller.recognise`: a naive-Bayes choice over the taught
+        names, the look and the size reasoner's size cue together). The record's objects stage says
+        what recognition found (``recognition``) and which experience recognised the target
+        (``recognised_by``).
+    recognise_first : bool
+        Recognition decides first and the reasoner's choice stands only where recognition declines
+        (off: recognition only where the reasoner declines). Chosen on tune scenes: on the clutter
+        benchmark's tune split with every family taught, first 31 of 45 right targets, where the
+        reasoner declines 30 (the reasoner alone 20); on Hi-RAGrasp's experiment (``tograsp bench s2
+        --split tune --trials 10``, a knife and fork experience base) 29 and 28 of 80 grasps with
+        memory, 25 without. With the nearest-exemplar rule before the twelfth sitting, recognition
+        first had lost 5 of 55 S2 test grasps; with the target's exemplars alone in the store
+        recognition declines (every candidate would look like it).
     recognition : RecognitionConfig
         Settings of that recognition.
     critic_backend : str
@@ -222,6 +226,7 @@ class PipelineConfig:
     critic: bool = False
     memory: bool = False
     recognise_objects: bool = True
+    recognise_first: bool = True
     recognition: RecognitionConfig = field(default_factory=RecognitionConfig)
     critic_backend: str = "rule"
     reasoner_backend: str = "rule"
@@ -681,7 +686,7 @@ class _SceneObjects:
 
 def _isolate_objects(slot: _Slot, observation: Observation, task: TaskSpec | None, instruction: str,
                      cfg: PipelineConfig, reasoner: Reasoner, recaller: Recaller | None = None) -> _SceneObjects:
-    """Stage 2: object candidates and the target among them (by experience where the reasoner declines)."""
+    """Stage 2: object candidates and the target among them (the reasoner, and recognition by experience)."""
     from tograsp.backends import backend_instance
 
     segmenter = backend_instance("object_segmenter", cfg.object_segmenter,
@@ -698,17 +703,18 @@ def _isolate_objects(slot: _Slot, observation: Observation, task: TaskSpec | Non
     if not object_mask.any():
         slot.fall_back("nothing stands on the table; proposing on the whole scene")
     elif len(objects) > 1:
-        step = reasoner.choose_object(task, instruction, objects, draw_marks(observation.rgb, objects),
-                                      _object_sizes(observation, objects, table_z, cfg.parts))
+        sizes = _object_sizes(observation, objects, table_z, cfg.parts)
+        step = reasoner.choose_object(task, instruction, objects, draw_marks(observation.rgb, objects), sizes)
         choice: ObjectChoice = step.result
         if step.prompts:
             slot.backend = f"{cfg.object_segmenter}+{reasoner.name}"
         slot.model_step(step.prompts, step.raw_replies, step.fallback_reason)
         result = dataclasses.replace(result, scores={str(k): v for k, v in choice.scores.items()},
                                      reasoning=choice.reasoning, problems=step.problems)
-        if (choice.target_id is None and cfg.memory and cfg.recognise_objects and recaller is not None
-                and task is not None):  # the reasoner declined: the taught objects may still tell
-            recognised = recaller.recognise(task.target_object, observation.rgb, objects.masks, cfg.recognition)
+        if ((choice.target_id is None or cfg.recognise_first) and cfg.memory and cfg.recognise_objects
+                and recaller is not None and task is not None):  # the taught objects may tell (or tell better)
+            recognised = recaller.recognise(task.target_object, observation.rgb, objects.masks, cfg.recognition,
+                                            [size_likelihoods(task.target_object, size) for size in sizes])
             result = dataclasses.replace(result, recognition=recognised.reason)
             if recognised.chosen is not None:
                 slot.backend += f"+experience:{recaller.image_embedder.name}"
@@ -731,6 +737,27 @@ def _isolate_objects(slot: _Slot, observation: Observation, task: TaskSpec | Non
     slot.result = result
     top_z = _object_top_z(observation, object_mask, table_z)
     return _SceneObjects(segmentation, len(objects), object_mask, target_mask, table_z, top_z)
+
+
+def measure_object_candidates(observation: Observation, segmentation: TabletopSegmentation,
+                              parts: PartsConfig | None = None) -> list[ObjectSize]:
+    """What the objects stage tells its reasoner about each object candidate of ``segmentation``.
+
+    Parameters
+    ----------
+    observation : Observation
+    segmentation : TabletopSegmentation
+        The object segmenter's result on ``observation`` (its table plane gives the heights).
+    parts : PartsConfig, optional
+        The measuring settings (the pipeline's ``parts``).
+
+    Returns
+    -------
+    list of ObjectSize
+        One per candidate, in order; a candidate too small to measure reads as a 0 m upright object.
+    """
+    return _object_sizes(observation, segmentation.objects, _table_z(observation, segmentation),
+                         parts or PartsConfig())
 
 
 def _object_sizes(observation: Observation, objects: Candidates, table_z: float, parts: PartsConfig

@@ -9,6 +9,7 @@ import pytest
 
 from tograsp.bench.clutter import ClutterBenchConfig, instance_scores
 from tograsp.core.errors import InputError
+from tograsp.memory.recognition import RecognitionConfig
 
 
 def _instances() -> np.ndarray:
@@ -135,17 +136,24 @@ def test_taught_exemplars_recognise_the_target_and_are_scored_like_the_choice():
                                                       taught_views=1, taught_embedder="colour-shape"))
     taught = result["taught"]
     assert taught["views_per_family"] == 1 and taught["embedder"].startswith("colour-shape")
+    assert taught["temperature"] == RecognitionConfig().temperature
     rows = result["trials"]
-    entries = [r["taught"] for r in rows]
-    assert taught["correct"] == f"{sum(e['correct'] for e in entries)}/2"
-    assert taught["chose"] == f"{sum(e['chose'] for e in entries)}/2"
-    for row, entry in zip(rows, entries, strict=True):
-        assert entry["correct"] == (entry["chose"] and entry["iou"] > 0.5)
-        assert len(entry["labels"]) == row["before"]["candidates"]  # one label per candidate of the first reading
-        assert entry["reason"]
+    for reading in ("before", "after"):
+        entries = [r[reading] for r in rows]
+        summary = taught["readings"][reading]
+        for key, cue in (("taught", "look"), ("taught_sizes", "look_and_size")):
+            assert summary[cue]["correct"] == f"{sum(e[key]['correct'] for e in entries)}/2"
+            assert summary[cue]["chose"] == f"{sum(e[key]['chose'] for e in entries)}/2"
+        for e in entries:
+            for key in ("taught", "taught_sizes"):
+                assert e[key]["correct"] == (e[key]["chose"] and e[key]["iou"] > 0.5)
+                assert len(e[key]["labels"]) == e["candidates"]  # one label per candidate of this reading
+            assert "look and size" in e["taught_sizes"]["reason"] and "look and size" not in e["taught"]["reason"]
+        # the pipeline's order: the reasoner where it chooses, the look and size where it declines
+        fallback = sum(e["correct"] if e["chose"] else e["taught_sizes"]["correct"] for e in entries)
+        assert summary["reasoner_then_look_and_size"]["correct"] == f"{fallback}/2"
     assert set(taught["by_task"]) == {"pour_kettle", "hammer_nail"}
-    fallback = sum(r["taught"]["correct"] if r["taught"]["chose"] else r["before"]["correct"] for r in rows)
-    assert taught["then_reasoner"]["correct"] == f"{fallback}/2" and taught["then_reasoner"]["reading"] == "before"
+    assert set(taught["by_task"]["pour_kettle"]) == {"before", "after"}
     assert run_clutter_benchmark(ClutterBenchConfig(split="test", scenes=1, tasks=("cut",),
                                                     target_choice=False))["taught"] is None
     with pytest.raises(InputError, match="taught_views"):

@@ -1,4 +1,4 @@
-"""Recognising a named object among candidates by its nearest taught exemplars."""
+"""Recognising a named object among candidates by its look against the taught exemplars (and its sizes)."""
 
 from __future__ import annotations
 
@@ -18,25 +18,69 @@ EXEMPLARS = _unit([1, 0, 0], [0.9, 0.1, 0], [0, 1, 0], [0, 0, 1])
 NAMES = ("hammer", "hammer", "knife", "spoon")
 
 
-def test_the_target_is_the_candidate_nearest_its_exemplars_among_those_labelled_with_it():
+def test_the_target_is_the_candidate_most_like_its_exemplars_against_every_taught_name():
     candidates = _unit([0.1, 1, 0], [1, 0.2, 0], [0.6, 0.1, 0.8])
     found = recognise_target(candidates, EXEMPLARS, NAMES, "hammer")
     assert found.labels == ("knife", "hammer", "spoon")
     assert found.chosen == 1 and found.exemplar == 1  # the second hammer exemplar is the nearer one
-    assert "candidate 2" in found.reason
-    # the third candidate is fairly hammer-like (0.6) but nearer to the spoon: never the hammer
-    assert found.target_similarity[2] > 0.55
+    assert "candidate 2" in found.reason and "look" in found.reason
+    assert found.probabilities.sum() == pytest.approx(1.0)
+    # the third candidate is fairly hammer-like (0.6) but more spoon-like: it counts little as the hammer
+    assert found.target_similarity[2] > 0.55 and found.probabilities[2] < 0.01
 
 
-def test_no_candidate_labelled_with_the_target_is_no_choice_with_the_reason():
-    candidates = _unit([0, 1, 0], [0, 0.2, 1])
-    found = recognise_target(candidates, EXEMPLARS, NAMES, "hammer")
-    assert found.chosen is None and "no candidate is nearer to a hammer exemplar" in found.reason
+def test_looking_like_another_taught_name_counts_against_a_candidate():
+    # the first candidate is nearer to a hammer exemplar than the second, but nearer still to the knife's
+    candidates = _unit([0.6, 0.8, 0, 0], [0.55, 0.3, 0.3, 0.72])
+    exemplars = _unit([1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0])
+    sims = candidates @ exemplars.T
+    assert sims[0, 0] > sims[1, 0] and sims[0, 1] > sims[0, 0]
+    found = recognise_target(candidates, exemplars, ("hammer", "knife", "spoon"), "hammer")
+    assert found.chosen == 1 and found.probabilities[1] > 0.9
+
+
+def test_recognition_declines_when_no_candidate_is_clearly_the_target():
+    twins = _unit([0.7, 0.7, 0], [0.7, 0.7, 0])
+    found = recognise_target(twins, EXEMPLARS, NAMES, "hammer")
+    assert found.chosen is None and "no candidate clearly is the hammer" in found.reason
+    assert found.probabilities == pytest.approx([0.5, 0.5])
+    # without a look (temperature 0) and without sizes nothing tells the candidates apart either
+    blind = recognise_target(candidates := _unit([1, 0, 0], [0, 1, 0]), EXEMPLARS, NAMES, "hammer",
+                             RecognitionConfig(temperature=0.0))
+    assert blind.chosen is None and blind.probabilities == pytest.approx([0.5, 0.5])
+    assert recognise_target(candidates, EXEMPLARS, NAMES, "hammer").chosen == 0
+
+
+def test_sizes_decide_between_look_alikes_and_rule_out_what_cannot_be_the_target():
+    twins = _unit([0.7, 0.7, 0], [0.7, 0.7, 0])
+    fits = {"hammer": 2.0, "knife": 1.0, "spoon": 1.0, "box": 0.5}
+    misfits = {"hammer": 0.1, "knife": 1.0, "spoon": 1.0, "box": 0.5}
+    found = recognise_target(twins, EXEMPLARS, NAMES, "hammer", size_likelihoods=[misfits, fits])
+    assert found.chosen == 1 and "look and size" in found.reason
+    assert found.probabilities[1] == pytest.approx(20 / 21)
+    ruled_out = {**fits, "hammer": 0.0}
+    found = recognise_target(_unit([1, 0, 0], [0, 1, 0]), EXEMPLARS, NAMES, "hammer",
+                             size_likelihoods=[ruled_out, fits])
+    assert found.chosen == 1  # the hammer-looking candidate's size rules it out
+    nothing = recognise_target(twins, EXEMPLARS, NAMES, "hammer", size_likelihoods=[ruled_out, ruled_out])
+    assert nothing.chosen is None and "could be the hammer" in nothing.reason
+
+
+def test_a_name_one_cue_lacks_takes_that_cues_mean():
+    candidates = _unit([1, 0.3, 0], [0.3, 1, 0.2])
+    sizes = [{"hammer": 1.0, "knife": 3.0}, {"hammer": 2.0, "knife": 1.0}]  # no word on the spoon
+    explicit = [{**row, "spoon": float(np.mean(list(row.values())))} for row in sizes]
+    implied = recognise_target(candidates, EXEMPLARS, NAMES, "hammer", size_likelihoods=sizes)
+    stated = recognise_target(candidates, EXEMPLARS, NAMES, "hammer", size_likelihoods=explicit)
+    assert implied.probabilities == pytest.approx(stated.probabilities)
+    # a known object nobody taught (the box) looks like the taught ones on average: the choice stands
+    with_box = [{**row, "box": 1.0} for row in explicit]
+    assert recognise_target(candidates, EXEMPLARS, NAMES, "hammer", size_likelihoods=with_box).chosen == implied.chosen
 
 
 def test_a_similarity_threshold_declines_a_weak_match():
     candidates = _unit([0.6, 0.5, 0.5])
-    assert recognise_target(candidates, EXEMPLARS, NAMES, "hammer").chosen == 0
+    assert recognise_target(candidates, EXEMPLARS, NAMES, "hammer").chosen == 0  # the only candidate
     strict = recognise_target(candidates, EXEMPLARS, NAMES, "hammer", RecognitionConfig(min_similarity=0.9))
     assert strict.chosen is None and "below the 0.90 required" in strict.reason
 
@@ -48,6 +92,12 @@ def test_bad_input_is_refused():
         recognise_target(np.zeros((1, 2)), EXEMPLARS, NAMES, "hammer")
     with pytest.raises(ConfigError, match="min_similarity"):
         RecognitionConfig(min_similarity=2.0)
+    with pytest.raises(ConfigError, match="temperature"):
+        RecognitionConfig(temperature=-1.0)
+    with pytest.raises(ConfigError, match="min_probability"):
+        RecognitionConfig(min_probability=0.0)
+    with pytest.raises(InputError, match="size likelihoods"):
+        recognise_target(_unit([1, 0, 0]), EXEMPLARS, NAMES, "hammer", size_likelihoods=[{}, {}])
     empty = recognise_target(np.zeros((0, 3)), EXEMPLARS, NAMES, "hammer")
     assert empty.chosen is None and empty.labels == ()
 

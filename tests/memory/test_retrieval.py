@@ -298,8 +298,11 @@ def test_the_targets_exemplars_alone_recognise_nothing(backend):
     found = _recognise(backend, hammers, [unit(0.1), unit(0.95)])
     assert found.chosen is None and "no other object taught" in found.reason
     knife = experience(target_object="knife", image_embedding=unit(0.0))
-    found = _recognise(backend, [*hammers, knife], [unit(0.1), unit(0.2)])  # both look like the knife
-    assert found.chosen is None and "no candidate is nearer to a hammer exemplar" in found.reason
+    found = _recognise(backend, [*hammers, knife], [unit(0.1), unit(0.1)])  # two knife-like look-alikes
+    assert found.chosen is None and "no candidate clearly is the hammer" in found.reason
+    # the choice is relative: of two knife-like candidates the less knife-like is the hammer when clearly so
+    found = _recognise(backend, [*hammers, knife], [unit(0.1), unit(0.3)])
+    assert found.labels == ("knife", "knife") and found.chosen == 1 and found.probabilities[1] > 0.6
 
 
 @pytest.mark.parametrize("search", ["index", "scan"])

@@ -28,11 +28,13 @@ ceiling counts scenes where some candidate has IoU > ``success_iou`` with the ta
 (c) Taught objects (``taught_views`` > 0). A person has taught every family of the generator
 by ``taught_views`` corrections ("this is the hammer") on single-object views of the **tune**
 split (seeds 0 ..., the object cut out by the simulator's mask, as the correction page's
-chosen candidate would be); the first reading's candidates of each scene are then recognised by
-their nearest exemplar (:func:`tograsp.memory.recognition.recognise_target`, image embedder
-``taught_embedder``), scored as in (b): ``taught`` in the result; ``then_reasoner`` scores the
-recognition where it chooses and the offline reasoner's choice (b, first reading) where it
-declines.
+chosen candidate would be); each reading's candidates are then recognised among the taught
+names (:func:`tograsp.memory.recognition.recognise_target`, image embedder ``taught_embedder``,
+names as the knowledge spells them) and the chosen candidate scored as in (b) (the candidate
+itself: no fragments merged): ``taught`` by the look alone, ``taught_sizes`` by the look and the
+measured sizes (those the reasoner of (b) reads: what the pipeline does by default,
+``PipelineConfig.recognise_first``); ``reasoner_then_look_and_size`` in the summary is the other
+order, the reasoner's choice (b) where it chooses and ``taught_sizes`` where it declines.
 
 The segmenter's own time per scene (process time, one core) is reported for both.
 """
@@ -56,8 +58,9 @@ from tograsp.core.observation import Observation
 from tograsp.core.records import Candidates
 from tograsp.core.stage_results import ObjectsResult
 from tograsp.memory.recognition import RecognitionConfig, recognise_target
-from tograsp.perception.tabletop import TabletopSegmenterConfig, segment_tabletop
-from tograsp.pipeline import PipelineConfig, select_grasp
+from tograsp.perception.tabletop import TabletopSegmentation, TabletopSegmenterConfig, segment_tabletop
+from tograsp.pipeline import PipelineConfig, measure_object_candidates, select_grasp
+from tograsp.reasoning.objects import ObjectSize, size_likelihoods
 
 __all__ = ["ClutterBenchConfig", "clutter_scenes", "instance_scores", "object_stage_trial", "run_clutter_benchmark"]
 
@@ -266,8 +269,9 @@ def run_clutter_benchmark(config: ClutterBenchConfig | None = None) -> dict[str,
         row: dict[str, Any] = {"task": task.name, "seed": seed, "families": families}
         for variant, pipeline in readings.items():
             start = time.process_time()
-            candidates = _segment(observation, pipeline)
+            segmentation = _segment(observation, pipeline)
             seconds = time.process_time() - start
+            candidates = segmentation.objects
             scores = instance_scores(candidates.masks, truth.instance_mask, cfg.min_instance_px, cfg.success_iou)
             entry: dict[str, Any] = {
                 "candidates": len(candidates), "segment_s": round(seconds, 4),
@@ -278,9 +282,13 @@ def run_clutter_benchmark(config: ClutterBenchConfig | None = None) -> dict[str,
             if cfg.target_choice:
                 entry.update(object_stage_trial(observation, target, task, pipeline, cfg.success_iou,
                                                 truth.instance_mask, families))
+            if teacher is not None:
+                embedded = teacher.embed(observation, candidates)
+                entry["taught"] = teacher.choose(embedded, candidates, task.family, target, cfg.success_iou)
+                entry["taught_sizes"] = teacher.choose(
+                    embedded, candidates, task.family, target, cfg.success_iou,
+                    measure_object_candidates(observation, segmentation, pipeline.parts))
             row[variant] = entry
-            if teacher is not None and "taught" not in row:  # the first reading's candidates
-                row["taught"] = teacher.choose(observation, candidates, task.family, target, cfg.success_iou)
         rows.append(row)
     names = tuple(readings)
     return {"config": {"split": cfg.split, "scenes": cfg.scenes, "tasks": list(cfg.tasks),
@@ -297,19 +305,23 @@ def run_clutter_benchmark(config: ClutterBenchConfig | None = None) -> dict[str,
                 "views_per_family": cfg.taught_views, "embedder": teacher.embedder.name,
                 "exemplars": f"tune seeds 0-{cfg.taught_views - 1}, every family",
                 "min_similarity": cfg.recognition.min_similarity,
-                **_choice_summary(rows, "taught", cfg.success_iou),
-                "then_reasoner": _taught_then_reasoner(rows, names[0]),
-                "by_task": {t: _choice_summary([r for r in rows if r["task"] == t], "taught", cfg.success_iou)
-                            for t in dict.fromkeys(r["task"] for r in rows)}},
+                "temperature": cfg.recognition.temperature, "min_probability": cfg.recognition.min_probability,
+                "readings": {v: _taught_summary(rows, v, cfg.success_iou) for v in names},
+                "by_task": {t: {v: _taught_summary([r for r in rows if r["task"] == t], v, cfg.success_iou)
+                                for v in names} for t in dict.fromkeys(r["task"] for r in rows)}},
             "trials": rows}
 
 
-def _taught_then_reasoner(rows: list[dict[str, Any]], reading: str) -> dict[str, str]:
-    """The taught recognition where it chooses, the offline reasoner's choice (``reading``) where it declines."""
+def _taught_summary(rows: list[dict[str, Any]], reading: str, success_iou: float) -> dict[str, dict[str, str]]:
+    """(c) on one reading: by look, by look and size, and the reasoner first with the look and size where it
+    declines (the pipeline's order with ``recognise_first`` off, :attr:`tograsp.pipeline.PipelineConfig`)."""
     n = len(rows)
-    chose = sum(r["taught"]["chose"] or r[reading]["chose"] for r in rows)
-    correct = sum(r["taught"]["correct"] if r["taught"]["chose"] else r[reading]["correct"] for r in rows)
-    return {"chose": f"{chose}/{n}", "correct": f"{correct}/{n}", "reading": reading}
+    entries = [r[reading] for r in rows]
+    chose = sum(e["chose"] or e["taught_sizes"]["chose"] for e in entries)
+    correct = sum(e["correct"] if e["chose"] else e["taught_sizes"]["correct"] for e in entries)
+    return {"look": _choice_summary(entries, "taught", success_iou),
+            "look_and_size": _choice_summary(entries, "taught_sizes", success_iou),
+            "reasoner_then_look_and_size": {"chose": f"{chose}/{n}", "correct": f"{correct}/{n}"}}
 
 
 class _Teacher:
@@ -324,18 +336,33 @@ class _Teacher:
         self.recognition = cfg.recognition
         views = single_object_views(object_families(), "tune", 0, cfg.taught_views, cfg.camera)
         self.exemplars = np.stack([self.embedder.embed(rgb, mask) for _, _, rgb, mask in views])
-        self.names = tuple(family for family, *_ in views)
+        self.names = tuple(knowledge_name(family) for family, *_ in views)
 
-    def choose(self, observation: Observation, candidates: Candidates, family: str, target: NDArray[np.bool_],
-               success_iou: float) -> dict[str, Any]:
-        """The recognised target among ``candidates``, scored against ``target``."""
-        embedded = (np.stack([self.embedder.embed(observation.rgb, m) for m in candidates.masks]) if len(candidates)
-                    else np.zeros((0, self.exemplars.shape[1])))
-        found = recognise_target(embedded, self.exemplars, self.names, family, self.recognition)
+    def embed(self, observation: Observation, candidates: Candidates) -> NDArray[np.float32]:
+        """The image embedding of every candidate, shape (N, D)."""
+        if not len(candidates):
+            return np.zeros((0, self.exemplars.shape[1]), np.float32)
+        return np.stack([self.embedder.embed(observation.rgb, m) for m in candidates.masks])
+
+    def choose(self, embedded: NDArray[np.float32], candidates: Candidates, family: str, target: NDArray[np.bool_],
+               success_iou: float, sizes: list[ObjectSize] | None = None) -> dict[str, Any]:
+        """The recognised target among ``candidates`` (by look, and by size when ``sizes`` are given), scored."""
+        name = knowledge_name(family)
+        found = recognise_target(embedded, self.exemplars, self.names, name, self.recognition,
+                                 size_likelihoods=None if sizes is None else
+                                 [size_likelihoods(name, size) for size in sizes])
         iou = mask_iou(candidates.masks[found.chosen], target) if found.chosen is not None else 0.0
         return {"chose": found.chosen is not None, "iou": round(iou, 4), "correct": iou > success_iou,
                 "ceiling": max((mask_iou(m, target) for m in candidates.masks), default=0.0),
                 "labels": list(found.labels), "reason": found.reason}
+
+
+def knowledge_name(family: str) -> str:
+    """The knowledge's name of a generator family (``"travel_mug"`` -> ``"travel mug"``), else the family's."""
+    from tograsp.reasoning.knowledge import find_object
+
+    known = find_object(family.replace("_", " "))
+    return known.name if known is not None else family
 
 
 def _readings(cfg: ClutterBenchConfig) -> dict[str, PipelineConfig]:
@@ -347,16 +374,16 @@ def _readings(cfg: ClutterBenchConfig) -> dict[str, PipelineConfig]:
             for variant in VARIANTS}
 
 
-def _segment(observation: Observation, pipeline: PipelineConfig) -> Candidates:
-    """The object candidates of the reading's segmenter (every object: no query for a text-prompted one)."""
+def _segment(observation: Observation, pipeline: PipelineConfig) -> TabletopSegmentation:
+    """The reading's segmentation (every object: no query for a text-prompted segmenter)."""
     if pipeline.object_segmenter == "tabletop":
-        return segment_tabletop(observation, pipeline.segmenter).objects
+        return segment_tabletop(observation, pipeline.segmenter)
     from tograsp.backends import backend_instance
 
     segmenter = backend_instance("object_segmenter", pipeline.object_segmenter,
                                  pipeline.backend_config("object_segmenter", pipeline.object_segmenter))
-    objects: Candidates = segmenter.segment(observation).objects
-    return objects
+    segmentation: TabletopSegmentation = segmenter.segment(observation)
+    return segmentation
 
 
 def _segmenter_settings(pipeline: PipelineConfig) -> Any:

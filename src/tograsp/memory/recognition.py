@@ -2,11 +2,32 @@
 
 A person who corrects a run can say which candidate *is* the named object ("this is the
 hammer"); the object's image embedding, stored with its name, is an **exemplar**. Later, among
-the object candidates of a cluttered scene, each candidate is labelled with the name of its
-nearest exemplar (cosine of the image embeddings), and the target is the candidate labelled with
-the target's name that is most similar to one of its exemplars, if that similarity reaches
-``min_similarity``. A candidate nearer to another name's exemplar is never the target, however
-large its own similarity: the exemplars of every taught name compete.
+the object candidates of a cluttered scene, the target is found as a naive-Bayes choice over the
+taught names (the same model as the size reasoner's, :mod:`tograsp.reasoning.objects`, with the
+look as one more cue):
+
+* the **look** of candidate *i* as name *k* is ``exp(temperature * s_ik)``, ``s_ik`` its largest
+  cosine similarity to one of *k*'s exemplars (a softmax over the taught names: a difference of
+  0.05 in cosine is a factor of e at the default temperature 20);
+* an object the knowledge knows but nobody taught looks to the candidate like the taught ones on
+  average: its look is ``exp(temperature * mean_k s_ik)`` (on the tune split with a tenth or a
+  third of the other families taught, this found 24 and 30 of 45 targets, the mean of the
+  taught names' looks 21 and 26);
+* optionally its **size**: the density of its measured sizes under each object's knowledge
+  (:func:`tograsp.reasoning.objects.size_likelihoods`), multiplied in; a taught name unknown to
+  the knowledge takes the mean density over the names it has, so it neither helps nor hurts;
+* a candidate's **evidence** for the target is its likelihood as the target over its mean
+  likelihood as every other name, and with exactly one target among the candidates, candidate *i*
+  is the target with probability ``E_i / sum_j E_j``; the most probable is chosen when that
+  probability reaches ``min_probability`` (and its similarity to a target exemplar
+  ``min_similarity``), else recognition declines.
+
+Every taught name competes: a candidate that looks more like another name's exemplar counts
+little as the target, but unlike a nearest-exemplar label it is not ruled out, so a tool whose
+one taught view was seen from another side can still be found by its size and what is left.
+On the clutter benchmark's tune split (one taught view a family) this found 31 of 45 targets
+with the sizes and 26 by the look alone, against 18 for the nearest-exemplar rule it replaced
+(``docs/benchmarks.md``, clutter section).
 
 Pure functions over vectors: the embeddings come from an image embedder
 (:mod:`tograsp.memory.embedders`; EfficientNet-Lite0 recognises a family's held-out view in
@@ -15,8 +36,9 @@ most cases, the silhouette-colour embedder in a third, see ``docs/benchmarks.md`
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,15 +56,31 @@ class RecognitionConfig:
     ----------
     min_similarity : float
         Least cosine similarity of the chosen candidate to one of the target's exemplars, in
-        [-1, 1]; -1 accepts the best labelled candidate whatever its similarity.
+        [-1, 1]; -1 accepts the most probable candidate whatever its similarity.
+    temperature : float
+        The look's sharpness, per unit of cosine similarity (>= 0; 0: the look says nothing).
+        Chosen on the clutter benchmark's tune split with sizes: 10, 15, 20, 30 and 40 found 28,
+        31, 31, 30 and 31 of 45 targets at ``min_probability`` 0.6.
+    min_probability : float
+        Least probability of the chosen candidate that it is the target, in (0, 1] (0.6, the size
+        reasoner's, :func:`tograsp.reasoning.objects.select_object`).
     """
 
     min_similarity: float = -1.0
+    temperature: float = 20.0
+    min_probability: float = 0.6
 
     def __post_init__(self) -> None:
         value = self.min_similarity
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not -1.0 <= value <= 1.0:
             raise ConfigError(describe("RecognitionConfig.min_similarity", "a cosine in [-1, 1]", repr(value)))
+        value = self.temperature
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1000.0:
+            raise ConfigError(describe("RecognitionConfig.temperature", "a number in [0, 1000] per unit cosine",
+                                       repr(value)))
+        value = self.min_probability
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < value <= 1.0:
+            raise ConfigError(describe("RecognitionConfig.min_probability", "a probability in (0, 1]", repr(value)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,8 +90,7 @@ class Recognition:
     Attributes
     ----------
     chosen : int or None
-        Index of the chosen candidate (None: no candidate is labelled with the target's name, or
-        none reaches ``min_similarity``).
+        Index of the chosen candidate (None: recognition declined, see ``reason``).
     labels : tuple of str
         Per candidate, the name of its nearest exemplar.
     target_similarity : numpy.ndarray of float, shape (N,)
@@ -65,6 +102,9 @@ class Recognition:
     exemplar_id : str or None
         That exemplar's ID when the exemplars have IDs (an experience's, :meth:`Recaller.recognise
         <tograsp.memory.retrieval.Recaller.recognise>`), else None.
+    probabilities : numpy.ndarray of float, shape (N,)
+        Per candidate, the probability that it is the target (module docstring; zeros when no
+        candidate could be the target).
     """
 
     chosen: int | None
@@ -73,12 +113,20 @@ class Recognition:
     exemplar: int | None
     reason: str
     exemplar_id: str | None = None
+    probabilities: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+
+
+def _filled(values: dict[str, float], names: Sequence[str]) -> NDArray[np.float64]:
+    """``values`` over ``names``, a name it lacks taking the mean of those it has (an uninformative cue)."""
+    mean = float(np.mean(list(values.values()))) if values else 1.0
+    return np.array([values.get(name, mean) for name in names], np.float64)
 
 
 def recognise_target(candidates: NDArray[np.floating], exemplars: NDArray[np.floating], names: Sequence[str],
                      target: str, config: RecognitionConfig | None = None,
-                     ids: Sequence[str] | None = None) -> Recognition:
-    """Choose the candidate that is ``target`` by its nearest exemplars; see the module docstring.
+                     ids: Sequence[str] | None = None,
+                     size_likelihoods: Sequence[Mapping[str, float]] | None = None) -> Recognition:
+    """Choose the candidate that is ``target`` by its look (and sizes); see the module docstring.
 
     Parameters
     ----------
@@ -93,6 +141,9 @@ def recognise_target(candidates: NDArray[np.floating], exemplars: NDArray[np.flo
     config : RecognitionConfig, optional
     ids : sequence of str, length M, optional
         An ID per exemplar (an experience ID), reported as ``exemplar_id`` and in the reason.
+    size_likelihoods : sequence of mappings, length N, optional
+        Per candidate, the density of its sizes under each known object, by name
+        (:func:`tograsp.reasoning.objects.size_likelihoods`); None: the look alone.
 
     Raises
     ------
@@ -104,11 +155,14 @@ def recognise_target(candidates: NDArray[np.floating], exemplars: NDArray[np.flo
     e = np.asarray(exemplars, np.float64)
     labels_all = [str(n) for n in names]
     if (c.ndim != 2 or e.ndim != 2 or c.shape[1] != e.shape[1] or len(labels_all) != len(e)
-            or (ids is not None and len(ids) != len(e))):
-        raise InputError(describe("candidates, exemplars, names, ids",
-                                  "(N, D) and (M, D) embeddings with M names (and M ids)",
+            or (ids is not None and len(ids) != len(e))
+            or (size_likelihoods is not None and len(size_likelihoods) != len(c))):
+        raise InputError(describe("candidates, exemplars, names, ids, size_likelihoods",
+                                  "(N, D) and (M, D) embeddings with M names (and M ids, N size likelihoods)",
                                   f"{c.shape}, {e.shape}, {len(labels_all)} names"
-                                  + ("" if ids is None else f", {len(ids)} ids")))
+                                  + ("" if ids is None else f", {len(ids)} ids")
+                                  + ("" if size_likelihoods is None else
+                                     f", {len(size_likelihoods)} size likelihoods")))
     is_target = np.array([n == target for n in labels_all])
     if not is_target.any():
         raise InputError(describe("target", f"one of the taught names {sorted(set(labels_all))}", repr(target),
@@ -116,22 +170,48 @@ def recognise_target(candidates: NDArray[np.floating], exemplars: NDArray[np.flo
     if len(c) == 0:
         return Recognition(None, (), np.zeros(0), None, "no object candidate to recognise")
     similarity = c @ e.T  # (N, M)
-    nearest = similarity.argmax(axis=1)
-    labels = tuple(labels_all[j] for j in nearest)
+    labels = tuple(labels_all[j] for j in similarity.argmax(axis=1))
     target_sim = np.where(is_target[None, :], similarity, -np.inf).max(axis=1)
-    labelled = np.array([label == target for label in labels])
-    if not labelled.any():
+    taught = sorted(set(labels_all))
+    known = sorted(set(taught).union(*(size_likelihoods or ())))
+    others = [k for k, name in enumerate(known) if name != target]
+    at = known.index(target)
+    evidence = np.zeros(len(c))
+    for i in range(len(c)):
+        best = {name: float(np.max(similarity[i][[n == name for n in labels_all]])) for name in taught}
+        top = max(best.values())
+        # an object nobody taught looks, to the candidate, like the taught ones on average (the mean similarity)
+        unseen = float(np.mean(list(best.values())))
+        joint = np.array([math.exp(cfg.temperature * (best.get(name, unseen) - top)) for name in known])
+        if size_likelihoods is not None:
+            joint = joint * _filled(dict(size_likelihoods[i]), known)
+        rest = float(np.mean(joint[others])) if others else 1.0
+        evidence[i] = joint[at] / max(rest, 1e-300)
+    total = float(evidence.sum())
+    cue = "look and size" if size_likelihoods is not None else "look"
+    if not np.isfinite(total) or total <= 0:
         return Recognition(None, labels, target_sim, None,
-                           f"no candidate is nearer to a {target} exemplar than to another object's "
-                           f"(nearest: {list(labels)})")
-    best = int(np.argmax(np.where(labelled, target_sim, -np.inf)))
-    if target_sim[best] < cfg.min_similarity:
+                           f"no candidate could be the {target} by its {cue} (labels by nearest exemplar: "
+                           f"{list(labels)})", probabilities=np.zeros(len(c)))
+    probabilities = evidence / total
+    best_i = int(np.argmax(probabilities))
+    described = ", ".join(f"{i + 1}: {p:.2f}" for i, p in enumerate(probabilities))
+    if probabilities[best_i] < cfg.min_probability:
         return Recognition(None, labels, target_sim, None,
-                           f"candidate {best + 1} looks most like the {target} (similarity {target_sim[best]:.2f}), "
-                           f"below the {cfg.min_similarity:.2f} required")
-    exemplar = int(np.argmax(np.where(is_target, similarity[best], -np.inf)))
+                           f"no candidate clearly is the {target} by its {cue} against the taught objects "
+                           f"(probability {described}, {cfg.min_probability:.2f} required; labels by nearest "
+                           f"exemplar: {list(labels)})", probabilities=probabilities)
+    if target_sim[best_i] < cfg.min_similarity:
+        return Recognition(None, labels, target_sim, None,
+                           f"candidate {best_i + 1} is most probably the {target} (probability "
+                           f"{probabilities[best_i]:.2f}) but its similarity {target_sim[best_i]:.2f} to the "
+                           f"{target}'s exemplars is below the {cfg.min_similarity:.2f} required",
+                           probabilities=probabilities)
+    exemplar = int(np.argmax(np.where(is_target, similarity[best_i], -np.inf)))
     exemplar_id = None if ids is None else str(ids[exemplar])
     named = f"exemplar {exemplar}" if exemplar_id is None else f"exemplar {exemplar_id}"
-    return Recognition(best, labels, target_sim, exemplar,
-                       f"candidate {best + 1} is nearest to the {target}'s {named} "
-                       f"(similarity {target_sim[best]:.2f}); labels by nearest exemplar: {list(labels)}", exemplar_id)
+    return Recognition(best_i, labels, target_sim, exemplar,
+                       f"candidate {best_i + 1} is most probably the {target} by its {cue} against the taught "
+                       f"objects (probability {described}); nearest {target} {named}, similarity "
+                       f"{target_sim[best_i]:.2f}; labels by nearest exemplar: {list(labels)}",
+                       exemplar_id, probabilities)

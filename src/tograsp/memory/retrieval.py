@@ -41,7 +41,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -157,14 +157,15 @@ class Recaller:
         return self.image_embedder.embed(rgb, mask)
 
     def recognise(self, target_object: str, rgb: NDArray[np.uint8], masks: NDArray[np.bool_],
-                  config: RecognitionConfig | None = None) -> Recognition:
+                  config: RecognitionConfig | None = None,
+                  size_likelihoods: Sequence[Mapping[str, float]] | None = None) -> Recognition:
         """Which of the object candidates ``masks`` is ``target_object``, by the stored experiences' object images.
 
         Every stored experience whose image embedding was made by this recaller's image embedder is
         an exemplar of the object it names (``target_object``: the person corrected a part of that
         object, or said which candidate it was (an object-only experience), so its crop shows it);
-        :func:`~tograsp.memory.recognition.recognise_target` labels
-        each candidate by its nearest exemplar. With no experience of the target, or only the
+        :func:`~tograsp.memory.recognition.recognise_target` weighs each candidate's look against
+        every taught name's exemplars (and its sizes, when given). With no experience of the target, or only the
         target's (no other object taught to compete: every candidate would be labelled the target),
         nothing is chosen and the reason says so.
 
@@ -176,6 +177,9 @@ class Recaller:
         masks : numpy.ndarray of bool, shape (N, H, W)
             The object candidates.
         config : RecognitionConfig, optional
+        size_likelihoods : sequence of mappings, optional
+            Per candidate, the density of its sizes under each known object
+            (:func:`tograsp.reasoning.objects.size_likelihoods`).
 
         Returns
         -------
@@ -200,7 +204,8 @@ class Recaller:
                                "other object taught, every candidate would look like it")
         embedded = (np.stack([self.embed_object(rgb, m) for m in masks]).astype(np.float64) if len(masks)
                     else np.zeros((0, matrix.shape[1])))
-        return recognise_target(embedded, matrix[keep], names, target_object, config, ids=ids)
+        return recognise_target(embedded, matrix[keep], names, target_object, config, ids=ids,
+                                size_likelihoods=size_likelihoods)
 
     def recall(self, instruction: str, target_object: str, rgb: NDArray[np.uint8], object_mask: NDArray[np.bool_],
                object_shape: str, elongation: float) -> Recall:

@@ -35,7 +35,7 @@ from tograsp.reasoning.knowledge import OBJECTS
 #: Shape match of a candidate of the other shape class (a lying tool read as standing, or back).
 _OTHER_SHAPE = 0.2
 
-__all__ = ["ObjectSize", "ObjectChoice", "plausibility", "likelihood", "select_object"]
+__all__ = ["ObjectSize", "ObjectChoice", "plausibility", "likelihood", "size_likelihoods", "select_object"]
 
 
 @dataclass(frozen=True)
@@ -125,6 +125,20 @@ def likelihood(target_object: str, size: ObjectSize) -> float:
     Returns 0 for an object without knowledge.
     """
     return _product(target_object, size, per_range_width=True)
+
+
+def size_likelihoods(target_object: str, size: ObjectSize, min_fit: float = 0.1) -> dict[str, float]:
+    """The density of ``size`` under every object the knowledge has (:func:`likelihood`), by name.
+
+    The cue the reasoner weighs, handed to another one (the recognition of taught objects,
+    :func:`tograsp.memory.recognition.recognise_target`, multiplies it with the look): the
+    target's entry is 0 where ``size`` does not fit it at all (:func:`plausibility` below
+    ``min_fit``), as in :func:`select_object`.
+    """
+    likelihoods = {name: likelihood(name, size) for name in OBJECTS}
+    if target_object in likelihoods and plausibility(target_object, size) < min_fit:
+        likelihoods[target_object] = 0.0
+    return likelihoods
 
 
 def _evidence(target_object: str, size: ObjectSize) -> float:
