@@ -91,3 +91,20 @@ def test_the_choice_probabilities_sum_to_one_and_respect_the_floor(height, lengt
     if choice.target_id is not None:
         assert choice.scores[choice.target_id] >= 0.6
         assert plausibility(task.target_object, sizes[choice.target_id - 1]) >= 0.1
+
+
+def test_size_likelihoods_are_the_reasoners_densities_and_rule_out_a_misfit_target():
+    from tograsp.reasoning.knowledge import OBJECTS
+    from tograsp.reasoning.objects import size_likelihoods
+
+    kettle_sized = ObjectSize(2, "upright", 0.17, 0.16)
+    densities = size_likelihoods("kettle", kettle_sized)
+    assert set(densities) == set(OBJECTS)
+    assert all(densities[name] == likelihood(name, kettle_sized) for name in OBJECTS)
+    assert densities["kettle"] > densities["fork"]
+    fork_sized = ObjectSize(1, "elongated", 0.01, 0.18)
+    assert plausibility("kettle", fork_sized) < 0.1
+    misfit = size_likelihoods("kettle", fork_sized)
+    assert misfit["kettle"] == 0.0 and misfit["fork"] == likelihood("fork", fork_sized) > 0
+    # the same candidate as a fork keeps its density: only the named target is ruled out
+    assert size_likelihoods("fork", fork_sized)["fork"] == misfit["fork"]
