@@ -79,6 +79,12 @@ def test_demo_then_select_on_its_scene_file(tmp_path, capsys):
     (record,) = list(read_jsonl(select_dir / "decisions.jsonl"))
     assert record.instruction == "Use the hammer to hit the nail."
     assert (select_dir / "config.resolved.json").is_file() and (select_dir / "overlay.png").is_file()
+    # the run keeps the scene it read, so the folder alone can be corrected or replayed
+    assert "scene.npz" in result["files"]
+    assert (select_dir / "scene.npz").read_bytes() == (demo_dir / "scene.npz").read_bytes()
+    assert main(["select", str(demo_dir / "scene.npz"), "Use the hammer to hit the nail.", "--out", str(demo_dir),
+                 "--json"]) in (0, 1)  # into the folder of the scene it reads: nothing copied over itself
+    assert "scene.npz" not in json.loads(capsys.readouterr().out)["files"]
 
 
 def test_select_reports_a_bad_scene_file(tmp_path, capsys):

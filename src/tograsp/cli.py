@@ -245,10 +245,13 @@ def _cmd_select(args: argparse.Namespace) -> int:
     except ToGraspError as exc:
         write_failure(args.out, exc)
         write_resolved_config(config, args.out)
+        _keep_scene(args.scene, args.out)
         raise
     written = write_selection(args.out, selection)
     write_resolved_config(config, args.out)
     written.append("config.resolved.json")
+    if _keep_scene(args.scene, args.out):  # the run folder is complete: `memory add --from`, `replay` read it
+        written.append("scene.npz")
     if args.json:
         _write_json({"decision": selection.decision, "ranked_grasps": [g.to_json() for g in selection.ranked],
                      "fallbacks": selection.record.fallbacks, "notes": list(selection.record.notes),
@@ -264,6 +267,18 @@ def _cmd_select(args: argparse.Namespace) -> int:
             sys.stdout.write(f"note: {note}\n")
         sys.stdout.write(f"wrote: {', '.join(sorted(written))} in {args.out}\n")
     return 0 if selection.ranked else 1
+
+
+def _keep_scene(scene: str, out: str) -> bool:
+    """Copy the scene file a run read into its folder as ``scene.npz`` (not over itself); True when copied."""
+    import shutil
+    from pathlib import Path
+
+    source, target = Path(scene), Path(out) / "scene.npz"
+    if target.exists() and target.resolve() == source.resolve():
+        return False
+    shutil.copyfile(source, target)
+    return True
 
 
 def _check_out_folder(out: str) -> None:
