@@ -139,7 +139,44 @@ def test_memory_add_object_stores_what_the_object_is(tmp_path, capsys):
         main([*base, "add", "--from", str(run), "--object", "1", "--part", "1", "--reason", "x"])
     assert main([*base, "list"]) == 0
     assert [row["part_role"] for row in json.loads(capsys.readouterr().out)] == ["object", "object"]
+    assert added["image_embedder"].startswith("colour-shape")  # the default image embedder
+    assert main([*base, "add", "--from", str(run), "--object", "1", "--reason", "x", "--text-embedder", "hashing",
+                 "--image-embedder", "no-such-embedder"]) == 2  # a typed error naming the registered ones
+    assert "colour-shape" in capsys.readouterr().err
 
+
+def test_memory_add_and_select_take_another_image_embedder(tmp_path, capsys):
+    pytest.importorskip("mujoco")
+    from tograsp.backends import registry
+    from tograsp.core.decision_record import read_jsonl
+
+    if not registry("image_embedder").entry("efficientnet-lite0").availability().available:
+        pytest.skip("tograsp[efficientnet] is not installed")
+    scene, db = tmp_path / "scene", str(tmp_path / "memory.db")
+    assert main(["sim", "render", "--seed", "7", "--task", "kettle", "--clutter", "--camera", "angled",
+                 "--out", str(scene)]) == 0
+    instruction, first = "Pour water from the kettle.", tmp_path / "first"
+    assert main(["select", str(scene / "scene.npz"), instruction, "--out", str(first)]) in (0, 1)
+    capsys.readouterr()
+    for candidate, name in ((1, "kettle"), (2, "cup")):  # objects.png of this scene: the kettle, then a cup
+        assert main(["memory", "--db", db, "--json", "add", "--from", str(first), "--object", str(candidate),
+                     "--name", name, "--reason", f"this is the {name}", "--text-embedder", "hashing",
+                     "--image-embedder", "efficientnet-lite0"]) == 0
+        assert json.loads(capsys.readouterr().out)["image_embedder"].startswith("efficientnet-lite0")
+
+    def objects_stage(embedder):
+        out = tmp_path / embedder
+        assert main(["select", str(scene / "scene.npz"), instruction, "--out", str(out), "--memory", db,
+                     "--text-embedder", "hashing", "--image-embedder", embedder]) in (0, 1)
+        (record,) = read_jsonl(out / "decisions.jsonl")
+        return record.stage("objects")
+
+    taught = objects_stage("efficientnet-lite0")
+    assert taught.backend.endswith("experience:efficientnet-lite0") and taught.output["recognised_by"]
+    assert taught.output["target_id"] == 1
+    other = objects_stage("colour-shape")  # the store holds no experience of this embedder
+    assert "no stored experience shows a kettle (image embedder colour-shape" in other.output["recognition"]
+    assert other.output["recognised_by"] is None
 
 def test_select_with_a_second_scene_decides_on_it_when_the_first_offers_no_grasp(tmp_path, capsys):
     pytest.importorskip("mujoco")

@@ -17,6 +17,13 @@ __all__ = ["main", "build_parser"]
 #: Choices of the --text-embedder options (see tograsp.memory.embedders.text_embedder).
 _TEXT_EMBEDDERS = ("auto", "minilm", "hashing")
 
+#: The --image-embedder default: the retrieval thresholds were chosen with it (docs/benchmarks.md).
+DEFAULT_IMAGE_EMBEDDER = "colour-shape"
+
+_IMAGE_EMBEDDER_HELP = ("image embedder of the experiences (default colour-shape, the one retrieval's thresholds were "
+                        "chosen with; efficientnet-lite0, with tograsp[efficientnet], recognises taught objects in "
+                        "clutter better); an experience is recalled only by the embedder that stored it")
+
 
 def _count(text: str) -> int:
     """An integer >= 0 (seeds)."""
@@ -136,7 +143,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     pipeline, client = _pipeline_from_args(args, config.pipeline)
     recaller = None
     if args.memory:
-        recaller = _recaller(args.memory, args.text_embedder)
+        recaller = _recaller(args.memory, args.text_embedder, args.image_embedder)
         pipeline = replace(pipeline, memory=True)
     summary = run_demo(args.out, replace(config, pipeline=pipeline, **overrides), client=client, recaller=recaller)
     task_spec = summary.get("task_spec")
@@ -175,10 +182,11 @@ def _text_embedder(name: str) -> Any:
     return backend_instance("text_embedder", name)
 
 
-def _image_embedder() -> Any:
+def _image_embedder(name: str = DEFAULT_IMAGE_EMBEDDER) -> Any:
+    """The image embedder backend ``name`` (the registry's ``image_embedder`` kind), built once."""
     from tograsp.backends import backend_instance
 
-    return backend_instance("image_embedder", "colour-shape")
+    return backend_instance("image_embedder", name)
 
 
 def _store(db: str, read_only: bool = False) -> Any:
@@ -188,10 +196,10 @@ def _store(db: str, read_only: bool = False) -> Any:
     return open_experience_store(db, read_only=read_only)
 
 
-def _recaller(db: str, text: str):
+def _recaller(db: str, text: str, image: str = DEFAULT_IMAGE_EMBEDDER):
     from tograsp.memory.retrieval import Recaller
 
-    return Recaller(_store(db), _text_embedder(text), _image_embedder())
+    return Recaller(_store(db), _text_embedder(text), _image_embedder(image))
 
 
 def _pipeline_from_args(args: argparse.Namespace, pipeline):
@@ -237,7 +245,7 @@ def _cmd_select(args: argparse.Namespace) -> int:
     config, client = _pipeline_from_args(args, config)
     recaller = None
     if args.memory:
-        recaller = _recaller(args.memory, args.text_embedder)
+        recaller = _recaller(args.memory, args.text_embedder, args.image_embedder)
         config = replace(config, memory=True)
     try:
         selection = select_grasp_views(views, _clean_text(args.instruction), config, client=client,
@@ -332,7 +340,8 @@ def _cmd_memory(args: argparse.Namespace) -> int:
             raise InputError(describe("memory serve --db", "a SQLite file", "a PostgreSQL URL",
                                       "Serve with a SQLite file, then `tograsp memory export` it and `tograsp memory "
                                       "import` the folder into the PostgreSQL store."))
-        server = CorrectionServer(args.run, args.db, _text_embedder(args.text_embedder), _image_embedder(),
+        server = CorrectionServer(args.run, args.db, _text_embedder(args.text_embedder),
+                                  _image_embedder(args.image_embedder),
                                   args.scene, args.host, args.port, allow_remote=args.allow_remote)
         sys.stdout.write(f"correction page for {args.run}: {server.url} (Ctrl-C to stop)\n")
         sys.stdout.flush()
@@ -354,11 +363,13 @@ def _cmd_memory(args: argparse.Namespace) -> int:
                 if args.name is not None and not args.name.strip():
                     raise InputError(describe("--name", "what the object is", "an empty name"))
                 experience, crop = object_correction_from_run(args.run, args.object, args.reason,
-                                                              _text_embedder(args.text_embedder), _image_embedder(),
+                                                              _text_embedder(args.text_embedder),
+                                                              _image_embedder(args.image_embedder),
                                                               args.name, args.scene, args.source)
             else:
                 experience, crop = correction_from_run(args.run, _part_ids(args.part), args.reason,
-                                                       _text_embedder(args.text_embedder), _image_embedder(),
+                                                       _text_embedder(args.text_embedder),
+                                                       _image_embedder(args.image_embedder),
                                                        args.role, args.scene, args.source)
             store.add(experience, crop)
             result: Any = _experience_row(experience)
@@ -398,7 +409,7 @@ def _cmd_memory(args: argparse.Namespace) -> int:
 def _cmd_replay(args: argparse.Namespace) -> int:
     from tograsp.replay import replay_run
 
-    recaller = _recaller(args.memory, args.text_embedder) if args.memory else None
+    recaller = _recaller(args.memory, args.text_embedder, args.image_embedder) if args.memory else None
     result = replay_run(args.run, args.scene, recaller)
     if args.json:
         _write_json({"reproduced": result.reproduced, "differences": list(result.differences),
@@ -763,6 +774,7 @@ def _add_group_arguments(parser: argparse.ArgumentParser) -> None:
                         help="recall corrected experience from this SQLite file (see `tograsp memory`)")
     parser.add_argument("--text-embedder", default="auto", choices=_TEXT_EMBEDDERS,
                         help="text embedder for --memory (auto: MiniLM when installed)")
+    parser.add_argument("--image-embedder", default=DEFAULT_IMAGE_EMBEDDER, help=_IMAGE_EMBEDDER_HELP)
     parser.add_argument("--proposer", default=None,
                         help="grasp_proposer backend (antipodal, contact_graspnet, graspnet_baseline, anygrasp or a "
                              "plug-in; its settings come from [backend_options.NAME] in --config)")
@@ -834,6 +846,7 @@ def build_parser() -> argparse.ArgumentParser:
     add.add_argument("--scene", default=None, help="scene file of the run (default: FROM/scene.npz)")
     add.add_argument("--source", default="human")
     add.add_argument("--text-embedder", default="auto", choices=_TEXT_EMBEDDERS)
+    add.add_argument("--image-embedder", default=DEFAULT_IMAGE_EMBEDDER, help=_IMAGE_EMBEDDER_HELP)
     serve = memory_commands.add_parser("serve", help="a web page to correct a run's part choice")
     serve.add_argument("--from", dest="run", required=True, help="folder of a demo or select run")
     serve.add_argument("--scene", default=None, help="scene file of the run (default: FROM/scene.npz)")
@@ -843,6 +856,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="serve a --host that is not loopback; the printed URL then carries the access token "
                             "every request needs")
     serve.add_argument("--text-embedder", default="auto", choices=_TEXT_EMBEDDERS)
+    serve.add_argument("--image-embedder", default=DEFAULT_IMAGE_EMBEDDER, help=_IMAGE_EMBEDDER_HELP)
     memory_commands.add_parser("list", help="every stored experience")
     check = memory_commands.add_parser("check", help="compare the object crops on disk with the stored rows "
                                                      "(exit status 1 when they differ)")
@@ -871,6 +885,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--scene", default=None, help="scene file of the run (default: FROM/scene.npz)")
     replay.add_argument("--memory", default=None, metavar="DB", help="the experience store, if the run used memory")
     replay.add_argument("--text-embedder", default="auto", choices=_TEXT_EMBEDDERS)
+    replay.add_argument("--image-embedder", default=DEFAULT_IMAGE_EMBEDDER, help=_IMAGE_EMBEDDER_HELP)
     replay.add_argument("--json", action="store_true")
     replay.set_defaults(handler=_cmd_replay)
 
