@@ -66,6 +66,16 @@ def test_sizes_decide_between_look_alikes_and_rule_out_what_cannot_be_the_target
     assert nothing.chosen is None and "could be the hammer" in nothing.reason
 
 
+def test_a_candidate_no_other_name_explains_does_not_overflow():
+    twins = _unit([0.7, 0.7, 0], [0.7, 0.7, 0])
+    only_hammer = {"hammer": 1e9, "knife": 0.0, "spoon": 0.0}  # every other density underflowed to 0
+    found = recognise_target(twins, EXEMPLARS, NAMES, "hammer", size_likelihoods=[only_hammer, only_hammer])
+    assert found.probabilities == pytest.approx([0.5, 0.5]) and found.chosen is None
+    ordinary = {"hammer": 1.0, "knife": 1.0, "spoon": 1.0}
+    found = recognise_target(twins, EXEMPLARS, NAMES, "hammer", size_likelihoods=[ordinary, only_hammer])
+    assert found.chosen == 1 and found.probabilities[1] == pytest.approx(1.0)
+
+
 def test_a_name_one_cue_lacks_takes_that_cues_mean():
     candidates = _unit([1, 0.3, 0], [0.3, 1, 0.2])
     sizes = [{"hammer": 1.0, "knife": 3.0}, {"hammer": 2.0, "knife": 1.0}]  # no word on the spoon

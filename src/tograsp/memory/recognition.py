@@ -176,7 +176,7 @@ def recognise_target(candidates: NDArray[np.floating], exemplars: NDArray[np.flo
     known = sorted(set(taught).union(*(size_likelihoods or ())))
     others = [k for k, name in enumerate(known) if name != target]
     at = known.index(target)
-    evidence = np.zeros(len(c))
+    log_evidence = np.full(len(c), -np.inf)  # in logs: a candidate no other name explains must not overflow
     for i in range(len(c)):
         best = {name: float(np.max(similarity[i][[n == name for n in labels_all]])) for name in taught}
         top = max(best.values())
@@ -186,14 +186,15 @@ def recognise_target(candidates: NDArray[np.floating], exemplars: NDArray[np.flo
         if size_likelihoods is not None:
             joint = joint * _filled(dict(size_likelihoods[i]), known)
         rest = float(np.mean(joint[others])) if others else 1.0
-        evidence[i] = joint[at] / max(rest, 1e-300)
-    total = float(evidence.sum())
+        if joint[at] > 0:
+            log_evidence[i] = math.log(joint[at]) - math.log(max(rest, 1e-300))
     cue = "look and size" if size_likelihoods is not None else "look"
-    if not np.isfinite(total) or total <= 0:
+    if not np.isfinite(log_evidence).any():
         return Recognition(None, labels, target_sim, None,
                            f"no candidate could be the {target} by its {cue} (labels by nearest exemplar: "
                            f"{list(labels)})", probabilities=np.zeros(len(c)))
-    probabilities = evidence / total
+    weights = np.exp(log_evidence - log_evidence.max())
+    probabilities = weights / weights.sum()
     best_i = int(np.argmax(probabilities))
     described = ", ".join(f"{i + 1}: {p:.2f}" for i, p in enumerate(probabilities))
     if probabilities[best_i] < cfg.min_probability:
