@@ -297,6 +297,7 @@ def test_the_targets_exemplars_alone_recognise_nothing(backend):
     hammers = [experience(target_object="hammer", image_embedding=unit(1.0)) for _ in range(2)]
     found = _recognise(backend, hammers, [unit(0.1), unit(0.95)])
     assert found.chosen is None and "no other object taught" in found.reason
+    assert found.probabilities.tolist() == [0.0, 0.0]  # one per candidate, as for every recognition
     knife = experience(target_object="knife", image_embedding=unit(0.0))
     found = _recognise(backend, [*hammers, knife], [unit(0.1), unit(0.1)])  # two knife-like look-alikes
     assert found.chosen is None and "no candidate clearly is the hammer" in found.reason

@@ -336,7 +336,7 @@ class _Teacher:
         self.recognition = cfg.recognition
         views = single_object_views(object_families(), "tune", 0, cfg.taught_views, cfg.camera)
         self.exemplars = np.stack([self.embedder.embed(rgb, mask) for _, _, rgb, mask in views])
-        self.names = tuple(knowledge_name(family) for family, *_ in views)
+        self.names = tuple(_knowledge_name(family) for family, *_ in views)
 
     def embed(self, observation: Observation, candidates: Candidates) -> NDArray[np.float32]:
         """The image embedding of every candidate, shape (N, D)."""
@@ -347,7 +347,7 @@ class _Teacher:
     def choose(self, embedded: NDArray[np.float32], candidates: Candidates, family: str, target: NDArray[np.bool_],
                success_iou: float, sizes: list[ObjectSize] | None = None) -> dict[str, Any]:
         """The recognised target among ``candidates`` (by look, and by size when ``sizes`` are given), scored."""
-        name = knowledge_name(family)
+        name = _knowledge_name(family)
         found = recognise_target(embedded, self.exemplars, self.names, name, self.recognition,
                                  size_likelihoods=None if sizes is None else
                                  [size_likelihoods(name, size) for size in sizes])
@@ -357,7 +357,7 @@ class _Teacher:
                 "labels": list(found.labels), "reason": found.reason}
 
 
-def knowledge_name(family: str) -> str:
+def _knowledge_name(family: str) -> str:
     """The knowledge's name of a generator family (``"travel_mug"`` -> ``"travel mug"``), else the family's."""
     from tograsp.reasoning.knowledge import find_object
 

@@ -198,10 +198,11 @@ class Recaller:
         none = np.full(len(masks), -np.inf)
         if target_object not in names:
             return Recognition(None, (), none, None, f"no stored experience shows a {target_object} "
-                               f"(image embedder {self.image_embedder.name})")
+                               f"(image embedder {self.image_embedder.name})", probabilities=np.zeros(len(masks)))
         if len(set(names)) < 2:
             return Recognition(None, (), none, None, f"only the {target_object}'s exemplars are stored: with no "
-                               "other object taught, every candidate would look like it")
+                               "other object taught, every candidate would look like it",
+                               probabilities=np.zeros(len(masks)))
         embedded = (np.stack([self.embed_object(rgb, m) for m in masks]).astype(np.float64) if len(masks)
                     else np.zeros((0, matrix.shape[1])))
         return recognise_target(embedded, matrix[keep], names, target_object, config, ids=ids,

@@ -141,11 +141,11 @@ def size_likelihoods(target_object: str, size: ObjectSize, min_fit: float = 0.1)
     return likelihoods
 
 
-def _evidence(target_object: str, size: ObjectSize) -> float:
+def _evidence(target_object: str, densities: dict[str, float]) -> float:
     """Likelihood under the target over the mean likelihood under every other known object."""
-    others = [name for name in OBJECTS if name != target_object]
-    rest = sum(likelihood(name, size) for name in others) / max(len(others), 1)
-    return likelihood(target_object, size) / max(rest, 1e-300)
+    others = [value for name, value in densities.items() if name != target_object]
+    rest = sum(others) / max(len(others), 1)
+    return densities[target_object] / max(rest, 1e-300)
 
 
 def select_object(task: TaskSpec, sizes: Sequence[ObjectSize], min_probability: float = 0.6,
@@ -174,7 +174,7 @@ def select_object(task: TaskSpec, sizes: Sequence[ObjectSize], min_probability: 
     target = task.target_object
     if target not in OBJECTS:
         return ObjectChoice(None, {s.id: 0.0 for s in sizes}, f"no size knowledge of a {target!r}")
-    evidence = {s.id: _evidence(target, s) if plausibility(target, s) >= min_fit else 0.0 for s in sizes}
+    evidence = {s.id: _evidence(target, size_likelihoods(target, s, min_fit)) for s in sizes}
     total = sum(evidence.values())
     scores = {i: round(v / total, 4) if total > 0 else 0.0 for i, v in evidence.items()}
     ranked = sorted(scores.items(), key=lambda item: (-item[1], item[0]))
