@@ -220,6 +220,24 @@ def test_the_table_seen_through_a_ring_is_not_grown_over():
     assert (mask & tab_px).sum() > 0.8 * tab_px.sum()  # the growth itself works beside the ring
 
 
+def test_the_lit_table_around_a_part_lying_in_a_shadow_is_not_grown_over():
+    # clutter tune scene 73: a fork in a kettle's shadow grew over 70 000 px of lit table, each "brighter than
+    # the table" by the shadowed ring's measure
+    from tograsp.core.observation import Observation
+    from tograsp.perception.tabletop import TabletopSegmenterConfig
+
+    obs, handle_px, blade_px = _knife_scene((200, 200, 205))
+    # a shadow wider than the 4 cm ring (about 34 px here), which the blade's tip leaves into the lit table
+    shadow = binary_dilation_px(handle_px | blade_px, 40)
+    shadow[:, np.nonzero(blade_px)[1].max() - 8:] = False
+    rgb = obs.rgb.copy()
+    rgb[shadow & ~handle_px & ~blade_px] = (90, 72, 96)  # the table's colour at 60 % of its brightness
+    shaded = Observation(rgb, obs.depth_m, obs.K, obs.T_base_from_cam, base_frame=obs.base_frame)
+    mask = segment_tabletop(shaded, TabletopSegmenterConfig(thin_rise_m=0.0, flat_objects=False)).objects.masks[0]
+    assert (mask & ~shadow & ~blade_px).sum() == 0  # the lit table is the table
+    assert (mask & blade_px).sum() > 0.8 * blade_px.sum()  # the blade, another colour, still joins
+
+
 def binary_dilation_px(mask, px):
     from scipy.ndimage import binary_dilation
 

@@ -116,7 +116,8 @@ class TabletopSegmenterConfig:
     thin_chroma_min : float
         ... and at least this far (chromaticity units, r/(r+g+b), g/(r+g+b)), ...
     thin_brighter : float
-        ... or it is brighter than the ring's median by this factor. Darker pixels of the
+        ... or it is brighter than the ring's median (the whole free table's, where that is
+        brighter: a ring in another object's shadow) by this factor. Darker pixels of the
         table's chromaticity are shadows, never object.
     thin_grow_m : float
         Farthest an object grows over differing table pixels (geodesic, metres at the table).
@@ -403,8 +404,9 @@ def grow_thin_parts(observation: Observation, masks: NDArray[np.bool_], height_m
     object, a ring of table pixels (``thin_ring_m``) gives the local table colour (median
     chromaticity and brightness, robust to the few object pixels in it). Table-height pixels
     that differ from it (chromaticity beyond ``thin_chroma_k`` MADs and ``thin_chroma_min``,
-    or brighter by ``thin_brighter``) and are connected to the object's low pixels (within
-    ``thin_seed_m`` of the table) join it, out to ``thin_grow_m``; an object's shadow
+    or brighter by ``thin_brighter`` than the ring or the whole free table, whichever is
+    brighter) and are connected to the object's low pixels (within ``thin_seed_m`` of the
+    table) join it, out to ``thin_grow_m``; an object's shadow
     (darker, the table's chromaticity) does not, nor do pixels within 2 px of its taller
     pixels (its silhouette's mixed pixels), nor the holes an object's mask encloses (the
     table seen through a nut's hole or a handle's loop would read as an open container's
@@ -447,6 +449,9 @@ def grow_thin_parts(observation: Observation, masks: NDArray[np.bool_], height_m
     free = near_table & ~union & ~binary_dilation(union & ~low, iterations=2) & ~holes
     fx = float(observation.K[0, 0])
     depth = np.where(observation.valid_depth, observation.depth_m, np.nan)
+    # a ring in another object's shadow is darker than the table: brighter than the ring is not yet brighter
+    # than the table, so the lit table around the shadow never reads as a bright part
+    lit_table = float(np.median(brightness[free])) if free.any() else 0.0
     differs = np.zeros((n, h, w), bool)
     steps = 0
     size = max(h, w)  # no ring or reach wider than the image (a near-zero depth would make them unbounded)
@@ -467,7 +472,7 @@ def grow_thin_parts(observation: Observation, masks: NDArray[np.bool_], height_m
         centre = np.median(ring_chroma, axis=0)
         spread = float(np.linalg.norm(1.4826 * np.median(np.abs(ring_chroma - centre), axis=0)))
         threshold = max(cfg.thin_chroma_k * spread, cfg.thin_chroma_min)
-        table_brightness = float(np.median(brightness[r0:r1, c0:c1][ring]))
+        table_brightness = max(float(np.median(brightness[r0:r1, c0:c1][ring])), lit_table)
         reach = int(math.ceil(min(cfg.thin_grow_m * fx / z, size)))  # growth stays within the box grown by this
         g0, g1 = max(rows.min() - reach, 0), min(rows.max() + reach + 1, h)
         e0, e1 = max(cols.min() - reach, 0), min(cols.max() + reach + 1, w)
