@@ -172,7 +172,7 @@ def test_memory_add_and_select_take_another_image_embedder(tmp_path, capsys):
         return record.stage("objects")
 
     taught = objects_stage("efficientnet-lite0")
-    assert taught.backend.endswith("experience:efficientnet-lite0") and taught.output["recognised_by"]
+    assert taught.backend.endswith("experience:efficientnet-lite0-axis") and taught.output["recognised_by"]
     assert taught.output["target_id"] == 1
     other = objects_stage("colour-shape")  # the store holds no experience of this embedder
     assert "no stored experience shows a kettle (image embedder colour-shape" in other.output["recognition"]

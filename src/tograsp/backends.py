@@ -41,6 +41,8 @@ __all__ = [
     "build_registries",
     "entry_point_backends",
     "backend_instance",
+    "parse_backend_spec",
+    "split_backend_specs",
     "clear_backend_cache",
     "experience_store_backend",
     "open_experience_store",
@@ -454,3 +456,51 @@ def reset_registries() -> None:
     """
     clear_backend_cache()
     registries.cache_clear()
+
+
+def parse_backend_spec(spec: str, what: str = "backend") -> tuple[str, dict[str, Any]]:
+    """``"name[key=value;...]"`` -> (name, settings), the way benchmarks name a backend with settings.
+
+    Values are read as TOML (numbers, ``true``/``false``, quoted strings), e.g.
+    ``contact_graspnet[width_source="network";local_regions=false]`` or
+    ``efficientnet-lite0[orientation="image"]``; a plain name has no settings.
+
+    Parameters
+    ----------
+    spec : str
+    what : str
+        What the spec names, for the error message (``"proposer"``, ``"image embedder"``).
+
+    Raises
+    ------
+    InputError
+        For a malformed spec or a value that is not TOML.
+    """
+    import tomllib
+
+    spec = spec.strip()
+    if "[" not in spec:
+        return spec, {}
+    name, _, rest = spec.partition("[")
+    if not rest.endswith("]") or not name:
+        raise InputError(describe(what, "name or name[key=value;key=value]", repr(spec)))
+    body = "\n".join(item.strip() for item in rest[:-1].split(";") if item.strip())
+    try:
+        return name.strip(), tomllib.loads(body)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(describe(f"settings of {what} {name!r}", "key=value pairs with TOML values",
+                                  repr(rest[:-1]), str(exc))) from exc
+
+
+def split_backend_specs(text: str) -> tuple[str, ...]:
+    """Split a comma-separated list of backend specs, keeping commas inside ``[...]``."""
+    specs, depth, current = [], 0, ""
+    for char in text:
+        depth += (char == "[") - (char == "]")
+        if char == "," and depth == 0:
+            specs.append(current)
+            current = ""
+        else:
+            current += char
+    specs.append(current)
+    return tuple(spec.strip() for spec in specs if spec.strip())

@@ -469,9 +469,10 @@ def _bench_report(args: argparse.Namespace, result: dict[str, Any], keep_trials:
 
 
 def _cmd_bench_proposers(args: argparse.Namespace) -> int:
-    from tograsp.bench.proposers import ProposerBenchConfig, run_proposer_benchmark, split_proposer_specs
+    from tograsp.backends import split_backend_specs
+    from tograsp.bench.proposers import ProposerBenchConfig, run_proposer_benchmark
 
-    config = ProposerBenchConfig(scenes=args.scenes, proposers=split_proposer_specs(args.proposers), seed=args.seed,
+    config = ProposerBenchConfig(scenes=args.scenes, proposers=split_backend_specs(args.proposers), seed=args.seed,
                                  open_fully=args.open_fully)
     result = run_proposer_benchmark(config)
     lines = [f"{name:<18} median {row['median_proposal_s']:.3f} s, {row['mean_candidates']:.1f} candidates, "
@@ -518,10 +519,11 @@ def _sizes(text: str) -> tuple[int, ...]:
 
 
 def _cmd_bench_image_retrieval(args: argparse.Namespace) -> int:
+    from tograsp.backends import split_backend_specs
     from tograsp.bench.image_retrieval import ImageRetrievalBenchConfig, run_image_retrieval_benchmark
 
     result = run_image_retrieval_benchmark(ImageRetrievalBenchConfig(
-        embedders=tuple(n.strip() for n in args.embedders.split(",") if n.strip()), gallery_views=args.gallery_views,
+        embedders=split_backend_specs(args.embedders), gallery_views=args.gallery_views,
         query_views=args.query_views))
     lines = [f"{name:<20} precision@1 {row['precision_at_1']}   precision@3 {row['precision_at_3']}"
              for name, row in result["embedders"].items()]
@@ -947,8 +949,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     retrieval = bench.add_parser("image-retrieval", help="image-level retrieval precision of the image embedders "
                                                          "(tune-split gallery, test-split queries)")
-    retrieval.add_argument("--embedders", default="colour-shape,efficientnet-lite0",
-                           help="comma-separated image-embedder backends (default colour-shape,efficientnet-lite0)")
+    retrieval.add_argument("--embedders",
+                           default='colour-shape,efficientnet-lite0,efficientnet-lite0[orientation="image"]',
+                           help="comma-separated image-embedder backends, each with optional settings as "
+                                "name[key=value;...] (default colour-shape, efficientnet-lite0 and "
+                                "efficientnet-lite0[orientation=\"image\"])")
     retrieval.add_argument("--gallery-views", type=_positive, default=5, help="gallery views per family (tune seeds)")
     retrieval.add_argument("--query-views", type=_positive, default=5, help="query views per family (test seeds)")
     retrieval.add_argument("--json", action="store_true")

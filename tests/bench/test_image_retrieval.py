@@ -25,3 +25,15 @@ def test_the_settings_are_checked():
         ImageRetrievalBenchConfig(gallery_views=0)
     with pytest.raises(InputError, match="at least one embedder"):
         ImageRetrievalBenchConfig(embedders=())
+
+
+def test_an_embedder_with_settings_is_compared_beside_the_default():
+    result = run_image_retrieval_benchmark(ImageRetrievalBenchConfig(
+        embedders=("colour-shape", "colour-shape[colour_weight=0.0]"), families=("hammer",), gallery_views=1,
+        query_views=1))
+    names = {spec: row["embedder"] for spec, row in result["embedders"].items()}
+    assert set(names) == {"colour-shape", "colour-shape[colour_weight=0.0]"}
+    assert names["colour-shape"] != names["colour-shape[colour_weight=0.0]"]  # the settings reached the embedder
+    with pytest.raises(InputError, match="image embedder"):
+        run_image_retrieval_benchmark(ImageRetrievalBenchConfig(embedders=("colour-shape[colour_weight=]",),
+                                                                families=("hammer",), gallery_views=1, query_views=1))

@@ -287,7 +287,7 @@ def efficientnet():
 
 
 def test_efficientnet_gives_unit_vectors_of_the_masked_object_only(efficientnet):
-    assert isinstance(efficientnet, ImageEmbedder) and efficientnet.name == "efficientnet-lite0"
+    assert isinstance(efficientnet, ImageEmbedder) and efficientnet.name == "efficientnet-lite0-axis"
     mask = t_shape()
     vector = efficientnet.embed(paint(mask), mask)
     assert vector.shape == (1280,) and vector.dtype == np.float32
@@ -306,6 +306,33 @@ def test_efficientnet_input_is_the_squared_crop_normalised_with_imagenet_statist
     assert float(batch.abs().max()) < 0.02
 
 
+def test_efficientnet_axis_aligned_input_lays_the_longest_axis_horizontal(efficientnet):
+    mask = bar()  # 70 rows x 10 columns: upright in the image
+    rgb = paint(mask, (124, 116, 104))
+    rgb[mask & (np.arange(120)[:, None] < 30)] = (250, 250, 250)  # the bar's top 10 rows: white
+    batch = efficientnet.preprocess_axis_aligned(rgb, mask)
+    assert tuple(batch.shape) == (1, 3, 224, 224)
+    bright = batch[0].mean(dim=0).numpy() > 1.0  # the white end, normalised
+    rows, cols = np.nonzero(bright)
+    # lying horizontal: the white end spans few rows about the middle and lies at one end of the columns
+    assert np.ptp(rows) < 40 and abs(rows.mean() - 112) < 10
+    assert cols.min() < 40 or cols.max() > 184
+
+
+def test_efficientnet_principal_axis_vectors_do_not_change_with_a_quarter_turn(efficientnet):
+    from tograsp.memory.embedders import EfficientNetLiteImageEmbedder, EfficientNetLiteImageEmbedderConfig
+
+    image_mode = EfficientNetLiteImageEmbedder(EfficientNetLiteImageEmbedderConfig(orientation="image"))
+    assert image_mode.name == "efficientnet-lite0"  # the vectors of earlier versions keep their name
+    t = t_shape(size=160, top=40, left=60)
+    rgb = paint(t, RED)
+    for turns in (1, 2, 3):  # the same hammer lying at another yaw, seen from above
+        mask, image = np.rot90(t, turns).copy(), np.rot90(rgb, turns).copy()
+        axis = cosine(efficientnet.embed(rgb, t), efficientnet.embed(image, mask))
+        seen = cosine(image_mode.embed(rgb, t), image_mode.embed(image, mask))
+        assert axis > 0.99 and seen < 0.95  # the network alone is not rotation invariant
+
+
 def test_efficientnet_relates_the_same_object_more_than_another(efficientnet):
     t_small, t_big, knife = t_shape(), upscale(t_shape(), 2), bar()
     a = efficientnet.embed(paint(t_small, RED), t_small)
@@ -321,6 +348,7 @@ def test_efficientnet_refuses_a_missing_weights_file_and_bad_settings(tmp_path):
 
     with pytest.raises(InputError, match="weights_path"):
         EfficientNetLiteImageEmbedder(EfficientNetLiteImageEmbedderConfig(weights_path=str(tmp_path / "none.pth")))
-    for field, value in (("input_size", 8), ("crop_margin", -0.1), ("device", ""), ("weights_path", "")):
+    for field, value in (("input_size", 8), ("crop_margin", -0.1), ("device", ""), ("weights_path", ""),
+                         ("orientation", "upright")):
         with pytest.raises(ConfigError, match=field):
             EfficientNetLiteImageEmbedderConfig(**{field: value})

@@ -35,7 +35,8 @@ class ImageRetrievalBenchConfig:
     Attributes
     ----------
     embedders : tuple of str
-        Image-embedder backend names (``tograsp doctor`` lists them), compared on the same views.
+        Image-embedder backend names (``tograsp doctor`` lists them), compared on the same views; one
+        with settings is written ``name[key=value;...]`` (:func:`tograsp.backends.parse_backend_spec`).
     families : tuple of str
         Generator families drawn.
     gallery_views : int
@@ -46,7 +47,7 @@ class ImageRetrievalBenchConfig:
         Simulated camera.
     """
 
-    embedders: tuple[str, ...] = ("colour-shape", "efficientnet-lite0")
+    embedders: tuple[str, ...] = ("colour-shape", "efficientnet-lite0", 'efficientnet-lite0[orientation="image"]')
     families: tuple[str, ...] = DEFAULT_FAMILIES
     gallery_views: int = 5
     query_views: int = 5
@@ -90,7 +91,7 @@ def run_image_retrieval_benchmark(config: ImageRetrievalBenchConfig | None = Non
     BackendUnavailableError
         When an embedder's packages are not installed.
     """
-    from tograsp.backends import backend_instance
+    from tograsp.backends import backend_instance, parse_backend_spec
 
     cfg = config or ImageRetrievalBenchConfig()
     gallery = single_object_views(cfg.families, "tune", 0, cfg.gallery_views, cfg.camera)
@@ -98,7 +99,8 @@ def run_image_retrieval_benchmark(config: ImageRetrievalBenchConfig | None = Non
     labels = np.array([family for family, *_ in gallery])
     results: dict[str, Any] = {}
     for name in cfg.embedders:
-        embedder = backend_instance("image_embedder", name)
+        backend, settings = parse_backend_spec(name, "image embedder")
+        embedder = backend_instance("image_embedder", backend, settings or None)
         stored = np.stack([embedder.embed(rgb, mask) for _, _, rgb, mask in gallery])
         top1 = top3 = 0
         by_family: dict[str, list[int]] = {}

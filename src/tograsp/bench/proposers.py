@@ -25,7 +25,7 @@ from tograsp.core.errors import InputError, describe
 from tograsp.grasping.reachability import ReachabilityConfig, apply_gate
 from tograsp.perception.tabletop import TabletopSegmenterConfig, segment_tabletop
 
-__all__ = ["ProposerBenchConfig", "run_proposer_benchmark", "parse_proposer_spec", "split_proposer_specs",
+__all__ = ["ProposerBenchConfig", "run_proposer_benchmark",
            "DEFAULT_FAMILIES"]
 
 logger = logging.getLogger(__name__)
@@ -91,42 +91,6 @@ def _summary(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def parse_proposer_spec(spec: str) -> tuple[str, dict[str, Any]]:
-    """``"name[key=value;...]"`` -> (name, settings).
-
-    Raises
-    ------
-    InputError
-        For a malformed spec or a value that is not TOML.
-    """
-    import tomllib
-
-    spec = spec.strip()
-    if "[" not in spec:
-        return spec, {}
-    name, _, rest = spec.partition("[")
-    if not rest.endswith("]") or not name:
-        raise InputError(describe("proposer", "name or name[key=value;key=value]", repr(spec)))
-    body = "\n".join(item.strip() for item in rest[:-1].split(";") if item.strip())
-    try:
-        return name.strip(), tomllib.loads(body)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(describe(f"settings of proposer {name!r}", "key=value pairs with TOML values",
-                                  repr(rest[:-1]), str(exc))) from exc
-
-
-def split_proposer_specs(text: str) -> tuple[str, ...]:
-    """Split a comma-separated list of proposer specs, keeping commas inside ``[...]``."""
-    specs, depth, current = [], 0, ""
-    for char in text:
-        depth += (char == "[") - (char == "]")
-        if char == "," and depth == 0:
-            specs.append(current)
-            current = ""
-        else:
-            current += char
-    specs.append(current)
-    return tuple(spec.strip() for spec in specs if spec.strip())
 
 
 def run_proposer_benchmark(config: ProposerBenchConfig | None = None) -> dict[str, Any]:
@@ -137,7 +101,7 @@ def run_proposer_benchmark(config: ProposerBenchConfig | None = None) -> dict[st
     dict
         ``{"config", "machine", "proposers": {name: summary}, "trials": [per scene and proposer]}``.
     """
-    from tograsp.backends import backend_instance
+    from tograsp.backends import backend_instance, parse_backend_spec
     from tograsp.sim.world import SceneConfig, SimWorld
 
     cfg = config or ProposerBenchConfig()
@@ -145,7 +109,7 @@ def run_proposer_benchmark(config: ProposerBenchConfig | None = None) -> dict[st
         raise InputError(describe("scenes", "at least 1", cfg.scenes))
     proposers = {}
     for spec in cfg.proposers:
-        name, settings = parse_proposer_spec(spec)
+        name, settings = parse_backend_spec(spec, "proposer")
         proposers[spec] = backend_instance("grasp_proposer", name, settings or None)
     rows: list[dict[str, Any]] = []
     started = time.perf_counter()
