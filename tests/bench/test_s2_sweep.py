@@ -36,14 +36,17 @@ def small():
 
 
 def test_the_defaults_are_the_papers_grid_shape_around_our_thresholds():
+    from tograsp.memory.embedders import ColourShapeImageEmbedder
+    from tograsp.memory.retrieval import resolve_image_threshold
+
     cfg = S2SweepConfig()
     assert len(cfg.grid()) == 24 and cfg.splits == ("tune", "test")
-    defaults = RetrievalConfig()
+    defaults = resolve_image_threshold(RetrievalConfig(), ColourShapeImageEmbedder())  # the sweep's embedder
     assert (defaults.text_threshold, defaults.image_threshold, defaults.instance_threshold) in {
         (r.text_threshold, r.image_threshold, r.instance_threshold) for r in cfg.grid()}
     assert defaults.gate_threshold in cfg.gate_thresholds
     assert all(r.gate_threshold == defaults.gate_threshold for r in cfg.grid())  # the grid leaves the gate alone
-    assert all(replace(r, gate_threshold=defaults.gate_threshold) == defaults for r in cfg.gates())
+    assert all(replace(r, gate_threshold=defaults.gate_threshold) == RetrievalConfig() for r in cfg.gates())
     assert grid_name(defaults) == "text 0.7 image 0.6 instance 0.5" and gate_name(defaults) == "gate 0.35"
 
 

@@ -180,8 +180,22 @@ def test_recall_reads_the_store_each_time(backend):
     store.add(experience())
     assert recaller.recall(SWEEP, "hammer", RGB, MASK, "elongated", 4.0).level == "instance"
     np.testing.assert_array_equal(recaller.embed_object(RGB, MASK), unit(1.0))
-    assert recaller.config == RetrievalConfig()
+    assert recaller.config == RetrievalConfig(image_threshold=0.6)  # an embedder without its own threshold
     store.close()
+
+
+def test_the_object_threshold_is_the_image_embedders_own_unless_given(backend):
+    from tograsp.memory.retrieval import resolve_image_threshold
+
+    class Strict(FakeImage):
+        retrieval_threshold = 0.99  # vectors on which 0.9 is not yet the same object
+
+    similar = experience(image_embedding=unit(0.92), image_embedder="fake-image")  # cosine 0.92 to the query
+    assert recall(backend, similar).level == "instance"  # 0.92 >= 0.6, the default's
+    assert recall(backend, similar, image=Strict()).level == "task"  # 0.92 < 0.99
+    assert recall(backend, similar, image=Strict(), config=RetrievalConfig(image_threshold=0.5)).level == "instance"
+    assert resolve_image_threshold(RetrievalConfig(), Strict()).image_threshold == 0.99
+    assert resolve_image_threshold(RetrievalConfig(image_threshold=0.3), Strict()).image_threshold == 0.3
 
 
 # ---------------------------------------------------------------------------------------- instance distance
@@ -234,7 +248,7 @@ def test_cascade_level_follows_the_thresholds(backend):
     @given(text=st.floats(0.0, 1.0), image=st.floats(0.0, 1.0), log_ratio=st.floats(-1.0, 1.0),
            same_shape=st.booleans(), same_label=st.booleans())
     def follows(text, image, log_ratio, same_shape, same_label):
-        cfg = RetrievalConfig()
+        cfg = RetrievalConfig(image_threshold=0.6)  # FakeImage names no threshold of its own
         e = experience(text_embedding=unit(text), image_embedding=unit(image), elongation=4.0 * math.exp(log_ratio),
                        object_shape="elongated" if same_shape else "upright",
                        target_object="hammer" if same_label else "mallet")

@@ -69,7 +69,7 @@ from tograsp.bench.stats import rate
 from tograsp.bench.tasks import TaskDefinition, task_definition
 from tograsp.core.errors import InputError, ToGraspError, describe
 from tograsp.memory.embedders import ColourShapeImageEmbedder, ImageEmbedder, TextEmbedder, text_embedder
-from tograsp.memory.retrieval import Recall, Recaller, RetrievalConfig
+from tograsp.memory.retrieval import Recall, Recaller, RetrievalConfig, resolve_image_threshold
 from tograsp.memory.store import ExperienceStore
 from tograsp.pipeline import PipelineConfig, select_grasp
 
@@ -193,8 +193,9 @@ class S2SweepConfig:
 
 
 def grid_name(retrieval: RetrievalConfig) -> str:
-    """The row name of a grid setting, e.g. ``"text 0.7 image 0.6 instance 0.5"``."""
-    return (f"text {retrieval.text_threshold:g} image {retrieval.image_threshold:g} "
+    """The row name of a grid setting, e.g. ``"text 0.7 image 0.6 instance 0.5"`` (``image auto``: the embedder's)."""
+    image = "auto" if retrieval.image_threshold is None else f"{retrieval.image_threshold:g}"
+    return (f"text {retrieval.text_threshold:g} image {image} "
             f"instance {retrieval.instance_threshold:g}")
 
 
@@ -267,6 +268,7 @@ def _sweep_scene(observation: Any, truth: Any, task: TaskDefinition, cfg: S2Swee
     """
     allowed = allowed_parts_mask(truth, task.grasp_parts)
     told = task.instruction if instruction is None else instruction
+    settings = [resolve_image_threshold(s, images) for s in settings]  # an object threshold of None: the embedder's
 
     def decide(method: str, retrieval: RetrievalConfig | None) -> tuple[float, str | None, _CapturingRecaller | None]:
         pipeline = method_config(cfg.pipeline, method)
@@ -420,7 +422,7 @@ def run_s2_sweep(config: S2SweepConfig | None = None) -> dict[str, Any]:
     cfg = config or S2SweepConfig()
     started = time.perf_counter()
     texts, images = text_embedder(cfg.text_embedder), ColourShapeImageEmbedder()
-    grid, gates = cfg.grid(), cfg.gates()
+    grid, gates = cfg.grid(), [resolve_image_threshold(r, images) for r in cfg.gates()]
     scenes = {split: list(clutter_scenes(cfg.tasks, cfg.trials * len(cfg.tasks), split, cfg.min_categories))
               for split in cfg.splits}
     rows: list[dict[str, Any]] = []
@@ -455,7 +457,7 @@ def run_s2_sweep(config: S2SweepConfig | None = None) -> dict[str, Any]:
                                   cfg.success_iou)
         return out
 
-    defaults = RetrievalConfig()
+    defaults = resolve_image_threshold(RetrievalConfig(), images)  # the object threshold of its embedder
     grid_rows = [{"name": grid_name(r), "text": r.text_threshold, "image": r.image_threshold,
                   "instance": r.instance_threshold,
                   "is_default": (r.text_threshold, r.image_threshold, r.instance_threshold)

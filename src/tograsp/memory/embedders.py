@@ -61,7 +61,12 @@ class TextEmbedder(Protocol):
 
 @runtime_checkable
 class ImageEmbedder(Protocol):
-    """Maps an object (its RGB crop and mask) to a unit vector."""
+    """Maps an object (its RGB crop and mask) to a unit vector.
+
+    An embedder may also carry ``retrieval_threshold`` (float): the least cosine at which retrieval's
+    object level takes two crops for the same object, on the scale of its own vectors
+    (:func:`tograsp.memory.retrieval.resolve_image_threshold`); without one, retrieval uses 0.6.
+    """
 
     name: str
 
@@ -294,6 +299,10 @@ class ColourShapeImageEmbedder:
     tells a hammer's T from a knife's bar or a mug's disc. The colour part is a
     hue/saturation histogram of the object's pixels, weighted by ``colour_weight``.
 
+    Its ``retrieval_threshold`` 0.6 comes from its similarities on single-object views of the tune
+    split (seeds 0-3, angled camera): the same family's 5th percentile is 0.64 (median 0.77), other
+    families' median 0.54 (95th percentile 0.78).
+
     Parameters
     ----------
     config : ColourShapeImageEmbedderConfig, optional
@@ -305,6 +314,9 @@ class ColourShapeImageEmbedder:
 
     #: The settings :func:`tograsp.backends.backend_instance` builds it from.
     config_type = ColourShapeImageEmbedderConfig
+
+    #: Retrieval's object threshold for these vectors (see the class docstring).
+    retrieval_threshold = 0.6
 
     def __init__(self, config: ColourShapeImageEmbedderConfig | None = None, *, grid_along: int | None = None,
                  grid_across: int | None = None, hue_bins: int | None = None, saturation_bins: int | None = None,
@@ -444,6 +456,11 @@ class EfficientNetLiteImageEmbedder:
 
     #: ``"efficientnet-lite0-axis"``, or ``"efficientnet-lite0"`` for the image orientation (see the config).
     name = "efficientnet-lite0-axis"
+    #: Retrieval's object threshold for these vectors: the same family's 5th-percentile similarity on the
+    #: tune split's single-object views (seeds 0-3 of 18 families, angled camera), rounded down to 0.05:
+    #: 0.556 with the principal-axis crop (median 0.75; other families' median 0.45, 95th percentile 0.69),
+    #: 0.571 with the image crop (0.72; 0.36, 0.64).
+    retrieval_threshold = 0.55
     #: Length of its vectors.
     dim = 1280
 

@@ -55,7 +55,8 @@ from tograsp.memory.index import task_key
 from tograsp.memory.recognition import Recognition, RecognitionConfig, recognise_target
 from tograsp.memory.store import ExperienceStore
 
-__all__ = ["RetrievalConfig", "Recall", "Recaller", "compare_recalls", "instance_distance"]
+__all__ = ["RetrievalConfig", "Recall", "Recaller", "compare_recalls", "instance_distance", "resolve_image_threshold",
+           "DEFAULT_IMAGE_THRESHOLD"]
 
 logger = logging.getLogger(__name__)
 
@@ -68,8 +69,11 @@ class RetrievalConfig:
     ----------
     text_threshold : float
         Least instruction similarity (the paper's tau_LAN = 0.7 with CLIP text).
-    image_threshold : float
-        Least object similarity (image embedding x label factor).
+    image_threshold : float or None
+        Least object similarity (image embedding x label factor). None (the default): the image
+        embedder's own ``retrieval_threshold`` (colour-shape 0.6, EfficientNet-Lite0 0.55; 0.6 for
+        an embedder without one), since each embedder's cosines have their own scale; the
+        :class:`Recaller` resolves it.
     label_mismatch_weight : float
         Factor on the object similarity when the object names differ, in [0, 1].
     instance_threshold : float
@@ -82,7 +86,7 @@ class RetrievalConfig:
     """
 
     text_threshold: float = 0.7
-    image_threshold: float = 0.6
+    image_threshold: float | None = None
     label_mismatch_weight: float = 0.5
     instance_threshold: float = 0.5
     gate_threshold: float = 0.35
@@ -92,6 +96,8 @@ class RetrievalConfig:
         if self.search not in ("index", "scan"):
             raise ConfigError(describe("RetrievalConfig.search", "'index' or 'scan'", repr(self.search)))
         for name in ("text_threshold", "image_threshold", "label_mismatch_weight"):
+            if name == "image_threshold" and self.image_threshold is None:
+                continue
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(describe(f"RetrievalConfig.{name}", "a number in [0, 1]", getattr(self, name)))
         for name in ("instance_threshold", "gate_threshold"):
@@ -136,6 +142,26 @@ def instance_distance(shape_a: str, elongation_a: float, shape_b: str, elongatio
     return abs(math.log(elongation_a / elongation_b))
 
 
+#: The object threshold of an image embedder that names none (the silhouette-colour embedder's).
+DEFAULT_IMAGE_THRESHOLD = 0.6
+
+
+def resolve_image_threshold(config: RetrievalConfig, image_embedder: object) -> RetrievalConfig:
+    """``config`` with its ``image_threshold`` set: as given, else the embedder's ``retrieval_threshold``.
+
+    An embedder without one gets :data:`DEFAULT_IMAGE_THRESHOLD`.
+    """
+    if config.image_threshold is not None:
+        return config
+    own = getattr(image_embedder, "retrieval_threshold", DEFAULT_IMAGE_THRESHOLD)
+    return dataclasses.replace(config, image_threshold=float(own))
+
+
+def _image_threshold(cfg: RetrievalConfig) -> float:
+    """The object threshold of a (resolved) config; an unresolved one takes :data:`DEFAULT_IMAGE_THRESHOLD`."""
+    return DEFAULT_IMAGE_THRESHOLD if cfg.image_threshold is None else cfg.image_threshold
+
+
 class Recaller:
     """Retrieval over a store with one text and one image embedder (a resource: it holds models).
 
@@ -145,12 +171,13 @@ class Recaller:
     text_embedder : TextEmbedder
     image_embedder : ImageEmbedder
     config : RetrievalConfig, optional
+        Its ``image_threshold`` of None becomes the image embedder's own (see :func:`resolve_image_threshold`).
     """
 
     def __init__(self, store: ExperienceStore, text_embedder: TextEmbedder, image_embedder: ImageEmbedder,
                  config: RetrievalConfig | None = None) -> None:
         self.store, self.text_embedder, self.image_embedder = store, text_embedder, image_embedder
-        self.config = config or RetrievalConfig()
+        self.config = resolve_image_threshold(config or RetrievalConfig(), image_embedder)
 
     def embed_object(self, rgb: NDArray[np.uint8], mask: NDArray[np.bool_]) -> NDArray[np.float32]:
         """The image embedding of the object inside ``mask``."""
@@ -262,7 +289,7 @@ class Recaller:
             rows.append({"experience_id": e.experience_id, "text": texts[e.experience_id], "image": similarity,
                          "instance": distance})
         by_id = {e.experience_id: e for e in exemplars}
-        objects = [r for r in rows if r["image"] >= cfg.image_threshold]
+        objects = [r for r in rows if r["image"] >= _image_threshold(cfg)]
         if not objects:
             return _no_object(best_text, max(r["image"] for r in rows), best.instruction, rows, cfg)
         instances = sorted((r for r in objects if r["instance"] <= cfg.instance_threshold),
@@ -331,7 +358,7 @@ class Recaller:
             return [{"experience_id": info[r][1], "text": float(text_values[i]), "image": float(similarity.values[i]),
                      "instance": float(distances[i])} for i, r in enumerate(exemplars.tolist())]
 
-        objects = everyone[similarity.at_least(everyone, cfg.image_threshold)]
+        objects = everyone[similarity.at_least(everyone, _image_threshold(cfg))]
         if not len(objects):
             top = similarity.values[similarity.first_max(everyone)]
             return _no_object(best_text, float(top), best_instruction, rows(), cfg)
