@@ -25,6 +25,10 @@ _IMAGE_EMBEDDER_HELP = ("image embedder of the experiences (default colour-shape
                         "clutter better); an experience is recalled only by the embedder that stored it")
 
 
+_BENCH_IMAGE_EMBEDDER_HELP = ("image embedder of the experiences (default colour-shape; efficientnet-lite0 with "
+                              "tograsp[efficientnet]); retrieval's object threshold is the embedder's own")
+
+
 def _count(text: str) -> int:
     """An integer >= 0 (seeds)."""
     try:
@@ -497,7 +501,7 @@ def _cmd_bench_memory(args: argparse.Namespace) -> int:
 
     result = run_memory_benchmark(MemoryBenchConfig(
         test_seeds=args.test_seeds, train_seeds=tuple(int(s) for s in args.train_seeds.split(",")),
-        text_embedder=args.text_embedder, execute=args.execute))
+        text_embedder=args.text_embedder, image_embedder=args.image_embedder, execute=args.execute))
     rows = [*result["by_task"].items(),
             ("overall", {"without_memory": result["without_memory"], "with_memory": result["with_memory"]})]
     lines = [f"{task:<24} without memory {row['without_memory']['success']} (mIoU {row['without_memory']['mIoU']:.3f})"
@@ -672,7 +676,8 @@ def _cmd_bench_s2(args: argparse.Namespace) -> int:
 
     tasks = tuple(args.tasks.split(",")) if args.tasks else S2_TASKS
     result = run_s2_benchmark(S2BenchConfig(tasks=tasks, trials=args.trials, split=args.split,
-                                            methods=tuple(args.methods.split(","))))
+                                            methods=tuple(args.methods.split(",")),
+                                            image_embedder=args.image_embedder))
     lines = [f"{method:<15} grasp success {row['grasp_success']} ({row['grasp_success_rate']['low'] * 100:.0f}-"
              f"{row['grasp_success_rate']['high'] * 100:.0f}%), task region SSR {row['task_region_ssr']}, "
              f"mIoU {row['mIoU']:.3f}" for method, row in result["methods"].items()]
@@ -932,6 +937,7 @@ def build_parser() -> argparse.ArgumentParser:
     memory_bench.add_argument("--test-seeds", type=_positive, default=5)
     memory_bench.add_argument("--train-seeds", default="100", help="comma-separated seeds for the corrections")
     memory_bench.add_argument("--text-embedder", default="auto", choices=_TEXT_EMBEDDERS)
+    memory_bench.add_argument("--image-embedder", default="colour-shape", help=_BENCH_IMAGE_EMBEDDER_HELP)
     memory_bench.add_argument("--execute", action="store_true", help="also execute and judge the grasps")
     memory_bench.add_argument("--per-trial", action="store_true", help="include every trial in the output")
     memory_bench.add_argument("--json", action="store_true")
@@ -1045,6 +1051,7 @@ def build_parser() -> argparse.ArgumentParser:
     s2.add_argument("--methods", default="object_mask,without_memory,with_memory",
                     help="comma-separated methods among object_mask, without_memory, with_memory")
     s2.add_argument("--tasks", default=None, help="comma-separated tasks (default: the paper's 8)")
+    s2.add_argument("--image-embedder", default="colour-shape", help=_BENCH_IMAGE_EMBEDDER_HELP)
     s2.add_argument("--per-trial", action="store_true", help="include every trial in the output")
     s2.add_argument("--json", action="store_true")
     s2.set_defaults(handler=_cmd_bench_s2)

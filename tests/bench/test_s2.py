@@ -56,6 +56,18 @@ def test_the_object_mask_method_grounds_the_whole_target():
     assert result["corrections"] == []  # no memory method, no corrections
 
 
+def test_the_experiences_take_the_configured_image_embedder():
+    from tograsp.backends import registry
+
+    if not registry("image_embedder").entry("efficientnet-lite0").availability().available:
+        pytest.skip("tograsp[efficientnet] is not installed")
+    assert S2BenchConfig().image_embedder == "colour-shape"  # the one retrieval's thresholds were chosen with
+    result = run_s2_benchmark(S2BenchConfig(tasks=("scoop",), trials=1, correction_seeds=(0,),
+                                            corrections_per_task=None, methods=("with_memory",),
+                                            image_embedder="efficientnet-lite0"))
+    assert result["config"]["image_embedder"] == "efficientnet-lite0-axis" and result["corrections"]
+
+
 @pytest.mark.parametrize(("kwargs", "match"), [
     ({"methods": ("anygrasp",)}, "methods"), ({"methods": ()}, "methods"), ({"tasks": ("juggle",)}, "one of"),
     ({"trials": 0}, "trials"), ({"split": "all"}, "split"), ({"correction_seeds": ()}, "correction_seeds"),

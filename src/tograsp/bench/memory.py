@@ -32,9 +32,9 @@ from tograsp.bench.tasks import TaskDefinition, judge, task_definition
 from tograsp.core.errors import InputError, describe
 from tograsp.core.stage_results import ParseResult, PartsResult, RecallResult
 from tograsp.execution.routine import execute_ranked
-from tograsp.memory.embedders import ColourShapeImageEmbedder, text_embedder
+from tograsp.memory.embedders import text_embedder
 from tograsp.memory.hitl import make_experience, object_crop
-from tograsp.memory.retrieval import Recaller, RetrievalConfig
+from tograsp.memory.retrieval import Recaller, RetrievalConfig, resolve_image_threshold
 from tograsp.memory.store import ExperienceStore
 from tograsp.pipeline import PipelineConfig, select_grasp
 
@@ -76,6 +76,9 @@ class MemoryBenchConfig:
         Simulated camera.
     text_embedder : str
         ``"auto"``, ``"minilm"`` or ``"hashing"``.
+    image_embedder : str
+        Image-embedder backend of the experiences (``"colour-shape"``, the default retrieval's thresholds
+        were chosen with, or ``"efficientnet-lite0"``); retrieval's object threshold is its own.
     retrieval : RetrievalConfig
         Thresholds.
     execute : bool
@@ -92,6 +95,7 @@ class MemoryBenchConfig:
     test_seed: int = 0
     camera: str = "angled"
     text_embedder: str = "auto"
+    image_embedder: str = "colour-shape"
     retrieval: RetrievalConfig = field(default_factory=RetrievalConfig)
     execute: bool = False
     success_iou: float = 0.5
@@ -183,6 +187,7 @@ def oracle_correction(store: ExperienceStore, task: TaskDefinition, seed: int, s
 
 def run_memory_benchmark(config: MemoryBenchConfig | None = None) -> dict[str, Any]:
     """Make the corrections, then test memory off and on; see the module docstring."""
+    from tograsp.backends import backend_instance
     from tograsp.sim.robot import SimRobot
     from tograsp.sim.world import SceneConfig, SimWorld
 
@@ -191,7 +196,8 @@ def run_memory_benchmark(config: MemoryBenchConfig | None = None) -> dict[str, A
     if unknown or cfg.test_seeds < 1 or not cfg.train_seeds:
         raise InputError(describe("tasks/test_seeds/train_seeds", f"tasks among {sorted(PARAPHRASES)}, test_seeds "
                                   ">= 1 and at least one train seed", (unknown, cfg.test_seeds, cfg.train_seeds)))
-    texts, images = text_embedder(cfg.text_embedder), ColourShapeImageEmbedder()
+    texts = text_embedder(cfg.text_embedder)
+    images = backend_instance("image_embedder", cfg.image_embedder)
     base = replace(cfg.pipeline, semantic_isolation=True, critic=True)
     corrections: list[dict[str, Any]] = []
     rows: list[dict[str, Any]] = []
@@ -245,7 +251,8 @@ def run_memory_benchmark(config: MemoryBenchConfig | None = None) -> dict[str, A
     return {
         "config": {"tasks": list(cfg.tasks), "train_seeds": list(cfg.train_seeds), "test_seeds": cfg.test_seeds,
                    "test_seed": cfg.test_seed, "camera": cfg.camera, "text_embedder": texts.name,
-                   "image_embedder": images.name, "retrieval": cfg.retrieval, "execute": cfg.execute},
+                   "image_embedder": images.name, "retrieval": resolve_image_threshold(cfg.retrieval, images),
+                   "execute": cfg.execute},
         "corrections": corrections,
         "without_memory": summary([r for r in rows if not r["memory"]]),
         "with_memory": summary([r for r in rows if r["memory"]]),

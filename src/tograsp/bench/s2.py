@@ -53,7 +53,7 @@ from tograsp.bench.stats import rate
 from tograsp.bench.tasks import TaskDefinition, task_definition
 from tograsp.core.errors import InputError, ToGraspError, describe
 from tograsp.core.stage_results import RecallResult
-from tograsp.memory.embedders import ColourShapeImageEmbedder, ImageEmbedder, TextEmbedder, text_embedder
+from tograsp.memory.embedders import ImageEmbedder, TextEmbedder, text_embedder
 from tograsp.memory.retrieval import Recaller, RetrievalConfig
 from tograsp.memory.store import ExperienceStore
 from tograsp.pipeline import PipelineConfig, execute_selection, select_grasp
@@ -103,6 +103,9 @@ class S2BenchConfig:
         Simulated camera.
     text_embedder : str
         ``"auto"``, ``"minilm"`` or ``"hashing"`` for the experiences.
+    image_embedder : str
+        Image-embedder backend of the experiences (``"colour-shape"``, the default retrieval's thresholds
+        were chosen with, or ``"efficientnet-lite0"``); retrieval's object threshold is its own.
     retrieval : RetrievalConfig
         Thresholds of the recall.
     success_iou : float
@@ -120,6 +123,7 @@ class S2BenchConfig:
     corrections_per_task: int | None = 2
     camera: str = "angled"
     text_embedder: str = "auto"
+    image_embedder: str = "colour-shape"
     retrieval: RetrievalConfig = field(default_factory=RetrievalConfig)
     success_iou: float = 0.5
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
@@ -296,9 +300,12 @@ def run_s2_benchmark(config: S2BenchConfig | None = None) -> dict[str, Any]:
     BackendUnavailableError
         Without MuJoCo (``pip install 'tograsp[sim]'``).
     """
+    from tograsp.backends import backend_instance
+
     cfg = config or S2BenchConfig()
     started = time.perf_counter()
-    texts, images = text_embedder(cfg.text_embedder), ColourShapeImageEmbedder()
+    texts = text_embedder(cfg.text_embedder)
+    images = backend_instance("image_embedder", cfg.image_embedder)
     scenes = list(clutter_scenes(cfg.tasks, cfg.trials * len(cfg.tasks), cfg.split, cfg.min_categories))
     corrections: list[dict[str, Any]] = []
     rows: list[dict[str, Any]] = []
