@@ -401,9 +401,10 @@ class EfficientNetLiteImageEmbedderConfig:
         features, so a tool lying at any yaw on the table gives nearly the same vector (the network's
         features are not rotation invariant); the embedder is named ``"efficientnet-lite0-axis"``.
         ``"image"``: the crop as the camera sees it, named ``"efficientnet-lite0"`` (the vectors of
-        earlier versions). Chosen on the clutter benchmark's tune split (one taught view a family, after
-        splitting): recognition by look alone 25 -> 32 of 45 scenes, by look and size 35 -> 35 (33 vs 31
-        before splitting); see docs/benchmarks.md.
+        earlier versions). Chosen on the clutter benchmark's tune split (one taught view a family):
+        recognition by look alone 26 -> 30 of 45 scenes before instance splitting and 25 -> 27 after, by
+        look and size 31 -> 32 before (the pipeline's default reading) and 35 -> 34 after; see
+        docs/benchmarks.md.
     """
 
     weights_path: str | None = None
