@@ -17,16 +17,14 @@ __all__ = ["main", "build_parser"]
 #: Choices of the --text-embedder options (see tograsp.memory.embedders.text_embedder).
 _TEXT_EMBEDDERS = ("auto", "minilm", "hashing")
 
-#: The --image-embedder default: the retrieval thresholds were chosen with it (docs/benchmarks.md).
+#: The --image-embedder default: the S2 thresholds were swept with it, and on tune EfficientNet is no better for
+#: memory (docs/benchmarks.md, image-level retrieval).
 DEFAULT_IMAGE_EMBEDDER = "colour-shape"
 
-_IMAGE_EMBEDDER_HELP = ("image embedder of the experiences (default colour-shape, the one retrieval's thresholds were "
-                        "chosen with; efficientnet-lite0, with tograsp[efficientnet], recognises taught objects in "
-                        "clutter better); an experience is recalled only by the embedder that stored it")
-
-
-_BENCH_IMAGE_EMBEDDER_HELP = ("image embedder of the experiences (default colour-shape; efficientnet-lite0 with "
-                              "tograsp[efficientnet]); retrieval's object threshold is the embedder's own")
+_IMAGE_EMBEDDER_HELP = ("image embedder of the experiences (default colour-shape; efficientnet-lite0, with "
+                        "tograsp[efficientnet], recognises taught objects in clutter better); retrieval's object "
+                        "threshold is the embedder's own, and an experience is recalled only by the embedder that "
+                        "stored it")
 
 
 def _count(text: str) -> int:
@@ -937,7 +935,7 @@ def build_parser() -> argparse.ArgumentParser:
     memory_bench.add_argument("--test-seeds", type=_positive, default=5)
     memory_bench.add_argument("--train-seeds", default="100", help="comma-separated seeds for the corrections")
     memory_bench.add_argument("--text-embedder", default="auto", choices=_TEXT_EMBEDDERS)
-    memory_bench.add_argument("--image-embedder", default="colour-shape", help=_BENCH_IMAGE_EMBEDDER_HELP)
+    memory_bench.add_argument("--image-embedder", default=DEFAULT_IMAGE_EMBEDDER, help=_IMAGE_EMBEDDER_HELP)
     memory_bench.add_argument("--execute", action="store_true", help="also execute and judge the grasps")
     memory_bench.add_argument("--per-trial", action="store_true", help="include every trial in the output")
     memory_bench.add_argument("--json", action="store_true")
@@ -1051,7 +1049,7 @@ def build_parser() -> argparse.ArgumentParser:
     s2.add_argument("--methods", default="object_mask,without_memory,with_memory",
                     help="comma-separated methods among object_mask, without_memory, with_memory")
     s2.add_argument("--tasks", default=None, help="comma-separated tasks (default: the paper's 8)")
-    s2.add_argument("--image-embedder", default="colour-shape", help=_BENCH_IMAGE_EMBEDDER_HELP)
+    s2.add_argument("--image-embedder", default=DEFAULT_IMAGE_EMBEDDER, help=_IMAGE_EMBEDDER_HELP)
     s2.add_argument("--per-trial", action="store_true", help="include every trial in the output")
     s2.add_argument("--json", action="store_true")
     s2.set_defaults(handler=_cmd_bench_s2)

@@ -77,8 +77,8 @@ class MemoryBenchConfig:
     text_embedder : str
         ``"auto"``, ``"minilm"`` or ``"hashing"``.
     image_embedder : str
-        Image-embedder backend of the experiences (``"colour-shape"``, the default retrieval's thresholds
-        were chosen with, or ``"efficientnet-lite0"``); retrieval's object threshold is its own.
+        Image-embedder backend of the experiences (``"colour-shape"``, the default, which the S2
+        thresholds were swept with, or ``"efficientnet-lite0"``); retrieval's object threshold is its own.
     retrieval : RetrievalConfig
         Thresholds.
     execute : bool

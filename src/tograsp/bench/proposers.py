@@ -25,8 +25,7 @@ from tograsp.core.errors import InputError, describe
 from tograsp.grasping.reachability import ReachabilityConfig, apply_gate
 from tograsp.perception.tabletop import TabletopSegmenterConfig, segment_tabletop
 
-__all__ = ["ProposerBenchConfig", "run_proposer_benchmark",
-           "DEFAULT_FAMILIES"]
+__all__ = ["ProposerBenchConfig", "run_proposer_benchmark", "DEFAULT_FAMILIES"]
 
 logger = logging.getLogger(__name__)
 
@@ -89,8 +88,6 @@ def _summary(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "no_reachable_grasp": int(sum(r["executed_score"] is None for r in rows)),
         "by_family": {k: f"{sum(v)}/{len(v)}" for k, v in sorted(by_family.items())},
     }
-
-
 
 
 def run_proposer_benchmark(config: ProposerBenchConfig | None = None) -> dict[str, Any]:

@@ -422,7 +422,7 @@ def run_s2_sweep(config: S2SweepConfig | None = None) -> dict[str, Any]:
     cfg = config or S2SweepConfig()
     started = time.perf_counter()
     texts, images = text_embedder(cfg.text_embedder), ColourShapeImageEmbedder()
-    grid, gates = cfg.grid(), [resolve_image_threshold(r, images) for r in cfg.gates()]
+    grid, gates = cfg.grid(), cfg.gates()  # _sweep_scene resolves their object thresholds against images
     scenes = {split: list(clutter_scenes(cfg.tasks, cfg.trials * len(cfg.tasks), split, cfg.min_categories))
               for split in cfg.splits}
     rows: list[dict[str, Any]] = []
