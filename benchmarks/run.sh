@@ -36,8 +36,10 @@ run protocol_test_split_panda bench protocol --split test --trials 20 --arm pand
 # the hold model's verdict on every ranked candidate, each executed alone (tune: where its settings were chosen)
 run holds_tune bench holds --split tune --trials 60 --candidates 10 --json
 run holds_tune_no_tilt bench holds --split tune --trials 60 --candidates 10 --no-contact-tilt --json
+run holds_tune_no_yaw bench holds --split tune --trials 60 --candidates 10 --no-contact-yaw --json
 run holds_test bench holds --split test --trials 60 --candidates 10 --json
 run holds_test_no_tilt bench holds --split test --trials 60 --candidates 10 --no-contact-tilt --json
+run holds_test_no_yaw bench holds --split test --trials 60 --candidates 10 --no-contact-yaw --json
 # a second camera decides when the first view offers no grasp (select_grasp_views; the headline is one camera)
 run object_set_own_test_views2 bench objects --set own --split test --trials 20 --views 2 --json --per-trial
 run protocol_test_split_views2 bench protocol --split test --trials 20 --views 2 --json --per-trial

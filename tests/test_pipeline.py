@@ -175,6 +175,7 @@ def test_the_hold_model_finds_the_hammers_centre_of_mass_and_judges_every_candid
     for hold, row in zip(holds, rows, strict=True):
         assert hold["holds"] == row["predicted_hold"] and hold["reason"] and hold["load_n"] > 0
         assert row["contact_tilt_deg"] == pytest.approx(hold["contact_tilt_deg"], abs=0.051)  # the critic reads it
+        assert row["contact_yaw_deg"] == pytest.approx(hold["contact_yaw_deg"], abs=0.051)
     ranked = {g.candidate_id: g for g in selection.ranked}
     assert ranked
     for d in selection.descriptors:  # the distance is the grasp centre's to the recorded centre of mass

@@ -625,8 +625,10 @@ def _cmd_bench_holds(args: argparse.Namespace) -> int:
 
     seed = args.seed if args.seed is not None else (1000 if args.split == "test" else 0)
     pipeline = PipelineConfig()
-    if args.no_contact_tilt:  # the hold model as it was before the contact tilt (HoldConfig.round_fit_rms_m)
-        pipeline = replace(pipeline, hold=replace(pipeline.hold, round_fit_rms_m=None))
+    if args.no_contact_tilt:  # the hold model as it was before the contact tilt (and the yaw that came after it)
+        pipeline = replace(pipeline, hold=replace(pipeline.hold, round_fit_rms_m=None, axis_radius_m=None))
+    elif args.no_contact_yaw:  # the hold model as it was before the contact yaw (HoldConfig.axis_radius_m)
+        pipeline = replace(pipeline, hold=replace(pipeline.hold, axis_radius_m=None))
     result = run_holds_benchmark(HoldsBenchConfig(trials=args.trials, seed=seed, split=args.split,
                                                   candidates=args.candidates, group=args.group, pipeline=pipeline))
 
@@ -1018,7 +1020,11 @@ def build_parser() -> argparse.ArgumentParser:
     holds.add_argument("--seed", type=_count, default=None, help="first seed (default: the split's first)")
     holds.add_argument("--group", default="D", choices=("A", "B", "C", "D"), help="pipeline group that ranks")
     holds.add_argument("--no-contact-tilt", action="store_true",
-                       help="the hold model without its contact tilt (HoldConfig.round_fit_rms_m = None), to compare")
+                       help="the hold model without its contact tilt and yaw (HoldConfig.round_fit_rms_m and "
+                            "axis_radius_m = None), to compare")
+    holds.add_argument("--no-contact-yaw", action="store_true",
+                       help="the hold model without the part's local axis and the contact yaw "
+                            "(HoldConfig.axis_radius_m = None), to compare")
     holds.add_argument("--per-trial", action="store_true", help="include every executed candidate in the output")
     holds.add_argument("--json", action="store_true")
     holds.set_defaults(handler=_cmd_bench_holds)

@@ -1198,7 +1198,8 @@ def _describe(slot: _Slot, observation: Observation, candidates: GraspSet, scene
             hold_rows = tuple({"id": d.id, **h.as_dict()} for d, h in zip(descriptors, holds, strict=True))
             descriptors = tuple(dataclasses.replace(d, predicted_hold=h.holds, hold_margin=h.reported_margin,
                                                     hold_limiting=h.limiting, com_offset_m=h.com_offset_m,
-                                                    contact_tilt_deg=h.contact_tilt_deg)
+                                                    contact_tilt_deg=h.contact_tilt_deg,
+                                                    contact_yaw_deg=h.contact_yaw_deg)
                                 for d, h in zip(descriptors, holds, strict=True))
     clear = grounding.clear_mask
     if clear is not None and clear.any() and descriptors:

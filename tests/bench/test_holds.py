@@ -53,13 +53,16 @@ def test_the_cli_prints_the_table_as_json(capsys):
     assert out["overall"]["executed"] == 3
 
 
-def test_the_cli_can_leave_the_contact_tilt_out_to_compare(capsys, monkeypatch):
+@pytest.mark.parametrize(("flag", "tilt", "yaw"), [("--no-contact-tilt", False, False),
+                                                   ("--no-contact-yaw", True, False)])
+def test_the_cli_can_leave_the_contact_tilt_or_yaw_out_to_compare(capsys, monkeypatch, flag, tilt, yaw):
     import tograsp.bench.holds as holds
 
     seen = []
     real = holds.run_holds_benchmark
     monkeypatch.setattr(holds, "run_holds_benchmark", lambda cfg: seen.append(cfg) or real(cfg))
-    assert main(["bench", "holds", "--split", "tune", "--trials", "1", "--candidates", "1", "--no-contact-tilt",
-                 "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["config"]["contact_tilt"] is False
-    assert seen[0].pipeline.hold.round_fit_rms_m is None  # the model the benchmark ran had the tilt off
+    assert main(["bench", "holds", "--split", "tune", "--trials", "1", "--candidates", "1", flag, "--json"]) == 0
+    config = json.loads(capsys.readouterr().out)["config"]
+    assert (config["contact_tilt"], config["contact_yaw"]) == (tilt, yaw)
+    hold = seen[0].pipeline.hold  # the model the benchmark ran
+    assert (hold.round_fit_rms_m is not None, hold.axis_radius_m is not None) == (tilt, yaw)

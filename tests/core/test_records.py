@@ -72,10 +72,12 @@ def test_descriptor_validation():
                       hold_limiting="torsion", com_offset_m=0.04)
     assert (held.predicted_hold, held.hold_margin, held.hold_limiting, held.com_offset_m) == (True, 2.5, "torsion",
                                                                                              0.04)
-    assert held.contact_tilt_deg is None
+    assert held.contact_tilt_deg is None and held.contact_yaw_deg is None
     assert dataclasses.replace(held, contact_tilt_deg=31.5).contact_tilt_deg == 31.5
+    assert dataclasses.replace(held, contact_yaw_deg=12.0).contact_yaw_deg == 12.0
     for name, bad in (("hold_margin", -1.0), ("com_offset_m", float("nan")), ("hold_limiting", "gravity"),
-                      ("contact_tilt_deg", -2.0), ("contact_tilt_deg", 95.0)):
+                      ("contact_tilt_deg", -2.0), ("contact_tilt_deg", 95.0), ("contact_yaw_deg", -1.0),
+                      ("contact_yaw_deg", float("nan"))):
         with pytest.raises(InputError, match=name):
             Descriptor(1, (1, 2), 0.5, 10.0, "neutral", 0.1, "upper", **{name: bad})
     covering = Descriptor(1, (1, 2), 0.5, 10.0, "neutral", 0.1, "upper", covers=["top", "spout-like protrusion"])

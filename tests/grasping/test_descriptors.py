@@ -61,9 +61,10 @@ def test_hand_made_poses(observation):
     assert measured[0]["keep_free_clearance_cm"] == 2.3
     assert "contact_tilt_deg" not in table[0]  # the hold model did not run
     slipping = dataclasses.replace(d[0], predicted_hold=False, hold_margin=0.4, hold_limiting="torsion",
-                                   contact_tilt_deg=33.26)
+                                   contact_tilt_deg=33.26, contact_yaw_deg=11.04)
     modelled = descriptor_table((slipping,))
     assert modelled[0]["contact_tilt_deg"] == 33.3 and modelled[0]["predicted_hold"] is False
+    assert modelled[0]["contact_yaw_deg"] == 11.0
 
 
 def test_descriptor_input_checks(observation):

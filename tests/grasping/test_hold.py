@@ -14,9 +14,11 @@ from tograsp.grasping.hold import (
     GRAVITY_M_S2,
     HoldConfig,
     MassEstimate,
+    contact_angles_deg,
     contact_tilt_deg,
     densities_for,
     estimate_mass,
+    local_axis,
     predict_holds,
 )
 
@@ -194,3 +196,55 @@ def test_pads_closing_high_on_a_lying_handle_are_predicted_to_slip_where_the_sam
     (off,) = predict_holds(top_down((0.40, 0.0, axis_z + 0.012), (1, 0, 0), width), rod, mass, FRANKA,
                            HoldConfig(round_fit_rms_m=None))
     assert off.holds and off.contact_tilt_deg == 0.0
+
+
+def test_the_local_axis_of_a_lying_handle_is_along_it_and_a_blob_or_a_sparse_patch_has_none():
+    rod = lying_rod_points(0.015, 0.015, noise=0.0003)  # a 30 mm handle: elongated 2.7 times in a 5 cm ball
+    axis = local_axis(rod, np.array([0.40, 0.0, 0.02]), 0.05, 2.5)
+    assert axis is not None and abs(axis[1]) > 0.99  # the rod lies along base y
+    blob = np.vstack([box_points((0.36, -0.04, 0.0), (0.44, 0.04, 0.06)),  # a cube's top and two sides
+                      box_points((0.36, -0.04, 0.0), (0.44, 0.04, 0.06))[:, [0, 2, 1]]])
+    assert local_axis(blob, np.array([0.40, 0.0, 0.03]), 0.05, 2.5) is None
+    assert local_axis(rod, np.array([0.40, 0.0, 0.02]), 0.05, 3.0) is None  # not elongated enough for 3
+    assert local_axis(rod, np.array([0.40, 0.0, 0.02]), 0.002, 2.5) is None  # too few points in the ball
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 10.0, 20.0])
+def test_a_closing_axis_turned_off_square_to_a_handle_reads_its_yaw_and_the_tilt_across_the_handle(yaw_deg):
+    radius, axis_z, above_axis = 0.015, 0.015, 0.006
+    rod = lying_rod_points(radius, axis_z, noise=0.0003)
+    yaw = math.radians(yaw_deg)
+    width = 2 * radius / math.cos(yaw) + 0.006  # the slanted cut across the rod is wider
+    grasp = top_down((0.40, 0.0, axis_z + above_axis), (math.cos(yaw), math.sin(yaw), 0.0), width)
+    local = in_grasp_frame(rod, grasp)
+    axis_local = np.array([0.0, 1.0, 0.0]) @ grasp.poses[0][:3, :3]
+    tilt, measured_yaw = contact_angles_deg(local, width, FRANKA, 0.0015, axis_local)
+    assert measured_yaw == pytest.approx(yaw_deg, abs=0.01)
+    assert tilt == pytest.approx(math.degrees(math.asin(above_axis / radius)), abs=1.5)
+    assert contact_angles_deg(local, width, FRANKA, 0.0015) == (contact_tilt_deg(local, width, FRANKA, 0.0015), 0.0)
+    along_approach = np.array([1.0, 0.05, 0.0])  # a shaft standing under a top-down grasp: no section across it
+    assert contact_angles_deg(local, width, FRANKA, 0.0015, along_approach)[1] == 0.0
+
+
+def test_a_yawed_grasp_on_a_lying_handle_loses_friction_the_square_one_keeps_and_says_so():
+    radius, axis_z = 0.015, 0.015
+    rod = lying_rod_points(radius, axis_z, noise=0.0003)
+    mass = MassEstimate(1.0, (0.40, 0.10, 0.015), 1e-4, "given")  # a 1 kg hammer, its centre of mass 10 cm away
+    centre = (0.40, 0.0, axis_z + 0.004)
+    (square,) = predict_holds(top_down(centre, (1, 0, 0), 0.036), rod, mass, FRANKA)
+    yaw = math.radians(15.0)
+    (yawed,) = predict_holds(top_down(centre, (math.cos(yaw), math.sin(yaw), 0.0), 0.038), rod, mass, FRANKA)
+    assert square.contact_yaw_deg < 2.0 and yawed.contact_yaw_deg == pytest.approx(15.0, abs=2.0)
+    phi = math.atan(HoldConfig().friction_coefficient)
+
+    def usable(p):
+        return math.tan(phi - math.radians(p.contact_tilt_deg + p.contact_yaw_deg)) / math.tan(phi)
+
+    assert yawed.torsion_capacity_nm == pytest.approx(usable(yawed) / usable(square) * square.torsion_capacity_nm,
+                                                      rel=0.02)
+    assert square.holds and not yawed.holds  # 1.7 x the torsion square to the handle, 0.9 x turned 15 deg
+    assert "yawed 15 deg off the part's axis" in yawed.reason and "yawed" not in square.reason
+    (off,) = predict_holds(top_down(centre, (math.cos(yaw), math.sin(yaw), 0.0), 0.038), rod, mass, FRANKA,
+                           HoldConfig(axis_radius_m=None))
+    assert off.contact_yaw_deg == 0.0 and off.margin > yawed.margin
+    assert yawed.as_dict()["contact_yaw_deg"] == pytest.approx(yawed.contact_yaw_deg, abs=0.05)

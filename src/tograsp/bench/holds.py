@@ -139,7 +139,8 @@ def run_holds_benchmark(config: HoldsBenchConfig | None = None) -> dict[str, Any
     wrong = [r for r in rows if r["predicted_hold"] is not None and r["predicted_hold"] is not r["held"]]
     return {"config": {"tasks": list(cfg.tasks), "trials": cfg.trials, "seed": cfg.seed, "split": cfg.split,
                        "candidates": cfg.candidates, "group": cfg.group, "camera": cfg.camera,
-                       "contact_tilt": cfg.pipeline.hold.round_fit_rms_m is not None},
+                       "contact_tilt": cfg.pipeline.hold.round_fit_rms_m is not None,
+                       "contact_yaw": cfg.pipeline.hold.axis_radius_m is not None},
             "overall": confusion(rows),
             "by_task": {t: confusion([r for r in rows if r["task"] == t]) for t in cfg.tasks},
             "first_ranked": confusion([r for r in rows if r["rank"] == 0]),

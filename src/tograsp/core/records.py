@@ -241,6 +241,11 @@ class Descriptor:
         the fingertips; :func:`tograsp.grasping.hold.contact_tilt_deg`), degrees in [0, 90];
         0 where no such section is seen, None when the hold model did not run. The hold
         margin already includes it.
+    contact_yaw_deg : float or None
+        How far the closing axis lies out of the plane normal to the grasped part's local axis
+        (the pads meet the part at an edge; :func:`tograsp.grasping.hold.contact_angles_deg`),
+        degrees in [0, 90]; 0 where the part has no axis, None when the hold model did not run.
+        The hold margin already includes it.
     covers : tuple of str
         Labels of the part candidates to keep free that the hand lies above (a ray up from one
         of their seen points meets it: :func:`tograsp.grasping.region.hand_above`); empty when
@@ -262,6 +267,7 @@ class Descriptor:
     com_offset_m: float | None = None
     covers: tuple[str, ...] = ()
     contact_tilt_deg: float | None = None
+    contact_yaw_deg: float | None = None
 
     def __post_init__(self) -> None:
         set_field(self, "covers", _check_texts(self.covers, "covers"))
@@ -296,11 +302,13 @@ class Descriptor:
                 set_field(self, name, number)
         if self.hold_limiting not in (None, *_HOLD_LIMITS):
             raise InputError(describe("hold_limiting", f"one of {_HOLD_LIMITS} or None", repr(self.hold_limiting)))
-        if self.contact_tilt_deg is not None:
-            tilt_deg = float(check_finite(self.contact_tilt_deg, "contact_tilt_deg", ()))
-            if not 0.0 <= tilt_deg <= 90.0:
-                raise InputError(describe("contact_tilt_deg", "an angle in [0, 90] degrees, or None", tilt_deg))
-            set_field(self, "contact_tilt_deg", tilt_deg)
+        for name in ("contact_tilt_deg", "contact_yaw_deg"):
+            value = getattr(self, name)
+            if value is not None:
+                angle = float(check_finite(value, name, ()))
+                if not 0.0 <= angle <= 90.0:
+                    raise InputError(describe(name, "an angle in [0, 90] degrees, or None", angle))
+                set_field(self, name, angle)
 
 
 @dataclass(frozen=True)

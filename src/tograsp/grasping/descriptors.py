@@ -219,7 +219,8 @@ def descriptor_table(descriptors: tuple[Descriptor, ...]) -> list[dict]:
                else {"predicted_hold": d.predicted_hold, "hold_margin": round(d.hold_margin or 0.0, 2),
                      "hold_limited_by": d.hold_limiting,
                      "com_distance_cm": None if d.com_offset_m is None else round(d.com_offset_m * 100, 1),
-                     **({} if d.contact_tilt_deg is None else {"contact_tilt_deg": round(d.contact_tilt_deg, 1)})}),
+                     **({} if d.contact_tilt_deg is None else {"contact_tilt_deg": round(d.contact_tilt_deg, 1)}),
+                     **({} if d.contact_yaw_deg is None else {"contact_yaw_deg": round(d.contact_yaw_deg, 1)})}),
             **({"covers": list(d.covers)} if d.covers else {}),
         }
         for d in descriptors

@@ -35,11 +35,21 @@ functions, no simulator):
    out of the hand. Friction inside a cone of half-angle ``phi = atan(mu)`` about a normal tilted
    by ``theta`` leaves ``tan(phi - theta)`` of the grip force usable against a load (zero when
    ``theta >= phi``), so every friction capacity above is scaled by ``tan(phi - theta) / mu``.
-   The section is the seen points in the pads' slab, from the palm end of the pads to one finger
-   length beyond the tips, in the approach-closing plane; a least-squares circle fitted to them
-   counts when it fits within ``round_fit_rms_m`` and fits in the opening. Anything else (a flat
-   side, a section too poorly seen to fit) gets ``theta = 0``: the model does not guess a tilt.
-5. **Verdict**. The slip margin is the smallest capacity/load ratio; a grasp is predicted to
+   The section is cut across the part (:func:`contact_angles_deg`): where the seen points within
+   ``axis_radius_m`` of the grasp are elongated (a handle, a shaft: :func:`local_axis`), it is
+   the points within half a finger's width of the plane normal to that axis, else the points in
+   the pads' slab; from the palm end of the pads to one finger length beyond the tips. A
+   least-squares circle fitted to it counts when it fits within ``round_fit_rms_m`` and fits in
+   the opening. Anything else (a flat side, a section too poorly seen to fit) gets ``theta = 0``:
+   the model does not guess a tilt.
+5. **Contact yaw**. Where the part has such an axis, a closing axis that is not normal to it
+   (yawed by ``psi``, ``sin(psi) = |closing . axis|``) cannot lay a flat pad along the part: each
+   pad meets it at one edge, the squeeze turns the part between the pads and the patch's
+   torsional friction is lost. The model adds ``psi`` to ``theta`` (an upper bound of the angle
+   between the contact normal and the squeeze; the exact angle of a point contact,
+   ``acos(cos theta cos psi)``, foresaw 12 drops on the tune split against 15), so the friction left is
+   ``tan(phi - theta - psi) / mu``.
+6. **Verdict**. The slip margin is the smallest capacity/load ratio; a grasp is predicted to
    hold when the margin is at least ``min_margin`` and at least ``min_jaw_points`` seen points
    of the target lie between the pads (jaws closing on nothing hold nothing).
 
@@ -65,7 +75,7 @@ from tograsp.core.observation import Observation
 from tograsp.core.records import Candidates
 
 __all__ = ["HoldConfig", "MassEstimate", "HoldPrediction", "estimate_mass", "predict_holds", "densities_for",
-           "target_hold_model", "contact_tilt_deg", "GRAVITY_M_S2", "MARGIN_CAP"]
+           "target_hold_model", "contact_tilt_deg", "contact_angles_deg", "local_axis", "GRAVITY_M_S2", "MARGIN_CAP"]
 
 #: Standard gravity, m/s^2.
 GRAVITY_M_S2 = 9.80665
@@ -77,6 +87,11 @@ MIN_SECTION_POINTS = 20
 #: A fitted circle counts only when its radius is at most this share of half the opening (the pads close on it;
 #: the share allows the opening's margin to be measured short).
 MAX_SECTION_RADIUS_SHARE = 1.2
+#: Fewest seen points near a grasp for :func:`local_axis` to estimate the part's axis.
+MIN_AXIS_POINTS = 30
+#: The section across a local axis is cut only when the axis lies at least this far (sine of the angle) out of the
+#: approach direction: an axis along the approach (a standing shaft taken from above) has no section to cut.
+MIN_AXIS_SINE = 0.3
 #: Largest margin reported (records and descriptors are JSON: a grasp with no load about an axis has an infinite
 #: ratio there, and a margin this large says no more than "far from slipping").
 MARGIN_CAP = 1000.0
@@ -118,6 +133,20 @@ class HoldConfig:
         tilt off. Default 1.5 mm, chosen on the tune split's every-candidate table (hammers,
         kettles, travel mugs, tune seeds 0-119; docs/benchmarks.md): 1 mm accepted almost no seen
         handle section (depth noise), 2 mm gave the same table as 1.5 mm.
+    axis_radius_m : float or None
+        Radius, metres, of the ball of seen points about the grasp centre whose principal axis is
+        the part's local axis (:func:`local_axis`; steps 4 and 5 of the module docstring); None
+        switches the local axis off (the section in the pads' slab, no yaw: the model before the
+        yaw). Default 5 cm, chosen with ``axis_min_elongation`` on the tune split's every-candidate
+        captures (1266 executions, 26 drops; docs/benchmarks.md): without the axis 11 drops were
+        foreseen and no held grasp called a slip; with a ball of 3, 4, 5 and 6 cm, 12 / 14 / 15 / 14
+        drops with 0 / 1 / 1 / 0 false slips (3 cm sees too little of a handle to find its axis).
+    axis_min_elongation : float
+        Least ratio of the ball's first to second principal standard deviation for it to have an
+        axis. Default 2.5: on the same captures 2, 2.5, 3, 3.5 and 4 foresaw 14, 15, 15, 14 and 11
+        drops (1, 1, 1, 0, 0 false slips), and of the two best 2.5 still finds the axis of a
+        handle up to about 32 mm across (a lying round handle seen from above spreads ``r / sqrt 2``
+        across, and 5 cm of it about 2.9 cm along: a ratio of 2.5 at ``r`` = 16 mm).
     """
 
     friction_coefficient: float = 1.2
@@ -127,12 +156,14 @@ class HoldConfig:
     min_margin: float = 1.0
     min_jaw_points: int = 9
     round_fit_rms_m: float | None = 0.0015
+    axis_radius_m: float | None = 0.05
+    axis_min_elongation: float = 2.5
 
     def __post_init__(self) -> None:
         for name in ("friction_coefficient", "torsional_friction_m", "voxel_m", "default_density_kg_m3",
-                     "min_margin", "round_fit_rms_m"):
+                     "min_margin", "round_fit_rms_m", "axis_radius_m", "axis_min_elongation"):
             value = getattr(self, name)
-            if value is None and name in ("default_density_kg_m3", "round_fit_rms_m"):
+            if value is None and name in ("default_density_kg_m3", "round_fit_rms_m", "axis_radius_m"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                     or value <= 0:
@@ -199,6 +230,9 @@ class HoldPrediction:
     contact_tilt_deg : float
         How far the contact faces back towards the palm (step 4 of the module docstring),
         degrees in [0, 90); the friction capacities above already include it.
+    contact_yaw_deg : float
+        How far the closing axis lies out of the plane normal to the part's local axis (step 5),
+        degrees in [0, 90]; 0 where the part has no axis. The capacities include it too.
     """
 
     holds: bool
@@ -214,6 +248,7 @@ class HoldPrediction:
     jaw_points: int
     reason: str
     contact_tilt_deg: float = 0.0
+    contact_yaw_deg: float = 0.0
 
     @property
     def reported_margin(self) -> float:
@@ -228,7 +263,8 @@ class HoldPrediction:
                 "sliding_capacity_n": round(self.sliding_capacity_n, 2),
                 "torsion_capacity_nm": round(self.torsion_capacity_nm, 4),
                 "tipping_capacity_nm": round(self.tipping_capacity_nm, 4), "jaw_points": self.jaw_points,
-                "contact_tilt_deg": round(self.contact_tilt_deg, 1), "reason": self.reason}
+                "contact_tilt_deg": round(self.contact_tilt_deg, 1), "contact_yaw_deg": round(self.contact_yaw_deg, 1),
+                "reason": self.reason}
 
 
 def estimate_mass(points_m: NDArray[np.float64], densities_kg_m3: NDArray[np.float64], table_z_m: float,
@@ -290,15 +326,75 @@ def estimate_mass(points_m: NDArray[np.float64], densities_kg_m3: NDArray[np.flo
     return MassEstimate(total, (float(com[0]), float(com[1]), float(com[2])), float(volume.sum()), how)
 
 
+def local_axis(points_m: NDArray[np.float64], centre_m: NDArray[np.float64], radius_m: float,
+               min_elongation: float) -> NDArray[np.float64] | None:
+    """The principal axis of the seen points near a grasp: the part's local axis, where it has one.
+
+    Parameters
+    ----------
+    points_m : numpy.ndarray, shape (N, 3)
+        Seen points of the target (any frame; the axis comes back in it).
+    centre_m : numpy.ndarray, shape (3,)
+        The grasp centre, same frame.
+    radius_m : float
+        Points within this distance of ``centre_m`` are used.
+    min_elongation : float
+        Least ratio of the first to the second principal standard deviation.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,), or None
+        The unit axis (sign arbitrary); None when fewer than :data:`MIN_AXIS_POINTS` points lie in the
+        ball or they are not elongated enough (a body's side, a blob).
+    """
+    pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+    near = pts[np.linalg.norm(pts - np.asarray(centre_m, dtype=np.float64), axis=1) <= radius_m]
+    if len(near) < MIN_AXIS_POINTS:
+        return None
+    spread = near - near.mean(axis=0)
+    values, vectors = np.linalg.eigh(spread.T @ spread / len(near))
+    if values[2] <= 0 or values[2] < min_elongation ** 2 * max(float(values[1]), 0.0):
+        return None
+    return np.asarray(vectors[:, 2], dtype=np.float64)
+
+
+def _yaw_deg(axis_local: NDArray[np.float64] | None) -> float:
+    """The closing axis's angle out of the plane normal to ``axis_local`` (0 without an axis, or one too near the
+    approach: see :func:`contact_angles_deg`)."""
+    if axis_local is None:
+        return 0.0
+    axis = np.asarray(axis_local, dtype=np.float64) / np.linalg.norm(axis_local)
+    if math.hypot(float(axis[1]), float(axis[2])) < MIN_AXIS_SINE:
+        return 0.0
+    return math.degrees(math.asin(min(abs(float(axis[1])), 1.0)))
+
+
+def _section_tilt_deg(section: NDArray[np.float64], width_m: float, max_rms_m: float) -> float:
+    """The tilt from a 2-D section (approach coordinate first, fingertips at 0; module docstring, step 4)."""
+    if len(section) < MIN_SECTION_POINTS:
+        return 0.0
+    # algebraic circle fit: x^2 + y^2 = 2 a x + 2 b y + c, r^2 = c + a^2 + b^2
+    design = np.column_stack([2 * section, np.ones(len(section))])
+    (a, b, c), *_ = np.linalg.lstsq(design, (section ** 2).sum(axis=1), rcond=None)
+    radius = math.sqrt(max(float(c + a * a + b * b), 0.0))
+    if not 0.0 < radius <= MAX_SECTION_RADIUS_SHARE * width_m / 2 or a <= 0:
+        return 0.0
+    rms = float(np.sqrt(np.mean((np.hypot(section[:, 0] - a, section[:, 1] - b) - radius) ** 2)))
+    if rms > max_rms_m:
+        return 0.0
+    return math.degrees(math.asin(min(float(a) / radius, 1.0)))
+
+
 def contact_tilt_deg(local_points_m: NDArray[np.float64], width_m: float, gripper: GripperGeometry,
                      max_rms_m: float) -> float:
-    """How far a grasp's contacts face back towards the palm, from a round section (module docstring, step 4).
+    """How far a grasp's contacts face back towards the palm, from the section in the pads' slab (step 4).
 
     The section is the seen points within half a finger's width across the jaws, within the opening (plus
     :data:`SECTION_MARGIN_M`) along the closing axis, from the palm end of the pads to one finger length beyond
     the tips, in the approach-closing plane. An algebraic least-squares circle (``x^2 + y^2 = 2 a x + 2 b y + c``)
     is fitted to it; with centre ``(a, b)`` beyond the tips (``a > 0``), radius ``r`` and an RMS residual within
-    ``max_rms_m``, the tilt is ``asin(a / r)``.
+    ``max_rms_m``, the tilt is ``asin(a / r)``. :func:`contact_angles_deg` cuts the section across the part's
+    own axis where it has one.
 
     Parameters
     ----------
@@ -320,18 +416,49 @@ def contact_tilt_deg(local_points_m: NDArray[np.float64], width_m: float, grippe
     section = pts[(np.abs(pts[:, 2]) <= gripper.finger_width_m / 2)
                   & (np.abs(pts[:, 1]) <= width_m / 2 + SECTION_MARGIN_M)
                   & (pts[:, 0] >= -gripper.finger_length_m) & (pts[:, 0] <= gripper.finger_length_m)][:, :2]
-    if len(section) < MIN_SECTION_POINTS:
-        return 0.0
-    # algebraic circle fit: x^2 + y^2 = 2 a x + 2 b y + c, r^2 = c + a^2 + b^2
-    design = np.column_stack([2 * section, np.ones(len(section))])
-    (a, b, c), *_ = np.linalg.lstsq(design, (section ** 2).sum(axis=1), rcond=None)
-    radius = math.sqrt(max(float(c + a * a + b * b), 0.0))
-    if not 0.0 < radius <= MAX_SECTION_RADIUS_SHARE * width_m / 2 or a <= 0:
-        return 0.0
-    rms = float(np.sqrt(np.mean((np.hypot(section[:, 0] - a, section[:, 1] - b) - radius) ** 2)))
-    if rms > max_rms_m:
-        return 0.0
-    return math.degrees(math.asin(min(float(a) / radius, 1.0)))
+    return _section_tilt_deg(section, width_m, max_rms_m)
+
+
+def contact_angles_deg(local_points_m: NDArray[np.float64], width_m: float, gripper: GripperGeometry,
+                       max_rms_m: float, axis_local: NDArray[np.float64] | None = None) -> tuple[float, float]:
+    """The contact tilt and yaw of a grasp (module docstring, steps 4 and 5).
+
+    Parameters
+    ----------
+    local_points_m : numpy.ndarray, shape (N, 3)
+        The target's seen points in the grasp frame (x approach, fingertips at x = 0; y closing; z across).
+    width_m : float
+        The grasp's opening.
+    gripper : GripperGeometry
+    max_rms_m : float
+        Largest RMS residual of the section's circle for it to count as round.
+    axis_local : numpy.ndarray, shape (3,), optional
+        The part's local axis in the grasp frame (:func:`local_axis`), a unit vector. None, or an axis within
+        ``asin(MIN_AXIS_SINE)`` of the approach: the section in the pads' slab (:func:`contact_tilt_deg`), no yaw.
+
+    Returns
+    -------
+    (float, float)
+        ``theta`` and ``psi`` in degrees. With an axis the section is the points within half a finger's width of
+        the plane through the grasp centre normal to it, in that plane's coordinates (the approach direction
+        with its component along the axis removed, and the axis crossed with it), within the opening (plus
+        :data:`SECTION_MARGIN_M`) and one finger length either side of the tips; ``psi = asin(|axis_y|)``.
+    """
+    pts = np.asarray(local_points_m, dtype=np.float64).reshape(-1, 3)
+    if axis_local is None:
+        return contact_tilt_deg(pts, width_m, gripper, max_rms_m), 0.0
+    axis = np.asarray(axis_local, dtype=np.float64) / np.linalg.norm(axis_local)
+    along = np.array([1.0, 0.0, 0.0]) - axis[0] * axis  # the approach, made normal to the axis
+    if np.linalg.norm(along) < MIN_AXIS_SINE:
+        return contact_tilt_deg(pts, width_m, gripper, max_rms_m), 0.0
+    along /= np.linalg.norm(along)
+    sideways = np.cross(axis, along)
+    yaw = _yaw_deg(axis)
+    cut = pts[np.abs(pts @ axis) <= gripper.finger_width_m / 2]
+    section = np.column_stack([cut @ along, cut @ sideways])
+    section = section[(np.abs(section[:, 1]) <= width_m / 2 + SECTION_MARGIN_M)
+                      & (np.abs(section[:, 0]) <= gripper.finger_length_m)]
+    return _section_tilt_deg(section, width_m, max_rms_m), yaw
 
 
 def predict_holds(grasps_base: GraspSet, target_points_m: NDArray[np.float64], mass: MassEstimate,
@@ -366,9 +493,17 @@ def predict_holds(grasps_base: GraspSet, target_points_m: NDArray[np.float64], m
                    & (np.abs(local[:, 2]) <= gripper.finger_width_m / 2))
         jaw = local[between]
         n_jaw = int(len(jaw))
-        tilt = contact_tilt_deg(local, float(width), gripper, cfg.round_fit_rms_m) if cfg.round_fit_rms_m else 0.0
-        # the friction usable against a load once the contact faces back by ``tilt`` (module docstring, step 4)
-        usable = math.tan(max(math.atan(cfg.friction_coefficient) - math.radians(tilt), 0.0)) / cfg.friction_coefficient
+        axis = (None if cfg.axis_radius_m is None
+                else local_axis(pts, centre, cfg.axis_radius_m, cfg.axis_min_elongation))
+        axis_local = None if axis is None else axis @ R
+        if cfg.round_fit_rms_m is None:  # no tilt; the yaw still counts where the part has an axis
+            tilt, yaw = 0.0, _yaw_deg(axis_local)
+        else:
+            tilt, yaw = contact_angles_deg(local, float(width), gripper, cfg.round_fit_rms_m, axis_local)
+        # the friction usable against a load once the contact faces back by ``tilt`` and meets the part at a pad's
+        # edge, yawed by ``yaw`` (module docstring, steps 4 and 5)
+        usable = (math.tan(max(math.atan(cfg.friction_coefficient) - math.radians(tilt + yaw), 0.0))
+                  / cfg.friction_coefficient)
         r = com - centre
         tau = np.cross(r, force) @ R  # torque in grasp axes
         torsion = abs(float(tau[1]))
@@ -403,11 +538,14 @@ def predict_holds(grasps_base: GraspSet, target_points_m: NDArray[np.float64], m
             reason = (f"{'holds' if holds else 'slips'}: margin {min(margin, MARGIN_CAP):.2f} "
                       f"({'at least' if holds else 'below'} min_margin {cfg.min_margin:g}), {loads}, "
                       f"centre of mass {offset * 100:.1f} cm away")
-            if tilt > 0:
-                reason += (f"; contacts face back {tilt:.0f} deg towards the palm (a round section centred "
-                           f"beyond the fingertips): {usable:.2f} of the friction usable")
+            facing = [f"contacts face back {tilt:.0f} deg towards the palm (a round section centred beyond the "
+                      "fingertips)"] if tilt > 0 else []
+            facing += [f"the closing axis is yawed {yaw:.0f} deg off the part's axis (the pads meet it at an edge)"
+                       ] if yaw >= 0.5 else []
+            if facing:
+                reason += f"; {' and '.join(facing)}: {usable:.2f} of the friction usable"
         out.append(HoldPrediction(holds, margin, limiting, offset, load, torsion, tipping, slide_cap, twist_cap,
-                                  tipping_cap, n_jaw, reason, tilt))
+                                  tipping_cap, n_jaw, reason, tilt, yaw))
     return tuple(out)
 
 

@@ -56,11 +56,12 @@ the robot base, facing_inwards = towards it); z_height_cm (above the table); z_t
 (upper, middle or lower third of the object); part (the geometric part cue the grasp
 centre falls in, when known); keep_free_clearance_cm (when parts are kept free: how close
 the hand comes to the nearest of them, fingers and palm; more is safer); predicted_hold,
-hold_margin, hold_limited_by, com_distance_cm, contact_tilt_deg (a physical model of the grip
-at lift: whether the pads' friction carries the object's weight and the torque of its estimated
-centre of mass, the smallest capacity/load ratio, what limits it, how far the centre of mass lies
-from the grasp, and how far the contacts face back towards the palm on a round section the pads
-meet above its widest line, which the margin already counts).
+hold_margin, hold_limited_by, com_distance_cm, contact_tilt_deg, contact_yaw_deg (a physical
+model of the grip at lift: whether the pads' friction carries the object's weight and the torque
+of its estimated centre of mass, the smallest capacity/load ratio, what limits it, how far the
+centre of mass lies from the grasp, how far the contacts face back towards the palm on a round
+section the pads meet above its widest line, and how far the closing axis is turned off square
+to the part's axis, so the pads meet it at an edge; the margin already counts both angles).
 
 Answer with exactly one JSON object and nothing else:
 {"functional_constraint": "<what the task needs kept free>",
