@@ -130,7 +130,8 @@ def test_bad_input_and_configuration_get_typed_errors():
     with pytest.raises(InputError, match="mass_kg"):
         MassEstimate(0.0, (0.0, 0.0, 0.0), 0.0, "")
     for bad in ({"friction_coefficient": 0.0}, {"torsional_friction_m": -1.0}, {"min_margin": float("nan")},
-                {"min_jaw_points": -1}, {"default_density_kg_m3": 0.0}):
+                {"min_jaw_points": -1}, {"default_density_kg_m3": 0.0}, {"axis_radius_m": 0.0},
+                {"axis_min_elongation": 0.5}):
         with pytest.raises(ConfigError):
             HoldConfig(**bad)
 

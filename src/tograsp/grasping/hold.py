@@ -44,11 +44,11 @@ functions, no simulator):
    the model does not guess a tilt.
 5. **Contact yaw**. Where the part has such an axis, a closing axis that is not normal to it
    (yawed by ``psi``, ``sin(psi) = |closing . axis|``) cannot lay a flat pad along the part: each
-   pad meets it at one edge, the squeeze turns the part between the pads and the patch's
-   torsional friction is lost. The model adds ``psi`` to ``theta`` (an upper bound of the angle
-   between the contact normal and the squeeze; the exact angle of a point contact,
-   ``acos(cos theta cos psi)``, foresaw 12 drops on the tune split against 15), so the friction left is
-   ``tan(phi - theta - psi) / mu``.
+   pad meets it at one edge, and the squeeze turns the part between the pads with little of a
+   patch to resist. The model does not resolve that contact; it adds ``psi`` to ``theta`` (an
+   upper bound of the angle between the contact normal and the squeeze; the exact angle of a
+   point contact, ``acos(cos theta cos psi)``, foresaw 12 drops on the tune split against 15),
+   so the friction left is ``tan(phi - theta - psi) / mu``.
 6. **Verdict**. The slip margin is the smallest capacity/load ratio; a grasp is predicted to
    hold when the margin is at least ``min_margin`` and at least ``min_jaw_points`` seen points
    of the target lie between the pads (jaws closing on nothing hold nothing).
@@ -168,6 +168,9 @@ class HoldConfig:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                     or value <= 0:
                 raise ConfigError(describe(f"HoldConfig.{name}", "a positive finite number", repr(value)))
+        if self.axis_min_elongation < 1.0:
+            raise ConfigError(describe("HoldConfig.axis_min_elongation", "a ratio >= 1 (1: every ball has an axis)",
+                                       repr(self.axis_min_elongation)))
         if isinstance(self.min_jaw_points, bool) or not isinstance(self.min_jaw_points, int) \
                 or self.min_jaw_points < 0:
             raise ConfigError(describe("HoldConfig.min_jaw_points", "an integer >= 0", repr(self.min_jaw_points)))
