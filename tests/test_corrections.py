@@ -63,6 +63,12 @@ def test_a_correction_in_clutter_lands_on_the_object_the_run_chose(clutter, tmp_
         crop, object_crop(rgb, objects.masks[0], marked=part))  # not the largest object
     assert experience.part_cue in selection.parts.labels[0]
     assert experience.image_embedding.tolist() == ColourShapeImageEmbedder().embed(rgb, chosen).tolist()
+    # the object's footprint profile, measured above the run's table, is kept for recognition
+    from tograsp.perception.profile import shape_profile
+
+    expected = shape_profile(rendered.observation, chosen, selection.table_z_m)
+    assert experience.profile is not None
+    np.testing.assert_allclose(experience.shape_profile, expected.as_vector())
 
 
 def test_a_correction_refuses_another_scene_and_a_folder_without_masks(clutter, tmp_path, monkeypatch):
@@ -105,6 +111,7 @@ def test_an_object_correction_teaches_the_object_the_run_did_not_choose(clutter,
     assert taught.reasoning == "this is the mug" and taught.instruction == "Pour water from the mug."
     assert taught.image_embedding.tolist() == image.embed(rgb, objects.mask_of(mug)).tolist()
     np.testing.assert_array_equal(crop, object_crop(rgb, objects.mask_of(mug)))  # no part tinted
+    assert taught.profile is not None and taught.profile.length_m > 0.03  # the mug's footprint, for recognition
     box, _ = object_correction_from_run(run, other, "not the mug", text, image, name="box")
     assert box.target_object == "box"
     with pytest.raises(InputError, match=r"candidate_id: expected one of \[1, 2, .*\], got 99"):
@@ -121,6 +128,7 @@ def test_an_object_correction_teaches_the_object_the_run_did_not_choose(clutter,
     later = select_grasp(observation, "Pour water from the mug.", config, recaller=Recaller(store, text, image))
     stage = later.record.stage("objects").output
     assert stage["target_id"] == mug and stage["recognised_by"] == taught.experience_id
+    assert "its profile 0.0 mm from the nearest mug exemplar's" in stage["recognition"]  # the stored profile read
     assert "recall" in later.record.fallbacks  # the object-only rows say nothing about the mug's parts
     assert "no part experience" in later.record.fallbacks["recall"]
 

@@ -875,6 +875,34 @@ def test_in_clutter_a_stored_experience_recognises_the_target_the_reasoner_decli
     assert declined.record.stage("objects").output["recognised_by"] is None
 
 
+def test_recognition_weighs_the_shape_profiles_the_experiences_were_taught_with(offline_embedders):
+    from tests.memory.helpers import experience
+    from tograsp.perception.tabletop import segment_tabletop
+    from tograsp.pipeline import profile_object_candidates
+    from tograsp.sim.world import SceneConfig, SimWorld
+
+    with SimWorld.from_seed(1, "mug", scene=SceneConfig(family="mug", clutter=True)) as world:
+        rendered = world.render("angled")
+    observation, truth = rendered.observation, rendered.ground_truth
+    segmentation = segment_tabletop(observation)
+    objects = segmentation.objects
+    profiles = profile_object_candidates(observation, segmentation)
+    assert len(profiles) == len(objects) and all(p is not None for p in profiles)
+    overlap = [float((m & (truth.instance_mask == 1)).sum() / m.sum()) for m in objects.masks]
+    target, other = int(np.argmax(overlap)) + 1, int(np.argmin(overlap)) + 1
+    text, image = offline_embedders
+    taught = [experience(target_object=name, image_embedding=image.embed(observation.rgb, objects.mask_of(cid)),
+                         image_embedder=image.name, shape_profile=profiles[cid - 1].as_vector())
+              for name, cid in (("mug", target), ("box", other))]
+    config = _config(observation, semantic_isolation=True, memory=True)
+    stage = select_grasp(observation, "Pour water from the mug.", config,
+                         recaller=_recaller(*taught, text=text, image=image)).record.stage("objects")
+    assert stage.output["target_id"] == target and stage.output["recognised_by"] == taught[0].experience_id
+    # the same view taught: the chosen candidate's profile is the exemplar's own
+    assert "by its look, size and shape" in stage.output["recognition"]
+    assert "its profile 0.0 mm from the nearest mug exemplar's" in stage.output["recognition"]
+
+
 def test_recognition_decides_first_and_the_reasoner_only_where_it_declines_when_asked(offline_embedders):
     from tests.memory.helpers import experience
     from tograsp.perception.tabletop import segment_tabletop

@@ -603,8 +603,10 @@ def _cmd_bench_clutter(args: argparse.Namespace) -> int:
         for variant, row in taught["readings"].items():
             lines.append(f"taught {variant:<6} ({taught['views_per_family']} view(s) a family, {taught['embedder']}) "
                          f"by look: correct {row['look']['correct']}, by look and size: correct "
-                         f"{row['look_and_size']['correct']} (chose {row['look_and_size']['chose']}); the reasoner, "
-                         f"then look and size: correct {row['reasoner_then_look_and_size']['correct']}")
+                         f"{row['look_and_size']['correct']}, by look, size and shape: correct "
+                         f"{row['look_size_and_shape']['correct']} (chose {row['look_size_and_shape']['chose']}); "
+                         f"the reasoner, then look, size and shape: correct "
+                         f"{row['reasoner_then_look_size_and_shape']['correct']}")
     return _bench_report(args, result, args.per_trial, lines)
 
 

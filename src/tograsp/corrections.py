@@ -33,6 +33,7 @@ from tograsp.memory.experience import Experience
 from tograsp.memory.hitl import make_experience, make_object_experience, object_crop
 from tograsp.outputs import RunFolder, read_run
 from tograsp.perception.parts import PartsConfig, measure_object
+from tograsp.perception.profile import measured_profile
 
 __all__ = ["correction_from_run", "object_correction_from_run"]
 
@@ -92,7 +93,8 @@ def correction_from_run(run_dir: str | Path, part_id: int | tuple[int, ...] | li
     elongation = parts_result.elongation if parts_result.elongation is not None else 1.0
     experience = make_experience(record.instruction, action, target_object, run.parts, [int(i) for i in ids],
                                  observation.rgb, run.target_mask, shape, elongation, text_embedder,
-                                 image_embedder, reasoning, part_role, source)
+                                 image_embedder, reasoning, part_role, source,
+                                 measured_profile(observation, run.target_mask, run.table_z_m))
     chosen = np.any(run.parts.masks[[run.parts.index_of(int(i)) for i in ids]], axis=0)
     return experience, object_crop(observation.rgb, run.target_mask, marked=chosen)
 
@@ -160,5 +162,6 @@ def object_correction_from_run(run_dir: str | Path, object_id: int, reasoning: s
     geometry = measure_object(observation, mask, run.table_z_m, PartsConfig())
     experience = make_object_experience(record.instruction, task.action if task is not None else "", target,
                                         observation.rgb, mask, geometry.shape, max(geometry.elongation, 1.0),
-                                        text_embedder, image_embedder, reasoning, source)
+                                        text_embedder, image_embedder, reasoning, source,
+                                        measured_profile(observation, mask, run.table_z_m))
     return experience, object_crop(observation.rgb, mask)

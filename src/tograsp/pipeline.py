@@ -78,6 +78,7 @@ from tograsp.grasping.region import RegionFilterConfig, filter_by_region, hand_a
 from tograsp.memory.recognition import RecognitionConfig
 from tograsp.perception.marks import draw_marks, draw_marks_zoomed, whiten_background
 from tograsp.perception.parts import BAND_CUES, GeometricParts, PartsConfig, clear_of, measure_object
+from tograsp.perception.profile import ShapeProfile, measured_profile
 from tograsp.perception.tabletop import TabletopSegmentation, TabletopSegmenterConfig
 from tograsp.reasoning.capacity import CapacityConfig, check_capacity
 from tograsp.reasoning.knowledge import (
@@ -104,7 +105,7 @@ if TYPE_CHECKING:
     from tograsp.memory.retrieval import Recaller
 
 __all__ = ["GROUPS", "PipelineConfig", "Selection", "group_config", "select_grasp", "select_grasp_views",
-           "execute_selection", "measure_object_candidates"]
+           "execute_selection", "measure_object_candidates", "profile_object_candidates", "table_height_m"]
 
 logger = logging.getLogger(__name__)
 
@@ -714,7 +715,8 @@ def _isolate_objects(slot: _Slot, observation: Observation, task: TaskSpec | Non
         if ((choice.target_id is None or cfg.recognise_first) and cfg.memory and cfg.recognise_objects
                 and recaller is not None and task is not None):  # the taught objects may tell (or tell better)
             recognised = recaller.recognise(task.target_object, observation.rgb, objects.masks, cfg.recognition,
-                                            [size_likelihoods(task.target_object, size) for size in sizes])
+                                            [size_likelihoods(task.target_object, size) for size in sizes],
+                                            _object_profiles(observation, objects, table_z))
             result = dataclasses.replace(result, recognition=recognised.reason)
             if recognised.chosen is not None:
                 slot.backend += f"+experience:{recaller.image_embedder.name}"
@@ -758,6 +760,28 @@ def measure_object_candidates(observation: Observation, segmentation: TabletopSe
     """
     return _object_sizes(observation, segmentation.objects, _table_z(observation, segmentation),
                          parts or PartsConfig())
+
+
+def profile_object_candidates(observation: Observation, segmentation: TabletopSegmentation
+                              ) -> list[ShapeProfile | None]:
+    """The footprint profile of each object candidate of ``segmentation`` (what recognition compares with the
+    taught exemplars' profiles, :mod:`tograsp.perception.profile`), heights above its table plane.
+
+    Returns
+    -------
+    list of ShapeProfile or None
+        One per candidate, in order; None for a candidate too small (or too depth-less) to measure.
+    """
+    return _object_profiles(observation, segmentation.objects, _table_z(observation, segmentation))
+
+
+def table_height_m(observation: Observation, segmentation: TabletopSegmentation) -> float:
+    """Height of ``segmentation``'s table plane in the base frame, metres (0 without a plane)."""
+    return _table_z(observation, segmentation)
+
+
+def _object_profiles(observation: Observation, objects: Candidates, table_z: float) -> list[ShapeProfile | None]:
+    return [measured_profile(observation, mask, table_z) for mask in objects.masks]
 
 
 def _object_sizes(observation: Observation, objects: Candidates, table_z: float, parts: PartsConfig

@@ -141,17 +141,22 @@ def test_taught_exemplars_recognise_the_target_and_are_scored_like_the_choice():
     for reading in ("before", "after"):
         entries = [r[reading] for r in rows]
         summary = taught["readings"][reading]
-        for key, cue in (("taught", "look"), ("taught_sizes", "look_and_size")):
+        for key, cue in (("taught", "look"), ("taught_sizes", "look_and_size"),
+                         ("taught_shapes", "look_size_and_shape")):
             assert summary[cue]["correct"] == f"{sum(e[key]['correct'] for e in entries)}/2"
             assert summary[cue]["chose"] == f"{sum(e[key]['chose'] for e in entries)}/2"
         for e in entries:
-            for key in ("taught", "taught_sizes"):
+            for key in ("taught", "taught_sizes", "taught_shapes"):
                 assert e[key]["correct"] == (e[key]["chose"] and e[key]["iou"] > 0.5)
                 assert len(e[key]["labels"]) == e["candidates"]  # one label per candidate of this reading
             assert "look and size" in e["taught_sizes"]["reason"] and "look and size" not in e["taught"]["reason"]
+            assert "shape" not in e["taught_sizes"]["reason"]
+            assert "look, size and shape" in e["taught_shapes"]["reason"]  # every candidate and view has depth
         # the pipeline's order: the reasoner where it chooses, the look and size where it declines
-        fallback = sum(e["correct"] if e["chose"] else e["taught_sizes"]["correct"] for e in entries)
-        assert summary["reasoner_then_look_and_size"]["correct"] == f"{fallback}/2"
+        for key, row in (("taught_sizes", "reasoner_then_look_and_size"),
+                         ("taught_shapes", "reasoner_then_look_size_and_shape")):
+            fallback = sum(e["correct"] if e["chose"] else e[key]["correct"] for e in entries)
+            assert summary[row]["correct"] == f"{fallback}/2"
     assert set(taught["by_task"]) == {"pour_kettle", "hammer_nail"}
     assert set(taught["by_task"]["pour_kettle"]) == {"before", "after"}
     assert run_clutter_benchmark(ClutterBenchConfig(split="test", scenes=1, tasks=("cut",),

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from tograsp.memory.experience import Experience
+from tograsp.perception.profile import ShapeProfile
 
 
 def unit(similarity: float) -> np.ndarray:
@@ -16,6 +17,13 @@ def unit(similarity: float) -> np.ndarray:
 
 
 QUERY = unit(1.0)  # what the fake embedders return for the query
+
+
+def profile(length_m: float = 0.31, bins: int = 4) -> np.ndarray:
+    """A measured shape profile as an experience keeps it (:meth:`ShapeProfile.as_vector`: float32, (1 + 2 bins,))."""
+    widths = np.linspace(0.012, 0.047, bins) + 1e-7 / 3
+    heights = np.linspace(0.03, 0.0, bins) + 1 / 7000
+    return ShapeProfile(length_m, widths, heights).as_vector()
 
 
 def experience(**overrides: Any) -> Experience:

@@ -71,14 +71,14 @@ class StoreBackend:
             self.expected_tables = {"meta", "experiences", "crops"}
             self.version = str(sqlite_module.SCHEMA_VERSION)
             #: What a refusal of another schema version says it expected.
-            self.expected_version = f"{sqlite_module.SCHEMA_VERSION} (or 1 or 2, upgraded on opening)"
+            self.expected_version = f"{sqlite_module.SCHEMA_VERSION} (or 1, 2 or 3, upgraded on opening)"
         else:
             from tograsp.memory import pg_store
 
             self.module = pg_store
             self.expected_tables = {"meta", "experiences", "crops", "deletions"}
             self.version = str(pg_store.PG_SCHEMA_VERSION)
-            self.expected_version = f"{pg_store.PG_SCHEMA_VERSION} (or 1, upgraded on opening)"
+            self.expected_version = f"{pg_store.PG_SCHEMA_VERSION} (or 1 or 2, upgraded on opening)"
 
     def __repr__(self) -> str:
         return f"StoreBackend({self.name!r})"

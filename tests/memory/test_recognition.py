@@ -119,3 +119,62 @@ def test_exemplar_ids_name_the_exemplar_that_recognised_the_target():
     assert recognise_target(candidates, EXEMPLARS, NAMES, "hammer").exemplar_id is None
     with pytest.raises(InputError, match="M ids"):
         recognise_target(candidates, EXEMPLARS, NAMES, "hammer", ids=("a",))
+
+
+def _profile(widths, length=0.18, height=0.01):
+    from tograsp.perception.profile import ShapeProfile
+
+    return ShapeProfile(length, np.asarray(widths, float), np.full(len(widths), height))
+
+
+FORK = _profile([0.012, 0.012, 0.012, 0.025, 0.028])
+COMB = _profile([0.028, 0.028, 0.028, 0.028, 0.028])
+
+
+def test_the_shape_tells_look_alikes_of_one_size_apart():
+    twins = _unit([0.7, 0.7, 0], [0.7, 0.7, 0])
+    exemplars = _unit([1, 0, 0], [0, 1, 0])
+    names = ("fork", "comb")
+    # the two candidates look alike; the second's profile is a fork's seen from its other end
+    found = recognise_target(twins, exemplars, names, "fork", candidate_profiles=[COMB, _profile(FORK.widths_m[::-1])],
+                             exemplar_profiles=[FORK, COMB])
+    assert found.chosen == 1 and "look and shape" in found.reason and "profile 0.0 mm" in found.reason
+    assert found.profile_distance_m[1] == pytest.approx(0.0, abs=1e-9)
+    assert found.profile_distance_m[0] > 0.005
+    # the shape cue off, or no exemplar profile, and the twins are twins again
+    off = recognise_target(twins, exemplars, names, "fork", RecognitionConfig(profile_scale_m=0.0),
+                           candidate_profiles=[COMB, FORK], exemplar_profiles=[FORK, COMB])
+    untaught = recognise_target(twins, exemplars, names, "fork", candidate_profiles=[COMB, FORK])
+    for blind in (off, untaught):
+        assert blind.chosen is None and blind.probabilities == pytest.approx([0.5, 0.5])
+        assert np.isnan(blind.profile_distance_m).all() and "shape" not in blind.reason
+
+
+def test_the_shape_cue_is_a_likelihood_at_the_configured_scale():
+    twins = _unit([0.7, 0.7, 0], [0.7, 0.7, 0])
+    exemplars = _unit([1, 0, 0], [0, 1, 0])
+    off = _profile(FORK.widths_m + 0.005)  # 5 mm wider in every slice: one scale from the fork's exemplar
+    comb_like = _profile(COMB.widths_m)
+    found = recognise_target(twins, exemplars, ("fork", "comb"), "fork", RecognitionConfig(profile_scale_m=0.005),
+                             candidate_profiles=[off, comb_like], exemplar_profiles=[FORK, COMB])
+    from tograsp.perception.profile import profile_distance
+
+    def evidence(p):  # fork's term over comb's, as the module docstring has it
+        return np.exp(-0.5 * (profile_distance(p, FORK) / 0.005) ** 2) / np.exp(
+            -0.5 * (profile_distance(p, COMB) / 0.005) ** 2)
+
+    expected = evidence(off) / (evidence(off) + evidence(comb_like))
+    assert found.probabilities[0] == pytest.approx(expected, rel=1e-6)
+
+
+def test_candidates_or_exemplars_without_a_profile_are_not_judged_by_shape():
+    twins = _unit([0.7, 0.7, 0], [0.7, 0.7, 0])
+    exemplars = _unit([1, 0, 0], [0, 1, 0], [0, 0, 1])
+    # the spoon taught without a profile takes the mean of the other names' shape terms
+    found = recognise_target(twins, exemplars, ("fork", "comb", "spoon"), "fork",
+                             candidate_profiles=[None, FORK], exemplar_profiles=[FORK, COMB, None])
+    assert found.chosen == 1 and np.isnan(found.profile_distance_m[0])
+    with pytest.raises(InputError, match="candidate profiles"):
+        recognise_target(twins, exemplars, ("fork", "comb", "spoon"), "fork", candidate_profiles=[FORK])
+    with pytest.raises(ConfigError, match="profile_scale_m"):
+        RecognitionConfig(profile_scale_m=-0.001)

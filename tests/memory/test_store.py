@@ -17,7 +17,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.memory.helpers import experience, unit
+from tests.memory.helpers import experience, profile, unit
 from tests.memory.store_backends import open_store
 from tograsp.core.errors import FileFormatError, InputError
 from tograsp.memory.experience import OBJECT_CUE, Experience
@@ -133,6 +133,45 @@ def test_reopening_the_file_keeps_the_data(backend):
         assert db.execute("SELECT value FROM meta WHERE key = 'schema_version'") == [(backend.version,)]
         (blob,), = db.execute("SELECT text_embedding FROM experiences WHERE experience_id = ?", (e.experience_id,))
     assert blob == np.asarray(e.text_embedding, "<f4").tobytes()  # little-endian float32, nothing pickled
+
+
+def test_a_shape_profile_round_trips_and_one_not_measured_reads_back_empty(backend):
+    measured = experience(part_cue="head", shape_profile=profile(bins=4), created_utc="2024-01-01")
+    plain = experience(part_cue="handle", created_utc="2024-01-02")
+    bulk = experience(part_cue="bulk", shape_profile=profile(0.18, bins=10), created_utc="2024-01-03")
+    assert len(measured.shape_profile) == 9 and len(plain.shape_profile) == 0
+    with backend.open("profiles") as store:
+        store.add(measured)
+        store.add(plain)
+        store.add_many([bulk])
+        for e in (measured, plain, bulk):
+            assert_same(store.get(e.experience_id), e)
+        back = store.get(measured.experience_id)
+        np.testing.assert_array_equal(back.shape_profile, profile(bins=4))
+        assert back.profile is not None and back.profile.bins == 4 and store.get(plain.experience_id).profile is None
+        assert [len(e.shape_profile) for e in store.all()] == [9, 0, 21]
+        assert [len(e.shape_profile) for e in store.iterate()] == [9, 0, 21]
+        with store.reading():
+            index = store.embedding_index("text", "fake-text")
+            rows = store.fields(index.rowids, ("experience_id", "shape_profile", "elongation"))
+            by_id = {values[0]: (rowid, values[1]) for rowid, values in rows.items()}
+            assert set(by_id) == {measured.experience_id, plain.experience_id, bulk.experience_id}
+            for e in (measured, plain, bulk):
+                rowid, vector = by_id[e.experience_id]
+                assert isinstance(vector, np.ndarray) and vector.dtype == np.float32
+                np.testing.assert_array_equal(vector, e.shape_profile)
+                assert_same(store.experience_at(rowid), e)
+    with backend.open("profiles", read_only=True) as again:  # persisted
+        assert_same(again.get(bulk.experience_id), bulk)
+    with backend.raw("profiles") as db:
+        stored = dict(db.execute("SELECT experience_id, shape_profile FROM experiences"))
+    assert stored[measured.experience_id] == np.asarray(profile(bins=4), "<f4").tobytes()  # little-endian float32
+    assert stored[plain.experience_id] == b""  # not measured: an empty blob
+
+
+def test_fields_refuses_a_column_the_table_does_not_have(backend):
+    with backend.fresh() as store, pytest.raises(InputError, match=r"columns: expected some of \[.*'shape_profile'\]"):
+        store.fields([1], ("shape",))
 
 
 def test_a_file_that_is_not_sqlite_is_refused(tmp_path):
@@ -329,12 +368,16 @@ def test_a_creation_interrupted_by_an_older_version_is_finished_on_opening(tmp_p
     db.close()
     with pytest.raises(FileFormatError, match="creation was interrupted.*Open it for writing once"):
         ExperienceStore(path, read_only=True)
+    taught = experience(part_role="object", part_cue=OBJECT_CUE, shape_profile=profile())
     with caplog.at_level("WARNING", logger="tograsp.memory.store"), ExperienceStore(path) as store:
         store.add(experience(), object_crop=crop())
-        assert len(store) == 1
+        store.add(taught)  # the old tables were made again as this version makes them: 'object', shape_profile
+        assert len(store) == 2
     assert "finishing a creation that was interrupted" in caplog.text
     with ExperienceStore(path) as again:
-        assert len(again) == 1 and again.check().ok
+        assert len(again) == 2 and again.check().ok
+        assert_same(again.get(taught.experience_id), taught)
+    assert sqlite3.connect(path).execute("SELECT value FROM meta").fetchall() == [(str(SCHEMA_VERSION),)]
 
 
 def test_tograsp_tables_with_rows_but_no_version_are_refused_unchanged(backend):
@@ -564,9 +607,11 @@ def test_a_version_2_store_is_upgraded_to_take_object_only_experiences_keeping_i
     db = sqlite3.connect(path)
     assert db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() == ("2",)
     db.close()
-    taught = experience(part_role="object", part_cue=OBJECT_CUE, reasoning="this is the hammer")
+    taught = experience(part_role="object", part_cue=OBJECT_CUE, reasoning="this is the hammer",
+                        shape_profile=profile())
     with ExperienceStore(path) as store:
         assert_same(store.get(old.experience_id), old)
+        assert len(store.get(old.experience_id).shape_profile) == 0
         store.add(taught)
         assert_same(store.get(taught.experience_id), taught)
         assert store.rowids_of_role("grasp").tolist() == [7]  # the row number the index knows it by is kept
@@ -575,6 +620,81 @@ def test_a_version_2_store_is_upgraded_to_take_object_only_experiences_keeping_i
     indexes = {row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type = 'index'")}
     assert {"experiences_by_action", "experiences_by_role"} <= indexes
     db.close()
+
+
+#: What version 3 made: version 1's tables with 'object' allowed, ``crops``, the index by role (no shape_profile).
+_V3_SCHEMA = (_V1_SCHEMA.replace("CHECK (part_role IN ('grasp', 'avoid'))",
+                                 "CHECK (part_role IN ('grasp', 'avoid', 'object'))")
+              + "CREATE TABLE crops (experience_id TEXT PRIMARY KEY, sha256 TEXT NOT NULL, "
+                "size_bytes INTEGER NOT NULL);"
+                "CREATE INDEX experiences_by_role ON experiences (part_role);")
+
+
+def _columns(path) -> list[str]:
+    db = sqlite3.connect(path)
+    try:
+        return [row[1] for row in db.execute("PRAGMA table_info(experiences)")]
+    finally:
+        db.close()
+
+
+def test_a_version_3_store_is_upgraded_to_hold_shape_profiles_keeping_its_rows(tmp_path):
+    path = tmp_path / "v3.sqlite"
+    part, taught = experience(part_cue="head"), experience(part_role="object", part_cue=OBJECT_CUE)
+    db = sqlite3.connect(path)
+    db.executescript(_V3_SCHEMA)
+    db.execute("INSERT INTO meta VALUES ('schema_version', '3')")
+    _insert_raw(db, part, 5)
+    _insert_raw(db, taught, 9)  # version 3 allows object-only experiences
+    db.commit()
+    db.close()
+    assert "shape_profile" not in _columns(path)
+    with ExperienceStore(path, read_only=True) as reader:  # read as it is, every experience without a profile
+        assert_same(reader.get(part.experience_id), part)
+        assert [len(e.shape_profile) for e in reader.all()] == [0, 0]
+        with reader.reading():
+            rows = reader.fields([5, 9], ("shape_profile", "experience_id"))
+        assert {r: (len(v[0]), v[0].dtype, v[1]) for r, v in rows.items()} == {
+            5: (0, np.float32, part.experience_id), 9: (0, np.float32, taught.experience_id)}
+        assert_same(reader.experience_at(9), taught)
+    db = sqlite3.connect(path)
+    assert db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() == ("3",)  # not changed
+    db.close()
+    assert "shape_profile" not in _columns(path)
+    measured = experience(part_cue="blade", shape_profile=profile())
+    with ExperienceStore(path) as store:
+        assert_same(store.get(part.experience_id), part)
+        assert_same(store.get(taught.experience_id), taught)
+        assert store.rowids_of_role("grasp").tolist() == [5] and store.rowids_of_role("object").tolist() == [9]
+        store.add(measured)
+        assert_same(store.get(measured.experience_id), measured)
+        with store.reading():
+            profiles = store.fields(store.embedding_index("text", "fake-text").rowids, ("shape_profile",))
+        assert sorted((r, len(v[0])) for r, v in profiles.items()) == [(5, 0), (9, 0), (10, 9)]
+    db = sqlite3.connect(path)
+    assert db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() == (str(SCHEMA_VERSION),)
+    assert db.execute("SELECT rowid, shape_profile FROM experiences WHERE rowid < 10 ORDER BY rowid").fetchall() == [
+        (5, b""), (9, b"")]
+    indexes = {row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type = 'index'")}
+    assert {"experiences_by_action", "experiences_by_role"} <= indexes
+    db.close()
+    assert _columns(path)[-1] == "shape_profile" and SCHEMA_VERSION == 4
+    with ExperienceStore(path, read_only=True) as reader:  # the upgraded file, read-only: the column itself
+        assert_same(reader.get(measured.experience_id), measured)
+
+
+def test_a_version_3_store_with_the_new_column_is_refused_unchanged(tmp_path):
+    path = tmp_path / "odd.sqlite"
+    with ExperienceStore(path) as store:
+        store.add(experience())
+    db = sqlite3.connect(path)
+    db.execute("UPDATE meta SET value = '3'")  # says version 3, has version 4's columns: another program's doing
+    db.commit()
+    db.close()
+    for read_only in (True, False):
+        with pytest.raises(FileFormatError, match="expected a tograsp experience database"):
+            ExperienceStore(path, read_only=read_only)
+    assert sqlite3.connect(path).execute("SELECT value FROM meta").fetchall() == [("3",)]
 
 
 def test_an_object_only_experience_is_stored_and_found_by_its_role(backend):
@@ -595,6 +715,7 @@ def test_a_postgres_version_1_store_is_upgraded_by_its_owner_and_read_as_it_is_b
     with pg_backend.open("v1") as store:
         store.add(old)
     with pg_backend.raw("v1") as raw:  # what version 1 made
+        raw.execute("ALTER TABLE experiences DROP COLUMN shape_profile")
         raw.execute("ALTER TABLE experiences DROP CONSTRAINT experiences_part_role_check")
         raw.execute("ALTER TABLE experiences ADD CHECK (part_role IN ('grasp', 'avoid'))")
         raw.execute("DROP INDEX experiences_by_role")
@@ -609,13 +730,56 @@ def test_a_postgres_version_1_store_is_upgraded_by_its_owner_and_read_as_it_is_b
     with pytest.raises(InputError, match=r"expected a role that owns the table experiences, to upgrade the store "
                                          r"from schema version 1, got role .* which does not"):
         open_store("postgres", reader_url, **pg_backend.options("v1"))
-    taught = experience(part_role="object", part_cue=OBJECT_CUE)
+    taught = experience(part_role="object", part_cue=OBJECT_CUE, shape_profile=profile())
     with pg_backend.open("v1") as store:
         assert_same(store.get(old.experience_id), old)
         store.add(taught)
         assert_same(store.get(taught.experience_id), taught)
-    with pg_backend.raw("v1") as raw:
+    with pg_backend.raw("v1") as raw:  # through version 2 to the current one, in one transaction
+        assert raw.execute("SELECT value FROM meta WHERE key = 'schema_version'") == [(pg_backend.version,)]
+        assert pg_backend.version == "3"
+
+
+def test_a_postgres_version_2_store_gets_shape_profiles_from_its_owner_and_is_read_as_it_is_by_others(
+        pg_backend, monkeypatch):
+    old, taught = experience(part_cue="head"), experience(part_role="object", part_cue=OBJECT_CUE)
+    with pg_backend.open("v2") as store:
+        store.add(old)
+        store.add(taught)
+        with store.reading():
+            rows = store.fields(store.embedding_index("text", "fake-text").rowids, ("experience_id",))
+        rowids = {values[0]: rowid for rowid, values in rows.items()}  # ID -> row number
+    assert len(rowids) == 2
+    with pg_backend.raw("v2") as raw:  # what version 2 made
+        raw.execute("ALTER TABLE experiences DROP COLUMN shape_profile")
+        raw.execute("UPDATE meta SET value = '2' WHERE key = 'schema_version'")
+    reader_url, _ = pg_backend.deny_writes("v2", monkeypatch)
+    with open_store("postgres", reader_url, read_only=True, **pg_backend.options("v2")) as reader:
+        assert_same(reader.get(old.experience_id), old)
+        assert [len(e.shape_profile) for e in reader.all()] == [0, 0]
+        with reader.reading():
+            rows = reader.fields(list(rowids.values()), ("experience_id", "shape_profile"))
+        assert {v[0]: (r, len(v[1]), v[1].dtype) for r, v in rows.items()} == {
+            i: (r, 0, np.float32) for i, r in rowids.items()}
+    with pg_backend.raw("v2") as raw:
         assert raw.execute("SELECT value FROM meta WHERE key = 'schema_version'") == [("2",)]
+        role = reader_url.split("//")[1].split(":")[0]
+        raw.execute(f'GRANT INSERT, DELETE ON ALL TABLES IN SCHEMA public TO "{role}"')
+    with pytest.raises(InputError, match=r"expected a role that owns the table experiences, to upgrade the store "
+                                         r"from schema version 2, got role .* which does not"):
+        open_store("postgres", reader_url, **pg_backend.options("v2"))
+    measured = experience(part_cue="blade", shape_profile=profile())
+    with pg_backend.open("v2") as store:
+        assert_same(store.get(old.experience_id), old)
+        assert_same(store.get(taught.experience_id), taught)
+        assert {store.experience_at(r).experience_id: r for r in rowids.values()} == rowids  # row numbers kept
+        store.add(measured)
+        assert_same(store.get(measured.experience_id), measured)
+    with pg_backend.raw("v2") as raw:
+        assert raw.execute("SELECT value FROM meta WHERE key = 'schema_version'") == [(pg_backend.version,)]
+        assert dict(raw.execute("SELECT experience_id, shape_profile FROM experiences")) == {
+            old.experience_id: b"", taught.experience_id: b"",
+            measured.experience_id: np.asarray(profile(), "<f4").tobytes()}
 
 
 # ---------------------------------------------------------------------------------------- bulk adds

@@ -11,7 +11,7 @@ import shutil
 import numpy as np
 import pytest
 
-from tests.memory.helpers import FakeImage, FakeText, experience, unit
+from tests.memory.helpers import FakeImage, FakeText, experience, profile, unit
 from tests.memory.test_store import assert_same, crop
 from tograsp.core.errors import FileFormatError, InputError
 from tograsp.memory.retrieval import Recaller, compare_recalls
@@ -28,7 +28,7 @@ MASK = np.ones((8, 8), bool)
 
 
 def filled(backend, name: str, n: int = 5) -> list:
-    """The store ``name`` with ``n`` experiences, the even ones with a crop; returns them."""
+    """The store ``name`` with ``n`` experiences, the even ones with a crop, every third a profile; returns them."""
     rng = np.random.default_rng(0)
     made = []
     with backend.open(name) as store:
@@ -36,7 +36,8 @@ def filled(backend, name: str, n: int = 5) -> list:
             e = experience(instruction=f"Task {k % 2} — ünïcode\u2028line", part_cue=f"cue {k}",
                            text_embedding=rng.standard_normal(7).astype(np.float32),
                            image_embedding=rng.standard_normal(5).astype(np.float32),
-                           elongation=float(rng.uniform(0.5, 5)), created_utc=f"2024-01-0{1 + k % 3}T00:00:00+00:00")
+                           elongation=float(rng.uniform(0.5, 5)), created_utc=f"2024-01-0{1 + k % 3}T00:00:00+00:00",
+                           shape_profile=profile(0.1 + k / 10) if k % 3 == 0 else np.zeros(0, np.float32))
             store.add(e, object_crop=crop() if k % 2 == 0 else None)
             made.append(e)
     return made
@@ -49,12 +50,15 @@ def test_export_then_import_gives_the_same_store(backend, tmp_path):
         assert (report.experiences, report.crops, report.missing_crops) == (5, 3, ())
         lines = (tmp_path / "out" / EXPERIENCES_FILE).read_text(encoding="utf-8").splitlines()
         assert len(lines) == 5 and json.loads(lines[0])["crop"].startswith("crops/")
+        written = {d["part_cue"]: d.get("shape_profile") for d in map(json.loads, lines)}
+        assert written == {"cue 0": profile(0.1).tolist(), "cue 1": None, "cue 2": None,  # left out: not measured
+                           "cue 3": profile(0.4).tolist(), "cue 4": None}
         with backend.open("b") as target:
             done = import_experiences(target, tmp_path / "out", batch_size=2)
             assert (done.lines, done.imported, done.skipped_duplicates, done.crops) == (5, 5, 0, 3)
             assert [e.experience_id for e in target.all()] == [e.experience_id for e in source.all()]
             for e in made:
-                assert_same(target.get(e.experience_id), e)
+                assert_same(target.get(e.experience_id), e)  # shape_profile included, bit for bit
                 if source.image_path(e.experience_id) is None:
                     assert target.image_path(e.experience_id) is None
                 else:
@@ -119,6 +123,12 @@ def good(**changes) -> str:
     (good(text_embedding=[]), r"line 2: text_embedding: expected a non-empty list of numbers, got an empty list"),
     (good(text_embedding=[1, "a"]), r"line 2: text_embedding: expected a non-empty list of numbers"),
     (good(image_embedding=[1e39]), r"line 2: image_embedding: expected finite float32 values"),
+    (good(shape_profile="wide"), r"line 2: shape_profile: expected a list of numbers, got str 'wide'"),
+    (good(shape_profile=[0.2, True, 0.1]), r"line 2: shape_profile: expected a list of numbers, got a list with"),
+    (good(shape_profile=[0.2, 0.01]), r"line 2: shape profile vector: expected \[length, B widths, B heights\] "
+                                      r"with B >= 1, got 2 values"),
+    (good(shape_profile=[0.2, -0.01, 0.03]), r"line 2: ShapeProfile.widths_m, heights_m: expected at least one "
+                                             r"slice, none negative"),
     (good(crop="../elsewhere.png"), r"line 2: crop: expected a path inside the folder"),
     (good(crop="/etc/passwd"), r"line 2: crop: expected a path inside the folder"),
     (good(crop="crops/absent.png"), r"line 2: crop: expected an existing PNG file, got no file .*absent.png"),
@@ -179,10 +189,37 @@ def test_export_refuses_a_file_or_an_earlier_export_and_leaves_out_a_lost_crop(b
 
 
 def test_json_of_an_experience_round_trips_bit_for_bit():
-    e = experience(text_embedding=np.array([0.1, 1 / 3, -2.5e-38, 3.4e38], np.float32), elongation=1.1)
-    back, crop_path = experience_from_json(json.loads(json.dumps(experience_to_json(e, "crops/x.png"))))
+    e = experience(text_embedding=np.array([0.1, 1 / 3, -2.5e-38, 3.4e38], np.float32), elongation=1.1,
+                   shape_profile=np.array([1 / 3, 0.1, 1e-7, 0.0, 2.5e-38], np.float32))
+    data = experience_to_json(e, "crops/x.png")
+    assert data["shape_profile"] == [float(v) for v in e.shape_profile]
+    back, crop_path = experience_from_json(json.loads(json.dumps(data)))
     assert_same(back, e)
     assert crop_path == "crops/x.png"
+    plain = experience()
+    assert "shape_profile" not in experience_to_json(plain)  # not measured: the line an older tograsp reads
+    assert_same(experience_from_json(json.loads(json.dumps(experience_to_json(plain))))[0], plain)
+    assert len(experience_from_json({**experience_to_json(plain), "shape_profile": []})[0].shape_profile) == 0
+
+
+def test_an_export_by_an_older_tograsp_without_profiles_imports_with_empty_ones(backend, tmp_path):
+    old = experience(part_cue="head", text_embedding=unit(0.4))
+    line = {"experience_id": old.experience_id, "created_utc": old.created_utc, "source": old.source,
+            "instruction": old.instruction, "action": old.action, "target_object": old.target_object,
+            "part_cue": old.part_cue, "part_role": old.part_role, "object_shape": old.object_shape,
+            "elongation": old.elongation, "reasoning": old.reasoning, "text_embedder": old.text_embedder,
+            "image_embedder": old.image_embedder, "text_embedding": old.text_embedding.tolist(),
+            "image_embedding": old.image_embedding.tolist(), "crop": None}  # every key the previous version wrote
+    measured = experience(part_cue="blade", shape_profile=profile())
+    write_lines(tmp_path / "in", json.dumps(line), json.dumps(experience_to_json(measured)))
+    with backend.fresh() as store:
+        report = import_experiences(store, tmp_path / "in")
+        assert (report.lines, report.imported) == (2, 2)
+        back = store.get(old.experience_id)
+        assert_same(back, old)
+        assert back.shape_profile.dtype == np.float32 and back.shape_profile.shape == (0,) and back.profile is None
+        assert_same(store.get(measured.experience_id), measured)
+        np.testing.assert_array_equal(store.get(measured.experience_id).shape_profile, profile())
 
 
 def test_a_crop_linked_from_outside_the_folder_is_refused(backend, tmp_path):

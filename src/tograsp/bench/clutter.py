@@ -32,9 +32,10 @@ chosen candidate would be); each reading's candidates are then recognised among 
 names (:func:`tograsp.memory.recognition.recognise_target`, image embedder ``taught_embedder``,
 names as the knowledge spells them) and the chosen candidate scored as in (b) (the candidate
 itself: no fragments merged): ``taught`` by the look alone, ``taught_sizes`` by the look and the
-measured sizes (those the reasoner of (b) reads: what the pipeline does by default,
-``PipelineConfig.recognise_first``); ``reasoner_then_look_and_size`` in the summary is the other
-order, the reasoner's choice (b) where it chooses and ``taught_sizes`` where it declines.
+measured sizes (those the reasoner of (b) reads), ``taught_shapes`` by the look, the sizes and the
+footprint profiles (each taught view's against each candidate's, :mod:`tograsp.perception.profile`:
+what the pipeline does by default, ``PipelineConfig.recognise_first``); ``reasoner_then_*`` in the
+summary is the other order, the reasoner's choice (b) where it chooses and the recognition where it declines.
 
 The segmenter's own time per scene (process time, one core) is reported for both.
 """
@@ -58,8 +59,15 @@ from tograsp.core.observation import Observation
 from tograsp.core.records import Candidates
 from tograsp.core.stage_results import ObjectsResult
 from tograsp.memory.recognition import RecognitionConfig, recognise_target
+from tograsp.perception.profile import ShapeProfile, measured_profile
 from tograsp.perception.tabletop import TabletopSegmentation, TabletopSegmenterConfig, segment_tabletop
-from tograsp.pipeline import PipelineConfig, measure_object_candidates, select_grasp
+from tograsp.pipeline import (
+    PipelineConfig,
+    measure_object_candidates,
+    profile_object_candidates,
+    select_grasp,
+    table_height_m,
+)
 from tograsp.reasoning.objects import ObjectSize, size_likelihoods
 
 __all__ = ["ClutterBenchConfig", "clutter_scenes", "instance_scores", "object_stage_trial", "run_clutter_benchmark"]
@@ -285,9 +293,11 @@ def run_clutter_benchmark(config: ClutterBenchConfig | None = None) -> dict[str,
             if teacher is not None:
                 embedded = teacher.embed(observation, candidates)
                 entry["taught"] = teacher.choose(embedded, candidates, task.family, target, cfg.success_iou)
-                entry["taught_sizes"] = teacher.choose(
-                    embedded, candidates, task.family, target, cfg.success_iou,
-                    measure_object_candidates(observation, segmentation, pipeline.parts))
+                sizes = measure_object_candidates(observation, segmentation, pipeline.parts)
+                entry["taught_sizes"] = teacher.choose(embedded, candidates, task.family, target, cfg.success_iou,
+                                                       sizes)
+                entry["taught_shapes"] = teacher.choose(embedded, candidates, task.family, target, cfg.success_iou,
+                                                        sizes, profile_object_candidates(observation, segmentation))
             row[variant] = entry
         rows.append(row)
     names = tuple(readings)
@@ -313,15 +323,22 @@ def run_clutter_benchmark(config: ClutterBenchConfig | None = None) -> dict[str,
 
 
 def _taught_summary(rows: list[dict[str, Any]], reading: str, success_iou: float) -> dict[str, dict[str, str]]:
-    """(c) on one reading: by look, by look and size, and the reasoner first with the look and size where it
-    declines (the pipeline's order with ``recognise_first`` off, :attr:`tograsp.pipeline.PipelineConfig`)."""
+    """(c) on one reading: by look, by look and size, by look, size and shape, and the reasoner first with the
+    recognition where it declines (the pipeline's order with ``recognise_first`` off,
+    :attr:`tograsp.pipeline.PipelineConfig`)."""
     n = len(rows)
     entries = [r[reading] for r in rows]
-    chose = sum(e["chose"] or e["taught_sizes"]["chose"] for e in entries)
-    correct = sum(e["correct"] if e["chose"] else e["taught_sizes"]["correct"] for e in entries)
+
+    def after_reasoner(key: str) -> dict[str, str]:
+        chose = sum(e["chose"] or e[key]["chose"] for e in entries)
+        correct = sum(e["correct"] if e["chose"] else e[key]["correct"] for e in entries)
+        return {"chose": f"{chose}/{n}", "correct": f"{correct}/{n}"}
+
     return {"look": _choice_summary(entries, "taught", success_iou),
             "look_and_size": _choice_summary(entries, "taught_sizes", success_iou),
-            "reasoner_then_look_and_size": {"chose": f"{chose}/{n}", "correct": f"{correct}/{n}"}}
+            "look_size_and_shape": _choice_summary(entries, "taught_shapes", success_iou),
+            "reasoner_then_look_and_size": after_reasoner("taught_sizes"),
+            "reasoner_then_look_size_and_shape": after_reasoner("taught_shapes")}
 
 
 class _Teacher:
@@ -329,14 +346,17 @@ class _Teacher:
 
     def __init__(self, cfg: ClutterBenchConfig) -> None:
         from tograsp.backends import backend_instance
-        from tograsp.bench.image_retrieval import single_object_views
+        from tograsp.bench.image_retrieval import single_object_observations
         from tograsp.sim.objects import object_families
 
         self.embedder = backend_instance("image_embedder", cfg.taught_embedder)
         self.recognition = cfg.recognition
-        views = single_object_views(object_families(), "tune", 0, cfg.taught_views, cfg.camera)
-        self.exemplars = np.stack([self.embedder.embed(rgb, mask) for _, _, rgb, mask in views])
+        views = single_object_observations(object_families(), "tune", 0, cfg.taught_views, cfg.camera)
+        self.exemplars = np.stack([self.embedder.embed(observation.rgb, mask) for _, _, observation, mask in views])
         self.names = tuple(_knowledge_name(family) for family, *_ in views)
+        # the profile a correction keeps: heights above the table plane the segmenter finds in that view
+        self.profiles = [measured_profile(observation, mask, table_height_m(
+            observation, segment_tabletop(observation, cfg.segmenter))) for _, _, observation, mask in views]
 
     def embed(self, observation: Observation, candidates: Candidates) -> NDArray[np.float32]:
         """The image embedding of every candidate, shape (N, D)."""
@@ -345,12 +365,15 @@ class _Teacher:
         return np.stack([self.embedder.embed(observation.rgb, m) for m in candidates.masks])
 
     def choose(self, embedded: NDArray[np.float32], candidates: Candidates, family: str, target: NDArray[np.bool_],
-               success_iou: float, sizes: list[ObjectSize] | None = None) -> dict[str, Any]:
-        """The recognised target among ``candidates`` (by look, and by size when ``sizes`` are given), scored."""
+               success_iou: float, sizes: list[ObjectSize] | None = None,
+               profiles: list[ShapeProfile | None] | None = None) -> dict[str, Any]:
+        """The recognised target among ``candidates`` (by look, by size when ``sizes`` are given, by shape when
+        ``profiles`` are), scored."""
         name = _knowledge_name(family)
         found = recognise_target(embedded, self.exemplars, self.names, name, self.recognition,
                                  size_likelihoods=None if sizes is None else
-                                 [size_likelihoods(name, size) for size in sizes])
+                                 [size_likelihoods(name, size) for size in sizes],
+                                 candidate_profiles=profiles, exemplar_profiles=self.profiles)
         iou = mask_iou(candidates.masks[found.chosen], target) if found.chosen is not None else 0.0
         return {"chose": found.chosen is not None, "iou": round(iou, 4), "correct": iou > success_iou,
                 "ceiling": max((mask_iou(m, target) for m in candidates.masks), default=0.0),

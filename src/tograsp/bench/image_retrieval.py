@@ -19,8 +19,10 @@ from typing import Any
 import numpy as np
 
 from tograsp.core.errors import InputError, describe
+from tograsp.core.observation import Observation
 
-__all__ = ["ImageRetrievalBenchConfig", "run_image_retrieval_benchmark", "single_object_views", "DEFAULT_FAMILIES"]
+__all__ = ["ImageRetrievalBenchConfig", "run_image_retrieval_benchmark", "single_object_views",
+           "single_object_observations", "DEFAULT_FAMILIES"]
 
 logger = logging.getLogger(__name__)
 
@@ -70,6 +72,14 @@ def single_object_views(families: Sequence[str], split: str, first_seed: int, co
     The mask is the simulator's instance mask (what a person's correction would mark); views whose
     object shows fewer than 3 pixels are left out.
     """
+    return [(family, seed, observation.rgb, mask)
+            for family, seed, observation, mask in single_object_observations(families, split, first_seed, count,
+                                                                                camera)]
+
+
+def single_object_observations(families: Sequence[str], split: str, first_seed: int, count: int, camera: str
+                               ) -> list[tuple[str, int, Observation, np.ndarray]]:
+    """As :func:`single_object_views`, with the whole observation (depth and camera pose) instead of the image."""
     from tograsp.sim.world import SceneConfig, SimWorld
 
     views = []
@@ -79,7 +89,7 @@ def single_object_views(families: Sequence[str], split: str, first_seed: int, co
                 rendered = world.render(camera)
             mask = rendered.ground_truth.instance_mask == 1
             if mask.sum() >= 3:
-                views.append((family, seed, rendered.observation.rgb, mask))
+                views.append((family, seed, rendered.observation, mask))
     return views
 
 

@@ -36,6 +36,7 @@ from tograsp.memory.embedders import text_embedder
 from tograsp.memory.hitl import make_experience, object_crop
 from tograsp.memory.retrieval import Recaller, RetrievalConfig, resolve_image_threshold
 from tograsp.memory.store import ExperienceStore
+from tograsp.perception.profile import measured_profile
 from tograsp.pipeline import PipelineConfig, select_grasp
 
 __all__ = ["PARAPHRASES", "MemoryBenchConfig", "allowed_parts_mask", "oracle_correction", "oracle_part_choice",
@@ -179,7 +180,8 @@ def oracle_correction(store: ExperienceStore, task: TaskDefinition, seed: int, s
         task.instruction, parsed.task.action if parsed.task is not None else "", task.family.replace("_", " "),
         selection.parts, chosen, observation.rgb, target, parts_out.object_shape or "upright",
         parts_out.elongation or 1.0, texts, images,
-        f"oracle: candidates {chosen} match {list(task.grasp_parts)} with IoU {best:.2f}", source="oracle:simulator")
+        f"oracle: candidates {chosen} match {list(task.grasp_parts)} with IoU {best:.2f}", source="oracle:simulator",
+        shape_profile=measured_profile(observation, target, selection.table_z_m))
     store.add(experience, object_crop(observation.rgb, target))
     return {"task": task.name, "seed": seed, "part_cue": experience.part_cue, "chosen": chosen, "iou": best,
             "baseline_iou": baseline}

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from tograsp.core._arrays import frozen, set_field
 from tograsp.core.errors import InputError, describe
 from tograsp.core.geometry import check_finite
+from tograsp.perception.profile import ShapeProfile
 
 __all__ = ["OBJECT_CUE", "PART_ROLES", "Experience", "new_experience_id"]
 
@@ -83,6 +84,11 @@ class Experience:
         ISO-8601 creation time.
     source : str
         Who made it (``"human"``, ``"oracle:simulator"`` for benchmark corrections).
+    shape_profile : numpy.ndarray of float32, shape (1 + 2B,) or (0,)
+        The object's footprint profile as :meth:`tograsp.perception.profile.ShapeProfile.as_vector`
+        wrote it (length, B slice widths, B slice heights, metres), which recognition compares with
+        candidates' profiles; empty (the default) when it was not measured (no depth, or an experience
+        older than profiles).
     """
 
     instruction: str
@@ -100,6 +106,7 @@ class Experience:
     experience_id: str = field(default_factory=new_experience_id)
     created_utc: str = field(default_factory=_now)
     source: str = "human"
+    shape_profile: NDArray[np.float32] = field(default_factory=lambda: np.zeros(0, np.float32))
 
     def __post_init__(self) -> None:
         for name in ("instruction", "target_object", "part_cue", "text_embedder", "image_embedder", "experience_id",
@@ -126,3 +133,12 @@ class Experience:
             if len(vector) == 0:
                 raise InputError(describe(f"Experience.{name}", "a non-empty vector", "an empty one"))
             set_field(self, name, frozen(vector))
+        profile = check_finite(self.shape_profile, "Experience.shape_profile", (None,)).astype(np.float32)
+        if len(profile):
+            ShapeProfile.from_vector(profile)  # refuses a vector that is not a profile
+        set_field(self, "shape_profile", frozen(profile))
+
+    @property
+    def profile(self) -> ShapeProfile | None:
+        """``shape_profile`` as a :class:`~tograsp.perception.profile.ShapeProfile` (None when not measured)."""
+        return ShapeProfile.from_vector(self.shape_profile) if len(self.shape_profile) else None

@@ -26,6 +26,7 @@ from tograsp.core.geometry import check_mask, check_rgb
 from tograsp.core.records import Candidates
 from tograsp.memory.embedders import ImageEmbedder, TextEmbedder
 from tograsp.memory.experience import OBJECT_CUE, Experience
+from tograsp.perception.profile import ShapeProfile
 
 __all__ = ["make_experience", "make_object_experience", "object_crop", "shared_cue"]
 
@@ -78,7 +79,8 @@ def make_experience(instruction: str, action: str, target_object: str, parts: Ca
                     chosen_id: int | tuple[int, ...] | list[int],
                     rgb: NDArray[np.uint8], object_mask: NDArray[np.bool_], object_shape: str, elongation: float,
                     text_embedder: TextEmbedder, image_embedder: ImageEmbedder, reasoning: str = "",
-                    part_role: Literal["grasp", "avoid"] = "grasp", source: str = "human") -> Experience:
+                    part_role: Literal["grasp", "avoid"] = "grasp", source: str = "human",
+                    shape_profile: ShapeProfile | None = None) -> Experience:
     """Build the experience of one correction.
 
     Parameters
@@ -102,6 +104,9 @@ def make_experience(instruction: str, action: str, target_object: str, parts: Ca
         The person's reason.
     part_role : {"grasp", "avoid"}
     source : str
+    shape_profile : ShapeProfile, optional
+        The object's footprint profile (:func:`tograsp.perception.profile.shape_profile`), kept so that
+        recognition can compare candidates' shapes with it; None: not measured.
 
     Raises
     ------
@@ -116,13 +121,13 @@ def make_experience(instruction: str, action: str, target_object: str, parts: Ca
         part_role=part_role, object_shape=object_shape, elongation=elongation,  # type: ignore[arg-type]
         text_embedding=text_embedder.embed([instruction])[0], text_embedder=text_embedder.name,
         image_embedding=image_embedder.embed(rgb, object_mask), image_embedder=image_embedder.name,
-        reasoning=reasoning, source=source)
+        reasoning=reasoning, source=source, shape_profile=_profile_vector(shape_profile))
 
 
 def make_object_experience(instruction: str, action: str, target_object: str, rgb: NDArray[np.uint8],
                            object_mask: NDArray[np.bool_], object_shape: str, elongation: float,
                            text_embedder: TextEmbedder, image_embedder: ImageEmbedder, reasoning: str = "",
-                           source: str = "human") -> Experience:
+                           source: str = "human", shape_profile: ShapeProfile | None = None) -> Experience:
     """Build the object-only experience "the object in ``object_mask`` is the ``target_object``".
 
     Parameters
@@ -142,6 +147,8 @@ def make_object_experience(instruction: str, action: str, target_object: str, rg
     reasoning : str
         The person's reason.
     source : str
+    shape_profile : ShapeProfile, optional
+        The candidate's footprint profile (see :func:`make_experience`).
 
     Raises
     ------
@@ -156,4 +163,8 @@ def make_object_experience(instruction: str, action: str, target_object: str, rg
         part_role="object", object_shape=object_shape, elongation=elongation,  # type: ignore[arg-type]
         text_embedding=text_embedder.embed([instruction])[0], text_embedder=text_embedder.name,
         image_embedding=image_embedder.embed(rgb, mask), image_embedder=image_embedder.name,
-        reasoning=reasoning, source=source)
+        reasoning=reasoning, source=source, shape_profile=_profile_vector(shape_profile))
+
+
+def _profile_vector(profile: ShapeProfile | None) -> NDArray[np.float32]:
+    return profile.as_vector() if profile is not None else np.zeros(0, np.float32)

@@ -13,7 +13,8 @@ The tables live in the connection's current schema (``public`` unless the URL se
 ``options=-csearch_path=<schema>``): ``meta`` (the schema version), ``experiences`` (one row per
 experience, with an identity column ``rowid`` that plays SQLite's row number), ``crops`` (the
 object crops) and ``deletions`` (the row numbers deleted, in commit order). Embeddings are
-little-endian float32 ``bytea`` with their embedder's name, as in SQLite; nothing is pickled.
+little-endian float32 ``bytea`` with their embedder's name, as in SQLite, and so is the shape
+profile (empty when not measured); nothing is pickled.
 
 **The crops are stored in the database** (``bytea``, with their size and SHA-256), not as files:
 a fleet has no shared folder, and a crop must reach every robot that recalls its experience.
@@ -41,6 +42,11 @@ Durability and concurrency
   tables, not databases).
 * A schema of another version, a schema with tables tograsp did not make and tograsp's tables
   without a version row are refused and left as they were.
+* An older version is upgraded in one transaction when a role that owns the tables opens it
+  for writing (read as it is otherwise, every experience without a shape profile): version 1's
+  ``part_role`` gets ``'object'``; versions 1 and 2 get the ``shape_profile`` column, every
+  stored experience with an empty profile (``ADD COLUMN`` with a constant default rewrites no
+  row).
 
 Embedding index and other processes
 -----------------------------------
@@ -99,6 +105,8 @@ from tograsp.memory.index import EmbeddingIndex, check_kind
 from tograsp.memory.store import (
     _COLUMNS,
     _FILE_ID,
+    _OLD_COLUMNS,
+    _VECTOR_COLUMNS,
     BulkAdd,
     StoreCheck,
     _blob,
@@ -115,9 +123,12 @@ __all__ = ["PG_SCHEMA_VERSION", "INSTALL_HINT", "URL_SCHEMES", "PostgresStoreCon
 
 logger = logging.getLogger(__name__)
 
-#: Version of the PostgreSQL layout; a store refuses schemas of other versions (version 1 is upgraded: its
-#: ``part_role`` allowed only 'grasp' and 'avoid'; version 2 adds 'object', object-only corrections).
-PG_SCHEMA_VERSION = 2
+#: Version of the PostgreSQL layout; a store refuses schemas of other versions (versions 1 and 2 are upgraded:
+#: version 1's ``part_role`` allowed only 'grasp' and 'avoid', version 2 added 'object', object-only corrections;
+#: version 3 added ``shape_profile``).
+PG_SCHEMA_VERSION = 3
+#: The older versions a store opens (read-only as they are; for writing, by the tables' owner, upgraded first).
+_OLDER_VERSIONS = ("1", "2")
 #: How to install the driver.
 INSTALL_HINT = "pip install 'tograsp[postgres]' (psycopg[binary]>=3.1)"
 #: URL schemes that name a PostgreSQL store.
@@ -125,6 +136,8 @@ URL_SCHEMES = ("postgresql", "postgres")
 
 _URL_SHAPE = "a URL postgresql://[user[:password]@]host[:port]/dbname"
 
+#: The definition of the column version 3 added (in the table, and in the upgrade from version 2).
+_PROFILE_COLUMN = "shape_profile BYTEA NOT NULL DEFAULT ''::bytea"
 #: The tables, one ``CREATE`` statement each, executed in order inside the creating transaction.
 _TABLES = {
     "meta": 'CREATE TABLE meta (key TEXT COLLATE "C" PRIMARY KEY, value TEXT NOT NULL)',
@@ -145,7 +158,8 @@ _TABLES = {
     text_embedder TEXT NOT NULL,
     text_embedding BYTEA NOT NULL,
     image_embedder TEXT NOT NULL,
-    image_embedding BYTEA NOT NULL
+    image_embedding BYTEA NOT NULL,
+    """ + _PROFILE_COLUMN + """
 )""",
     "crops": """CREATE TABLE crops (
     experience_id TEXT COLLATE "C" PRIMARY KEY REFERENCES experiences (experience_id) ON DELETE CASCADE,
@@ -168,6 +182,13 @@ _UPGRADE_FROM_1 = (
     _BY_ROLE,
     "UPDATE meta SET value = '2' WHERE key = 'schema_version'",
 )
+#: Version 2 -> 3: the shape profile, empty for every stored experience (a constant default: no row is rewritten).
+_UPGRADE_FROM_2 = (
+    f"ALTER TABLE experiences ADD COLUMN {_PROFILE_COLUMN}",
+    "UPDATE meta SET value = '3' WHERE key = 'schema_version'",
+)
+#: The upgrade from each older version to the next; a store is taken through them in order.
+_UPGRADES = {1: _UPGRADE_FROM_1, 2: _UPGRADE_FROM_2}
 _INDEXES = (
     "CREATE INDEX experiences_by_action ON experiences (action)",
     "CREATE INDEX experiences_by_time ON experiences (created_utc, rowid)",
@@ -177,8 +198,10 @@ _INDEXES = (
 )
 _TABLE_COLUMNS = {"meta": ("key", "value"), "experiences": ("rowid", *_COLUMNS),
                   "crops": ("experience_id", "sha256", "size_bytes", "png"), "deletions": ("generation", "rowid")}
+#: The columns of the tables of versions 1 and 2 (no ``shape_profile``).
+_OLD_TABLE_COLUMNS = {**_TABLE_COLUMNS, "experiences": ("rowid", *_OLD_COLUMNS)}
 #: The string columns of ``experiences`` (escaped on the way in, unescaped on the way out).
-_TEXT = frozenset(c for c in _COLUMNS if not c.endswith("_embedding") and c != "elongation")
+_TEXT = frozenset(c for c in _COLUMNS if c not in _VECTOR_COLUMNS and c != "elongation")
 _SELECT = ", ".join(_COLUMNS)
 
 #: The escape character of text columns (a private-use character; see :func:`_encode_text`).
@@ -353,6 +376,7 @@ class PostgresExperienceStore:
         self._notices: deque[tuple[int, str]] = deque(maxlen=256)  # (backend pid, payload), the latest
         self._notified = 0  # other processes' writes notified since pending_changes() last answered
         self._cache: Path | None = Path(config.crop_cache) if config.crop_cache is not None else None
+        self._read_columns(_COLUMNS)
         self._psycopg = _import_psycopg(f"experience store {self._where}")
         params = self._parameters(config.url)
         self._db = self._connect(params)
@@ -455,12 +479,23 @@ class PostgresExperienceStore:
                 _write_version(self._db)
                 logger.info("created experience store %s (schema %s, version %d)", self._where, self.schema,
                             PG_SCHEMA_VERSION)
-            elif action == "upgrade":
-                self._require_owner("upgrade the store from schema version 1")
-                for statement in _UPGRADE_FROM_1:
-                    self._db.execute(statement)
-                logger.info("experience store %s (schema %s) upgraded from schema version 1 to %d", self._where,
-                            self.schema, PG_SCHEMA_VERSION)
+            elif action.startswith("upgrade from "):
+                version = int(action.removeprefix("upgrade from "))
+                self._require_owner(f"upgrade the store from schema version {version}")
+                for step in range(version, PG_SCHEMA_VERSION):
+                    for statement in _UPGRADES[step]:
+                        self._db.execute(statement)
+                logger.info("experience store %s (schema %s) upgraded from schema version %d to %d", self._where,
+                            self.schema, version, PG_SCHEMA_VERSION)
+
+    def _read_columns(self, present: tuple[str, ...]) -> None:
+        """Read the experiences from a table with the columns ``present`` (fewer: an older version, read-only).
+
+        A column the table lacks is read as the value of an experience that did not record it
+        (``shape_profile``: an empty ``bytea``).
+        """
+        self._sql = {c: c if c in present else f"''::bytea AS {c}" for c in _COLUMNS}
+        self._select = ", ".join(self._sql[c] for c in _COLUMNS)
 
     def _one(self, sql: str, params: Sequence[Any] | None = None) -> tuple[Any, ...]:
         """The one row that ``sql`` returns (an aggregate, a RETURNING of a row just written)."""
@@ -478,7 +513,7 @@ class PostgresExperienceStore:
         return {row[0]: tuple(row[1]) for row in rows}
 
     def _inspect(self) -> str:
-        """What opening needs: 'ok' or 'create'; or raise (changing nothing)."""
+        """What opening needs: 'ok', 'create' or 'upgrade from N'; or raise (changing nothing)."""
         where = f"experience store {self._where} (schema {self.schema})"
         layout = self._layout()
         tables = set(layout)
@@ -503,18 +538,22 @@ class PostgresExperienceStore:
                 f"tograsp's tables {'with rows' if rows else '(empty)'} but no schema version",
                 "tograsp writes the version in the transaction that creates the tables, so another program "
                 "changed them; restore the database from a backup or give a new one."))
-        if version[0] not in (str(PG_SCHEMA_VERSION), "1"):
-            raise FileFormatError(describe(where, f"schema version {PG_SCHEMA_VERSION} (or 1, upgraded on opening)",
-                                           f"version {version[0]}", "Use a tograsp version that wrote it."))
-        wrong = [t for t in _TABLES if layout.get(t) != _TABLE_COLUMNS[t]]
+        if version[0] not in (str(PG_SCHEMA_VERSION), *_OLDER_VERSIONS):
+            older = ", ".join(_OLDER_VERSIONS[:-1]) + f" or {_OLDER_VERSIONS[-1]}"
+            raise FileFormatError(describe(where, f"schema version {PG_SCHEMA_VERSION} (or {older}, upgraded on "
+                                           "opening)", f"version {version[0]}", "Use a tograsp version that wrote it."))
+        columns = _OLD_TABLE_COLUMNS if version[0] in _OLDER_VERSIONS else _TABLE_COLUMNS
+        wrong = [t for t in _TABLES if layout.get(t) != columns[t]]
         if wrong:
             raise FileFormatError(describe(where, "tograsp's tables with their columns",
                                            f"tables {wrong} missing or changed",
                                            "Restore the database from a backup or give a new one."))
         if not self.read_only:
             self._require_write_privilege()
-            if version[0] == "1":
-                return "upgrade"
+            if version[0] in _OLDER_VERSIONS:
+                return f"upgrade from {version[0]}"
+        elif version[0] in _OLDER_VERSIONS:
+            self._read_columns(columns["experiences"][1:])
         return "ok"
 
     def _require_create_privilege(self) -> None:
@@ -836,7 +875,7 @@ class PostgresExperienceStore:
         values: list[Any] = []
         for name in _COLUMNS:
             value = getattr(experience, name)
-            if name.endswith("_embedding"):
+            if name in _VECTOR_COLUMNS:
                 value = _blob(value)
             elif name in _TEXT:
                 value = _encode_text(value)
@@ -1019,7 +1058,7 @@ class PostgresExperienceStore:
     @_translated("read the experiences")
     def all(self) -> list[Experience]:
         """Every experience, oldest first (ties in insertion order)."""
-        rows = self._db.execute(f"SELECT {_SELECT} FROM experiences ORDER BY created_utc, rowid")
+        rows = self._db.execute(f"SELECT {self._select} FROM experiences ORDER BY created_utc, rowid")
         return [_experience(row) for row in rows]
 
     def iterate(self) -> Iterator[Experience]:
@@ -1030,7 +1069,7 @@ class PostgresExperienceStore:
         """
         with self.reading(), self._db.cursor(name=f"tograsp_iterate_{os.getpid()}_{id(self)}") as cursor:
             cursor.itersize = 500
-            cursor.execute(f"SELECT {_SELECT} FROM experiences ORDER BY created_utc, rowid")
+            cursor.execute(f"SELECT {self._select} FROM experiences ORDER BY created_utc, rowid")
             for row in cursor:
                 yield _experience(row)
 
@@ -1049,9 +1088,9 @@ class PostgresExperienceStore:
     def fields(self, rowids: Sequence[int] | NDArray[np.int64], columns: Sequence[str]) -> dict[int, tuple]:
         """Some columns of the rows with these row numbers (see :attr:`EmbeddingIndex.rowids`).
 
-        Returns ``{row number: (value per column)}`` for the rows that exist; embeddings come as
-        float32 arrays, other columns as stored. Call it inside :meth:`reading` to read the same
-        state as an index.
+        Returns ``{row number: (value per column)}`` for the rows that exist; embeddings and
+        ``shape_profile`` come as float32 arrays (an empty one for a profile not measured), other
+        columns as stored. Call it inside :meth:`reading` to read the same state as an index.
 
         Raises
         ------
@@ -1065,9 +1104,9 @@ class PostgresExperienceStore:
         out: dict[int, tuple] = {}
         if not wanted:
             return out
-        rows = self._db.execute(f"SELECT rowid, {', '.join(columns)} FROM experiences WHERE rowid = ANY(%s::bigint[])",
-                                (wanted,))
-        kinds = [2 if c.endswith("_embedding") else 1 if c in _TEXT else 0 for c in columns]
+        rows = self._db.execute(f"SELECT rowid, {', '.join(self._sql[c] for c in columns)} FROM experiences "
+                                "WHERE rowid = ANY(%s::bigint[])", (wanted,))
+        kinds = [2 if c in _VECTOR_COLUMNS else 1 if c in _TEXT else 0 for c in columns]
         for row in rows:
             values = list(row[1:])
             for i, k in enumerate(kinds):
@@ -1087,7 +1126,7 @@ class PostgresExperienceStore:
         InputError
             If there is no such row.
         """
-        row = self._db.execute(f"SELECT {_SELECT} FROM experiences WHERE rowid = %s", (int(rowid),)).fetchone()
+        row = self._db.execute(f"SELECT {self._select} FROM experiences WHERE rowid = %s", (int(rowid),)).fetchone()
         if row is None:
             raise InputError(describe("rowid", "the row number of a stored experience", rowid,
                                       "Take it from the store's embedding index."))
@@ -1102,7 +1141,7 @@ class PostgresExperienceStore:
         InputError
             If there is none with that ID.
         """
-        row = self._db.execute(f"SELECT {_SELECT} FROM experiences WHERE experience_id = %s",
+        row = self._db.execute(f"SELECT {self._select} FROM experiences WHERE experience_id = %s",
                                (_encode_text(experience_id),)).fetchone()
         if row is None:
             raise InputError(describe("experience_id", f"one of the {len(self)} stored IDs", repr(experience_id),
@@ -1166,7 +1205,7 @@ def _write_version(db: Any) -> None:
 def _experience(row: tuple) -> Experience:
     data: dict[str, Any] = {}
     for name, value in zip(_COLUMNS, row, strict=True):
-        if name.endswith("_embedding"):
+        if name in _VECTOR_COLUMNS:
             data[name] = _vector(bytes(value), name)
         elif name in _TEXT:
             data[name] = _decode_text(value)

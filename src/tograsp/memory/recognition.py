@@ -16,6 +16,13 @@ look as one more cue):
 * optionally its **size**: the density of its measured sizes under each object's knowledge
   (:func:`tograsp.reasoning.objects.size_likelihoods`), multiplied in; a taught name unknown to
   the knowledge takes the mean density over the names it has, so it neither helps nor hurts;
+* optionally its **shape**: where the exemplars and the candidate carry footprint profiles
+  (:mod:`tograsp.perception.profile`: width and height slice by slice along the length), candidate
+  *i* as name *k* is ``exp(-d_ik^2 / (2 profile_scale_m^2))``, ``d_ik`` its profile's distance to the
+  nearest of *k*'s exemplars' (:func:`~tograsp.perception.profile.profile_distance`); a name none of
+  whose exemplars has a profile (or one nobody taught) takes the mean of the others', as for the look;
+  a fork and a comb that look alike and have the same size differ in it (on the clutter benchmark's tune
+  split after instance splitting it found 39 of 45 targets against 34 without, docs/benchmarks.md);
 * a candidate's **evidence** for the target is its likelihood as the target over its mean
   likelihood as every other name, and with exactly one target among the candidates, candidate *i*
   is the target with probability ``E_i / sum_j E_j``; the most probable is chosen when that
@@ -44,6 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tograsp.core.errors import ConfigError, InputError, describe
+from tograsp.perception.profile import ShapeProfile, profile_distance
 
 __all__ = ["RecognitionConfig", "Recognition", "recognise_target"]
 
@@ -64,11 +72,17 @@ class RecognitionConfig:
     min_probability : float
         Least probability of the chosen candidate that it is the target, in (0, 1] (0.6, the size
         reasoner's, :func:`tograsp.reasoning.objects.select_object`).
+    profile_scale_m : float
+        The shape cue's scale, metres (>= 0; 0: profiles are not compared): a profile this far from an
+        exemplar's is e^-0.5 as likely as one equal to it. Chosen on the clutter benchmark's tune split
+        after instance splitting (look, size and shape): 0.003, 0.005, 0.0075, 0.01 and 0.02 m found 39,
+        39, 38, 39 and 35 of 45 targets (34 without; the middle of the tied ones taken).
     """
 
     min_similarity: float = -1.0
     temperature: float = 20.0
     min_probability: float = 0.6
+    profile_scale_m: float = 0.005
 
     def __post_init__(self) -> None:
         value = self.min_similarity
@@ -81,6 +95,10 @@ class RecognitionConfig:
         value = self.min_probability
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < value <= 1.0:
             raise ConfigError(describe("RecognitionConfig.min_probability", "a probability in (0, 1]", repr(value)))
+        value = self.profile_scale_m
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
+            raise ConfigError(describe("RecognitionConfig.profile_scale_m", "a length in [0, 1] m (0: off)",
+                                       repr(value)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,6 +123,9 @@ class Recognition:
     probabilities : numpy.ndarray of float, shape (N,)
         Per candidate, the probability that it is the target (module docstring; zeros when no
         candidate could be the target).
+    profile_distance_m : numpy.ndarray of float, shape (N,)
+        Per candidate, its profile's distance to the nearest of the target's exemplars' profiles, metres
+        (NaN where either was not measured or the shape cue is off).
     """
 
     chosen: int | None
@@ -114,6 +135,7 @@ class Recognition:
     reason: str
     exemplar_id: str | None = None
     probabilities: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    profile_distance_m: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
 
 def _filled(values: dict[str, float], names: Sequence[str]) -> NDArray[np.float64]:
@@ -122,10 +144,45 @@ def _filled(values: dict[str, float], names: Sequence[str]) -> NDArray[np.float6
     return np.array([values.get(name, mean) for name in names], np.float64)
 
 
+def _profile_distances(candidate_profiles: Sequence[ShapeProfile | None] | None,
+                       exemplar_profiles: Sequence[ShapeProfile | None] | None, names: Sequence[str],
+                       taught: Sequence[str], n: int) -> NDArray[np.float64]:
+    """(N, len(taught)) distance of each candidate's profile to the nearest profile of each name's exemplars
+    (NaN where either side has none)."""
+    out = np.full((n, len(taught)), np.nan)
+    if candidate_profiles is None or exemplar_profiles is None:
+        return out
+    for i, candidate in enumerate(candidate_profiles):
+        if candidate is None:
+            continue
+        for k, name in enumerate(taught):
+            distances = [profile_distance(candidate, p) for p, e in zip(exemplar_profiles, names, strict=True)
+                         if e == name and p is not None and p.bins == candidate.bins]
+            if distances:
+                out[i, k] = min(distances)
+    return out
+
+
+def _shape_terms(distances: NDArray[np.float64], taught: Sequence[str], known: Sequence[str], scale: float
+                 ) -> NDArray[np.float64]:
+    """Per known name, the shape cue of one candidate (module docstring), relative to its best name (so no
+    name underflows); ones where nothing was compared."""
+    have = np.isfinite(distances)
+    if scale <= 0 or not have.any():
+        return np.ones(len(known))
+    exponent = -0.5 * (distances[have] / scale) ** 2
+    terms = dict(zip([t for t, h in zip(taught, have, strict=True) if h], np.exp(exponent - exponent.max()),
+                     strict=True))
+    unseen = float(np.mean(list(terms.values())))
+    return np.array([terms.get(name, unseen) for name in known])
+
+
 def recognise_target(candidates: NDArray[np.floating], exemplars: NDArray[np.floating], names: Sequence[str],
                      target: str, config: RecognitionConfig | None = None,
                      ids: Sequence[str] | None = None,
-                     size_likelihoods: Sequence[Mapping[str, float]] | None = None) -> Recognition:
+                     size_likelihoods: Sequence[Mapping[str, float]] | None = None,
+                     candidate_profiles: Sequence[ShapeProfile | None] | None = None,
+                     exemplar_profiles: Sequence[ShapeProfile | None] | None = None) -> Recognition:
     """Choose the candidate that is ``target`` by its look (and sizes); see the module docstring.
 
     Parameters
@@ -144,6 +201,11 @@ def recognise_target(candidates: NDArray[np.floating], exemplars: NDArray[np.flo
     size_likelihoods : sequence of mappings, length N, optional
         Per candidate, the density of its sizes under each known object, by name
         (:func:`tograsp.reasoning.objects.size_likelihoods`); None: the look alone.
+    candidate_profiles : sequence of ShapeProfile or None, length N, optional
+        Per candidate, its footprint profile (None where not measured).
+    exemplar_profiles : sequence of ShapeProfile or None, length M, optional
+        Per exemplar, the profile taught with it (None where not measured). With both, the shape cue is
+        weighed (``config.profile_scale_m`` > 0).
 
     Raises
     ------
@@ -156,13 +218,19 @@ def recognise_target(candidates: NDArray[np.floating], exemplars: NDArray[np.flo
     labels_all = [str(n) for n in names]
     if (c.ndim != 2 or e.ndim != 2 or c.shape[1] != e.shape[1] or len(labels_all) != len(e)
             or (ids is not None and len(ids) != len(e))
-            or (size_likelihoods is not None and len(size_likelihoods) != len(c))):
+            or (size_likelihoods is not None and len(size_likelihoods) != len(c))
+            or (candidate_profiles is not None and len(candidate_profiles) != len(c))
+            or (exemplar_profiles is not None and len(exemplar_profiles) != len(e))):
         raise InputError(describe("candidates, exemplars, names, ids, size_likelihoods",
                                   "(N, D) and (M, D) embeddings with M names (and M ids, N size likelihoods)",
                                   f"{c.shape}, {e.shape}, {len(labels_all)} names"
                                   + ("" if ids is None else f", {len(ids)} ids")
                                   + ("" if size_likelihoods is None else
-                                     f", {len(size_likelihoods)} size likelihoods")))
+                                     f", {len(size_likelihoods)} size likelihoods")
+                                  + ("" if candidate_profiles is None else
+                                     f", {len(candidate_profiles)} candidate profiles")
+                                  + ("" if exemplar_profiles is None else
+                                     f", {len(exemplar_profiles)} exemplar profiles")))
     is_target = np.array([n == target for n in labels_all])
     if not is_target.any():
         raise InputError(describe("target", f"one of the taught names {sorted(set(labels_all))}", repr(target),
@@ -176,6 +244,10 @@ def recognise_target(candidates: NDArray[np.floating], exemplars: NDArray[np.flo
     known = sorted(set(taught).union(*(size_likelihoods or ())))
     others = [k for k, name in enumerate(known) if name != target]
     at = known.index(target)
+    distances = _profile_distances(candidate_profiles if cfg.profile_scale_m > 0 else None, exemplar_profiles,
+                                   labels_all, taught, len(c))
+    target_distance = distances[:, taught.index(target)]
+    shaped = bool(np.isfinite(distances).any())
     log_evidence = np.full(len(c), -np.inf)  # in logs: a candidate no other name explains must not overflow
     for i in range(len(c)):
         best = {name: float(np.max(similarity[i][[n == name for n in labels_all]])) for name in taught}
@@ -185,14 +257,17 @@ def recognise_target(candidates: NDArray[np.floating], exemplars: NDArray[np.flo
         joint = np.array([math.exp(cfg.temperature * (best.get(name, unseen) - top)) for name in known])
         if size_likelihoods is not None:
             joint = joint * _filled(dict(size_likelihoods[i]), known)
+        joint = joint * _shape_terms(distances[i], taught, known, cfg.profile_scale_m)
         rest = float(np.mean(joint[others])) if others else 1.0
         if joint[at] > 0:
             log_evidence[i] = math.log(joint[at]) - math.log(max(rest, 1e-300))
-    cue = "look and size" if size_likelihoods is not None else "look"
+    cue = {(False, False): "look", (True, False): "look and size", (False, True): "look and shape",
+           (True, True): "look, size and shape"}[(size_likelihoods is not None, shaped)]
     if not np.isfinite(log_evidence).any():
         return Recognition(None, labels, target_sim, None,
                            f"no candidate could be the {target} by its {cue} (labels by nearest exemplar: "
-                           f"{list(labels)})", probabilities=np.zeros(len(c)))
+                           f"{list(labels)})", probabilities=np.zeros(len(c)),
+                           profile_distance_m=target_distance)
     weights = np.exp(log_evidence - log_evidence.max())
     probabilities = weights / weights.sum()
     best_i = int(np.argmax(probabilities))
@@ -201,18 +276,21 @@ def recognise_target(candidates: NDArray[np.floating], exemplars: NDArray[np.flo
         return Recognition(None, labels, target_sim, None,
                            f"no candidate clearly is the {target} by its {cue} against the taught objects "
                            f"(probability {described}, {cfg.min_probability:.2f} required; labels by nearest "
-                           f"exemplar: {list(labels)})", probabilities=probabilities)
+                           f"exemplar: {list(labels)})", probabilities=probabilities,
+                           profile_distance_m=target_distance)
     if target_sim[best_i] < cfg.min_similarity:
         return Recognition(None, labels, target_sim, None,
                            f"candidate {best_i + 1} is most probably the {target} (probability "
                            f"{probabilities[best_i]:.2f}) but its similarity {target_sim[best_i]:.2f} to the "
                            f"{target}'s exemplars is below the {cfg.min_similarity:.2f} required",
-                           probabilities=probabilities)
+                           probabilities=probabilities, profile_distance_m=target_distance)
     exemplar = int(np.argmax(np.where(is_target, similarity[best_i], -np.inf)))
     exemplar_id = None if ids is None else str(ids[exemplar])
     named = f"exemplar {exemplar}" if exemplar_id is None else f"exemplar {exemplar_id}"
+    shape = (f", its profile {target_distance[best_i] * 1000:.1f} mm from the nearest {target} exemplar's"
+             if np.isfinite(target_distance[best_i]) else "")
     return Recognition(best_i, labels, target_sim, exemplar,
                        f"candidate {best_i + 1} is most probably the {target} by its {cue} against the taught "
                        f"objects (probability {described}); nearest {target} {named}, similarity "
-                       f"{target_sim[best_i]:.2f}; labels by nearest exemplar: {list(labels)}",
-                       exemplar_id, probabilities)
+                       f"{target_sim[best_i]:.2f}{shape}; labels by nearest exemplar: {list(labels)}",
+                       exemplar_id, probabilities, target_distance)

@@ -54,6 +54,7 @@ from tograsp.memory.experience import Experience
 from tograsp.memory.index import task_key
 from tograsp.memory.recognition import Recognition, RecognitionConfig, recognise_target
 from tograsp.memory.store import ExperienceStore
+from tograsp.perception.profile import ShapeProfile
 
 __all__ = ["RetrievalConfig", "Recall", "Recaller", "compare_recalls", "instance_distance", "resolve_image_threshold",
            "DEFAULT_IMAGE_THRESHOLD"]
@@ -185,7 +186,8 @@ class Recaller:
 
     def recognise(self, target_object: str, rgb: NDArray[np.uint8], masks: NDArray[np.bool_],
                   config: RecognitionConfig | None = None,
-                  size_likelihoods: Sequence[Mapping[str, float]] | None = None) -> Recognition:
+                  size_likelihoods: Sequence[Mapping[str, float]] | None = None,
+                  candidate_profiles: Sequence[ShapeProfile | None] | None = None) -> Recognition:
         """Which of the object candidates ``masks`` is ``target_object``, by the stored experiences' object images.
 
         Every stored experience whose image embedding was made by this recaller's image embedder is
@@ -207,6 +209,9 @@ class Recaller:
         size_likelihoods : sequence of mappings, optional
             Per candidate, the density of its sizes under each known object
             (:func:`tograsp.reasoning.objects.size_likelihoods`).
+        candidate_profiles : sequence of ShapeProfile or None, optional
+            Per candidate, its footprint profile (:func:`tograsp.perception.profile.shape_profile`); compared
+            with the profiles the experiences were taught with, where they have one.
 
         Returns
         -------
@@ -218,10 +223,11 @@ class Recaller:
             index = store.embedding_index("image", self.image_embedder.name)
             rowids = index.rowids.copy()
             matrix = np.array(index.matrix, np.float64)
-            meta = store.fields(rowids, ("target_object", "experience_id")) if len(rowids) else {}
+            meta = store.fields(rowids, ("target_object", "experience_id", "shape_profile")) if len(rowids) else {}
         keep = [i for i, r in enumerate(rowids.tolist()) if r in meta]
         names = [str(meta[int(rowids[i])][0]) for i in keep]
         ids = [str(meta[int(rowids[i])][1]) for i in keep]
+        profiles = [_stored_profile(meta[int(rowids[i])][2]) for i in keep]
         none = np.full(len(masks), -np.inf)
         if target_object not in names:
             return Recognition(None, (), none, None, f"no stored experience shows a {target_object} "
@@ -233,7 +239,8 @@ class Recaller:
         embedded = (np.stack([self.embed_object(rgb, m) for m in masks]).astype(np.float64) if len(masks)
                     else np.zeros((0, matrix.shape[1])))
         return recognise_target(embedded, matrix[keep], names, target_object, config, ids=ids,
-                                size_likelihoods=size_likelihoods)
+                                size_likelihoods=size_likelihoods, candidate_profiles=candidate_profiles,
+                                exemplar_profiles=profiles)
 
     def recall(self, instruction: str, target_object: str, rgb: NDArray[np.uint8], object_mask: NDArray[np.bool_],
                object_shape: str, elongation: float) -> Recall:
@@ -376,6 +383,11 @@ class Recaller:
 
 
 # ------------------------------------------------------------------------------------------ the outcomes
+
+
+def _stored_profile(vector: NDArray[np.floating]) -> ShapeProfile | None:
+    """An experience's stored profile (None when it has none)."""
+    return ShapeProfile.from_vector(vector) if len(vector) else None
 
 
 def _empty(embedder: str, objects_only: bool = False) -> Recall:

@@ -3,7 +3,9 @@
 Layout: ``<path>`` is the database (tables ``experiences``, ``crops`` and ``meta``, the last
 holding the schema version); ``<path stem>_images/<experience id>.png`` holds each object
 crop when one was given, and ``crops`` records its size and SHA-256. Embeddings are stored
-as little-endian float32 blobs with their embedder's name; nothing is pickled.
+as little-endian float32 blobs with their embedder's name, and the object's shape profile
+(``Experience.shape_profile``) as one more such blob, empty when it was not measured; nothing
+is pickled.
 
 Durability and concurrency
 --------------------------
@@ -15,17 +17,21 @@ Durability and concurrency
   others find it made and check it.
 * A file that an older tograsp left half-created (some or all of the tables, all empty,
   and no version row: a process killed while creating it) is finished on opening, with a
-  warning; it cannot hold anything. A file with tograsp's tables but rows and no version
-  is refused: it was changed by another program.
+  warning: its empty tables are made again as this version makes them (it cannot hold
+  anything). A file with tograsp's tables but rows and no version is refused: it was changed
+  by another program.
 * A crop is written to a temporary file, flushed to disk and renamed into place *before*
   its row commits; when the write or the commit fails, neither stays. A process killed
   between the rename and the commit leaves a crop file that no row owns, which
   :meth:`ExperienceStore.check` reports and :meth:`ExperienceStore.repair` removes.
 * Older schema versions are upgraded in place, in one transaction, when opened for writing
-  (opened read-only they are read as they are): version 1 (no ``crops`` table) gets it, with
-  the crop files present and readable registered, so that later losses are detected; version
-  2 (whose ``part_role`` allowed only ``'grasp'`` and ``'avoid'``) gets the table rebuilt with
-  ``'object'`` allowed (object-only corrections), every row and its rowid kept.
+  (opened read-only they are read as they are, every experience without a shape profile):
+  version 1 (no ``crops`` table) gets it, with the crop files present and readable registered,
+  so that later losses are detected; versions 1 and 2 (whose ``part_role`` allowed only
+  ``'grasp'`` and ``'avoid'``) get the table rebuilt with ``'object'`` allowed (object-only
+  corrections), every row and its rowid kept; versions 1 to 3 (no ``shape_profile`` column) get
+  the column, every stored experience with an empty profile (not measured). Version 3 gets it
+  by ``ALTER TABLE ... ADD COLUMN``, which rewrites no row.
 
 Embedding index and bulk writes
 -------------------------------
@@ -74,14 +80,21 @@ __all__ = ["SCHEMA_VERSION", "BulkAdd", "ExperienceStore", "StoreCheck"]
 
 logger = logging.getLogger(__name__)
 
-#: Version of the database layout; a store refuses files of other versions (versions 1 and 2 are upgraded).
-SCHEMA_VERSION = 3
+#: Version of the database layout; a store refuses files of other versions (versions 1, 2 and 3 are upgraded).
+#: Version 4 added ``shape_profile``, 3 allowed ``part_role`` 'object', 2 added the ``crops`` table.
+SCHEMA_VERSION = 4
 #: The older versions a store opens (read-only as they are; for writing, upgraded first).
-_OLDER_VERSIONS = ("1", "2")
+_OLDER_VERSIONS = ("1", "2", "3")
 
 _COLUMNS = ("experience_id", "created_utc", "source", "instruction", "action", "target_object", "part_cue",
             "part_role", "object_shape", "elongation", "reasoning", "text_embedder", "text_embedding",
-            "image_embedder", "image_embedding")
+            "image_embedder", "image_embedding", "shape_profile")
+#: The columns of ``experiences`` in versions 1 to 3 (no ``shape_profile``: version 4 added it, last).
+_OLD_COLUMNS = _COLUMNS[:-1]
+#: The columns holding little-endian float32 vectors (read back as float32 arrays; an empty blob: an empty one).
+_VECTOR_COLUMNS = frozenset({"text_embedding", "image_embedding", "shape_profile"})
+#: The definition of the column version 4 added (in the table, and in the upgrade from version 3).
+_PROFILE_COLUMN = "shape_profile BLOB NOT NULL DEFAULT x''"
 
 #: The tables, one ``CREATE`` statement each (executed one by one inside the creating transaction).
 _TABLES = {
@@ -101,7 +114,8 @@ _TABLES = {
     text_embedder TEXT NOT NULL,
     text_embedding BLOB NOT NULL,
     image_embedder TEXT NOT NULL,
-    image_embedding BLOB NOT NULL
+    image_embedding BLOB NOT NULL,
+    """ + _PROFILE_COLUMN + """
 )""",
     "crops": """CREATE TABLE IF NOT EXISTS crops (
     experience_id TEXT PRIMARY KEY,
@@ -114,6 +128,8 @@ _INDEXES = ("CREATE INDEX IF NOT EXISTS experiences_by_action ON experiences (ac
             "CREATE INDEX IF NOT EXISTS experiences_by_role ON experiences (part_role)")
 _TABLE_COLUMNS = {"meta": ("key", "value"), "experiences": _COLUMNS,
                   "crops": ("experience_id", "sha256", "size_bytes")}
+#: The columns of the tables of versions 1 to 3.
+_OLD_TABLE_COLUMNS = {**_TABLE_COLUMNS, "experiences": _OLD_COLUMNS}
 
 #: Experience IDs that can name a crop file (no separators, no leading dot: those are temporary files).
 _FILE_ID = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]{0,127}")
@@ -286,6 +302,7 @@ class ExperienceStore:
         self.path = Path(path) if str(path) != ":memory:" else None
         self._where = str(path)
         self._registry = True  # False for a version 1 file opened read-only (no crops table)
+        self._read_columns(_COLUMNS)
         self._indexes: dict[tuple[str, str], EmbeddingIndex] = {}
         self._indexes_version: int | None = None  # PRAGMA data_version the indexes were built at
         if self.path is None:
@@ -378,6 +395,10 @@ class ExperienceStore:
                 if action == "finish":
                     logger.warning("experience store %s: finishing a creation that was interrupted (tograsp's "
                                    "tables, some or all, empty, and no schema version)", self._where)
+                    # all tograsp's and empty (looked at again under this lock): made again as this version makes
+                    # them (an older tograsp's have older columns and constraints)
+                    for table in sorted(self._user_tables()):
+                        self._db.execute(f"DROP TABLE {table}")
                 _create_schema(self._db)
                 _write_version(self._db)
                 if action == "create":
@@ -394,7 +415,7 @@ class ExperienceStore:
         return {row[0] for row in rows}
 
     def _inspect(self) -> str:
-        """What opening needs: 'ok', 'create', 'finish' (an interrupted creation) or 'upgrade' (from 1); or raise."""
+        """What opening needs: 'ok', 'create', 'finish' (an interrupted creation) or 'upgrade from N'; or raise."""
         where = f"experience store {self._where}"
         tables = self._user_tables()
         if not tables:
@@ -422,15 +443,18 @@ class ExperienceStore:
                 f"a SQLite file with tables {sorted(tables)}",
                 "Give a new file name; tograsp does not write into other databases."))
         if version[0] not in (str(SCHEMA_VERSION), *_OLDER_VERSIONS):
-            raise FileFormatError(describe(where, f"schema version {SCHEMA_VERSION} (or 1 or 2, upgraded on opening)",
+            older = ", ".join(_OLDER_VERSIONS[:-1]) + f" or {_OLDER_VERSIONS[-1]}"
+            raise FileFormatError(describe(where, f"schema version {SCHEMA_VERSION} (or {older}, upgraded on opening)",
                                            f"version {version[0]}", "Use a tograsp version that wrote it."))
-        if "experiences" not in tables or self._columns("experiences") != _COLUMNS:
+        columns = _OLD_COLUMNS if version[0] in _OLDER_VERSIONS else _COLUMNS
+        if "experiences" not in tables or self._columns("experiences") != columns:
             raise FileFormatError(describe(where, "a tograsp experience database (tables meta and experiences)",
                                            f"a SQLite file with tables {sorted(tables)}",
                                            "Give a new file name; tograsp does not write into other databases."))
         if version[0] in _OLDER_VERSIONS:
             if self.read_only:
                 self._registry = "crops" in tables
+                self._read_columns(columns)
                 return "ok"
             return f"upgrade from {version[0]}"
         return "ok"
@@ -438,12 +462,22 @@ class ExperienceStore:
     def _columns(self, table: str) -> tuple[str, ...]:
         return tuple(row[1] for row in self._db.execute(f"PRAGMA table_info({table})"))
 
+    def _read_columns(self, present: tuple[str, ...]) -> None:
+        """Read the experiences from a table with the columns ``present`` (fewer: an older version, read-only).
+
+        A column the table lacks is read as the value of an experience that did not record it
+        (``shape_profile``: an empty blob).
+        """
+        self._sql = {c: c if c in present else f"x'' AS {c}" for c in _COLUMNS}
+        self._select = ", ".join(self._sql[c] for c in _COLUMNS)
+
     def _interrupted_creation(self, tables: set[str]) -> bool:
-        """Whether ``tables`` is what a killed creation leaves: tograsp's tables (some), exact columns, no rows."""
+        """Whether ``tables`` is what a killed creation leaves: tograsp's tables (some), exact columns (of this version
+        or an older one), no rows."""
         if not tables <= set(_TABLES):
             return False
         for table in tables:
-            if self._columns(table) != _TABLE_COLUMNS[table]:
+            if self._columns(table) not in (_TABLE_COLUMNS[table], _OLD_TABLE_COLUMNS[table]):
                 return False
             if self._db.execute(f"SELECT 1 FROM {table} LIMIT 1").fetchone() is not None:
                 return False
@@ -462,13 +496,17 @@ class ExperienceStore:
                         self._db.execute("INSERT OR REPLACE INTO crops VALUES (?, ?, ?)",
                                          (file.stem, hashlib.sha256(data).hexdigest(), len(data)))
                         registered += 1
-        # SQLite cannot change a CHECK constraint: the table is made again with the new one, rowids kept
-        columns = ", ".join(_COLUMNS)
-        self._db.execute(_TABLES["experiences"].replace("IF NOT EXISTS experiences", "experiences_upgraded", 1))
-        self._db.execute(f"INSERT INTO experiences_upgraded (rowid, {columns}) "
-                         f"SELECT rowid, {columns} FROM experiences")
-        self._db.execute("DROP TABLE experiences")
-        self._db.execute("ALTER TABLE experiences_upgraded RENAME TO experiences")
+        if version < 3:
+            # SQLite cannot change a CHECK constraint: the table is made again with the new one (and the columns
+            # of this version: shape_profile empty), rowids kept
+            columns = ", ".join(_OLD_COLUMNS)
+            self._db.execute(_TABLES["experiences"].replace("IF NOT EXISTS experiences", "experiences_upgraded", 1))
+            self._db.execute(f"INSERT INTO experiences_upgraded (rowid, {columns}) "
+                             f"SELECT rowid, {columns} FROM experiences")
+            self._db.execute("DROP TABLE experiences")
+            self._db.execute("ALTER TABLE experiences_upgraded RENAME TO experiences")
+        else:  # version 3: only the column is missing; added with its default, no row rewritten
+            self._db.execute(f"ALTER TABLE experiences ADD COLUMN {_PROFILE_COLUMN}")
         for statement in _INDEXES:
             self._db.execute(statement)
         _write_version(self._db)
@@ -537,8 +575,8 @@ class ExperienceStore:
         if not isinstance(experience, Experience):
             raise InputError(describe("experience", "an Experience", type(experience).__name__))
         values = {name: getattr(experience, name) for name in _COLUMNS}
-        values["text_embedding"] = _blob(experience.text_embedding)
-        values["image_embedding"] = _blob(experience.image_embedding)
+        for name in _VECTOR_COLUMNS:
+            values[name] = _blob(values[name])
         png: bytes | None = None
         if object_crop is not None and self.images_dir is not None:
             if self._crop_file(experience.experience_id) is None:
@@ -869,7 +907,7 @@ class ExperienceStore:
 
     def all(self) -> list[Experience]:
         """Every experience, oldest first."""
-        rows = self._db.execute(f"SELECT {', '.join(_COLUMNS)} FROM experiences ORDER BY created_utc, rowid")
+        rows = self._db.execute(f"SELECT {self._select} FROM experiences ORDER BY created_utc, rowid")
         return [self._experience(row) for row in rows]
 
     def iterate(self) -> Iterator[Experience]:
@@ -879,7 +917,7 @@ class ExperienceStore:
         meanwhile, and do not keep a half-read iterator (writers elsewhere wait for it).
         """
         with self.reading():
-            cursor = self._db.execute(f"SELECT {', '.join(_COLUMNS)} FROM experiences ORDER BY created_utc, rowid")
+            cursor = self._db.execute(f"SELECT {self._select} FROM experiences ORDER BY created_utc, rowid")
             for row in cursor:
                 yield self._experience(row)
 
@@ -896,9 +934,9 @@ class ExperienceStore:
     def fields(self, rowids: Sequence[int] | NDArray[np.int64], columns: Sequence[str]) -> dict[int, tuple]:
         """Some columns of the rows with these SQLite row numbers (see :attr:`EmbeddingIndex.rowids`).
 
-        Returns ``{row number: (value per column)}`` for the rows that exist; embeddings come as
-        float32 arrays, other columns as stored. Call it inside :meth:`reading` to read the same
-        state as an index.
+        Returns ``{row number: (value per column)}`` for the rows that exist; embeddings and
+        ``shape_profile`` come as float32 arrays (an empty one for a profile not measured), other
+        columns as stored. Call it inside :meth:`reading` to read the same state as an index.
 
         Raises
         ------
@@ -909,12 +947,12 @@ class ExperienceStore:
         if unknown or not columns:
             raise InputError(describe("columns", f"some of {list(_COLUMNS)}", list(columns)))
         wanted = [int(r) for r in rowids]
-        vectors = [i for i, c in enumerate(columns) if c.endswith("_embedding")]
+        vectors = [i for i, c in enumerate(columns) if c in _VECTOR_COLUMNS]
         out: dict[int, tuple] = {}
         for start in range(0, len(wanted), _IN_CHUNK):
             chunk = wanted[start: start + _IN_CHUNK]
-            rows = self._db.execute(f"SELECT rowid, {', '.join(columns)} FROM experiences WHERE rowid IN "
-                                    f"({', '.join('?' * len(chunk))})", chunk)
+            rows = self._db.execute(f"SELECT rowid, {', '.join(self._sql[c] for c in columns)} FROM experiences "
+                                    f"WHERE rowid IN ({', '.join('?' * len(chunk))})", chunk)
             for row in rows:
                 values = list(row[1:])
                 for i in vectors:
@@ -930,7 +968,7 @@ class ExperienceStore:
         InputError
             If there is no such row.
         """
-        row = self._db.execute(f"SELECT {', '.join(_COLUMNS)} FROM experiences WHERE rowid = ?",
+        row = self._db.execute(f"SELECT {self._select} FROM experiences WHERE rowid = ?",
                                (int(rowid),)).fetchone()
         if row is None:
             raise InputError(describe("rowid", "the row number of a stored experience", rowid,
@@ -973,7 +1011,7 @@ class ExperienceStore:
         InputError
             If there is none with that ID.
         """
-        row = self._db.execute(f"SELECT {', '.join(_COLUMNS)} FROM experiences WHERE experience_id = ?",
+        row = self._db.execute(f"SELECT {self._select} FROM experiences WHERE experience_id = ?",
                                (experience_id,)).fetchone()
         if row is None:
             raise InputError(describe("experience_id", f"one of the {len(self)} stored IDs", repr(experience_id),
@@ -992,6 +1030,6 @@ class ExperienceStore:
 
     def _experience(self, row: tuple) -> Experience:
         data = dict(zip(_COLUMNS, row, strict=True))
-        data["text_embedding"] = _vector(data["text_embedding"], "text_embedding")
-        data["image_embedding"] = _vector(data["image_embedding"], "image_embedding")
+        for name in _VECTOR_COLUMNS:
+            data[name] = _vector(data[name], name)
         return Experience(**data)

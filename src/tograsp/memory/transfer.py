@@ -3,9 +3,11 @@
 An export folder holds
 
 * ``experiences.jsonl``: one JSON object per line, oldest experience first, with every field of
-  :class:`~tograsp.memory.experience.Experience` (embeddings as lists of numbers: float32
-  values, which read back bit for bit) and ``"crop"``: the crop's path relative to the folder,
-  or null;
+  :class:`~tograsp.memory.experience.Experience` (embeddings and the shape profile as lists of
+  numbers: float32 values, which read back bit for bit) and ``"crop"``: the crop's path relative
+  to the folder, or null. ``"shape_profile"`` is written only for an experience whose profile was
+  measured: a line without it (one of an export by an older tograsp, too) is an experience
+  without a profile, and an export of such experiences still imports into an older tograsp;
 * ``crops/<experience id>.png``: the object crops, the files the store kept.
 
 :func:`import_experiences` reads such a folder (or one written by another tool in the same
@@ -48,7 +50,7 @@ _STRINGS = ("experience_id", "instruction", "action", "target_object", "part_cue
             "text_embedder", "image_embedder")
 _VECTORS = ("text_embedding", "image_embedding")
 _REQUIRED = (*_STRINGS, "elongation", *_VECTORS)
-_OPTIONAL = ("reasoning", "created_utc", "source", "crop")
+_OPTIONAL = ("reasoning", "created_utc", "source", "shape_profile", "crop")
 #: Bad lines named in one error (the count says how many more there are).
 _MAX_REPORTED = 20
 
@@ -108,6 +110,8 @@ def experience_to_json(experience: Experience, crop: str | None = None) -> dict[
                              "image_embedder")}
     for name in _VECTORS:
         data[name] = getattr(experience, name).tolist()  # float32 -> shortest float64 text: reads back exactly
+    if len(experience.shape_profile):  # left out when not measured (what older versions read)
+        data["shape_profile"] = experience.shape_profile.tolist()
     data["crop"] = crop
     return data
 
@@ -121,10 +125,11 @@ def _json_line(data: dict[str, Any]) -> str:
     return json.dumps(data, ensure_ascii=False).translate(_LINE_BREAKS) + "\n"
 
 
-def _vector(value: object, name: str) -> NDArray[np.float32]:
-    if not isinstance(value, list) or not value or any(isinstance(v, bool) or not isinstance(v, (int, float))
-                                                       for v in value):
-        raise InputError(describe(name, "a non-empty list of numbers", _kind(value)))
+def _vector(value: object, name: str, empty: bool = False) -> NDArray[np.float32]:
+    """``value`` (a JSON list of numbers; an empty one only where ``empty``) as float32; InputError otherwise."""
+    if not isinstance(value, list) or not (value or empty) \
+            or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+        raise InputError(describe(name, "a list of numbers" if empty else "a non-empty list of numbers", _kind(value)))
     vector = np.asarray(value, np.float64)
     if not np.all(np.isfinite(vector)) or np.any(np.abs(vector) > np.finfo(np.float32).max):
         raise InputError(describe(name, "finite float32 values", "NaN, infinite or too large entries"))
@@ -165,6 +170,8 @@ def experience_from_json(data: object) -> tuple[Experience, str | None]:
     fields = {k: v for k, v in data.items() if k != "crop"}
     for name in _VECTORS:
         fields[name] = _vector(data[name], name)
+    if "shape_profile" in data:
+        fields["shape_profile"] = _vector(data["shape_profile"], "shape_profile", empty=True)
     fields["elongation"] = float(elongation)
     return Experience(**fields), crop
 
