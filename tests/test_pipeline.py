@@ -903,6 +903,53 @@ def test_recognition_weighs_the_shape_profiles_the_experiences_were_taught_with(
     assert "its profile 0.0 mm from the nearest mug exemplar's" in stage.output["recognition"]
 
 
+def test_recognition_takes_the_target_from_the_reading_that_isolates_it(offline_embedders):
+    """Instance splitting cuts this hammer's head from its handle; the reading without splitting has it whole."""
+    from tests.memory.helpers import experience
+    from tograsp.bench.segmentation import mask_iou
+    from tograsp.perception.tabletop import TabletopSegmenterConfig, segment_tabletop
+    from tograsp.pipeline import object_hypotheses, profile_object_candidates
+    from tograsp.sim.world import SceneConfig, SimWorld
+
+    with SimWorld.from_seed(2, "hammer", scene=SceneConfig(family="hammer", clutter=True)) as world:
+        rendered = world.render("angled")
+    observation, hammer = rendered.observation, rendered.ground_truth.instance_mask == 1
+    split = segment_tabletop(observation, TabletopSegmenterConfig(split=True))
+    whole = segment_tabletop(observation, TabletopSegmenterConfig(split=False))
+    assert max(mask_iou(m, hammer) for m in split.objects.masks) < 0.5  # splitting leaves no hammer whole
+    alone = int(np.argmax([mask_iou(m, hammer) for m in whole.objects.masks]))
+    assert mask_iou(whole.objects.masks[alone], hammer) > 0.9
+    text, image = offline_embedders
+    profiles = profile_object_candidates(observation, whole)
+    other = (alone + 1) % len(whole.objects)
+    taught = [experience(target_object=name, image_embedding=image.embed(observation.rgb, whole.objects.masks[k]),
+                         image_embedder=image.name, shape_profile=profiles[k].as_vector())
+              for name, k in (("hammer", alone), ("box", other))]
+    config = _config(observation, semantic_isolation=True, memory=True)
+    config = replace(config, segmenter=replace(config.segmenter, split=True))
+    assert config.recognise_both_readings
+    hypotheses = object_hypotheses(observation, split, config)
+    assert hypotheses.own == len(split.objects) and len(hypotheses.masks) > hypotheses.own
+    assert hypotheses.other_split is False
+    assert len(hypotheses.sizes) == len(hypotheses.profiles) == len(hypotheses.masks)
+    selection = select_grasp(observation, "Use the hammer to hit the nail.", config,
+                             recaller=_recaller(*taught, text=text, image=image))
+    stage = selection.record.stage("objects").output
+    assert stage["recognised_by"] == taught[0].experience_id
+    assert (f"the scene's objects are now the reading without instance splitting, the target its candidate "
+            f"{alone + 1}") in stage["reasoning"]
+    assert "of the reading without instance splitting that the scene's do not repeat" in stage["recognition"]
+    assert stage["objects"] == len(whole.objects) and stage["target_id"] == alone + 1
+    assert mask_iou(selection.target_mask, hammer) > 0.9
+    assert selection.objects is not None and len(selection.objects) == len(whole.objects)  # the run keeps that reading
+    # one reading only: no hypothesis isolates the hammer
+    single = select_grasp(observation, "Use the hammer to hit the nail.",
+                          replace(config, recognise_both_readings=False),
+                          recaller=_recaller(*taught, text=text, image=image))
+    assert mask_iou(single.target_mask, hammer) < 0.5
+    assert "instance splitting" not in single.record.stage("objects").output["recognition"]
+
+
 def test_recognition_decides_first_and_the_reasoner_only_where_it_declines_when_asked(offline_embedders):
     from tests.memory.helpers import experience
     from tograsp.perception.tabletop import segment_tabletop

@@ -604,9 +604,9 @@ def _cmd_bench_clutter(args: argparse.Namespace) -> int:
             lines.append(f"taught {variant:<6} ({taught['views_per_family']} view(s) a family, {taught['embedder']}) "
                          f"by look: correct {row['look']['correct']}, by look and size: correct "
                          f"{row['look_and_size']['correct']}, by look, size and shape: correct "
-                         f"{row['look_size_and_shape']['correct']} (chose {row['look_size_and_shape']['chose']}); "
-                         f"the reasoner, then look, size and shape: correct "
-                         f"{row['reasoner_then_look_size_and_shape']['correct']}")
+                         f"{row['look_size_and_shape']['correct']}, and over both readings: correct "
+                         f"{row['both_readings']['correct']} (chose {row['both_readings']['chose']}); "
+                         f"the reasoner, then both readings: correct {row['reasoner_then_both_readings']['correct']}")
     return _bench_report(args, result, args.per_trial, lines)
 
 

@@ -79,7 +79,7 @@ from tograsp.memory.recognition import RecognitionConfig
 from tograsp.perception.marks import draw_marks, draw_marks_zoomed, whiten_background
 from tograsp.perception.parts import BAND_CUES, GeometricParts, PartsConfig, clear_of, measure_object
 from tograsp.perception.profile import ShapeProfile, measured_profile
-from tograsp.perception.tabletop import TabletopSegmentation, TabletopSegmenterConfig
+from tograsp.perception.tabletop import TabletopSegmentation, TabletopSegmenterConfig, segment_tabletop
 from tograsp.reasoning.capacity import CapacityConfig, check_capacity
 from tograsp.reasoning.knowledge import (
     ACTIONS,
@@ -105,7 +105,8 @@ if TYPE_CHECKING:
     from tograsp.memory.retrieval import Recaller
 
 __all__ = ["GROUPS", "PipelineConfig", "Selection", "group_config", "select_grasp", "select_grasp_views",
-           "execute_selection", "measure_object_candidates", "profile_object_candidates", "table_height_m"]
+           "execute_selection", "measure_object_candidates", "profile_object_candidates", "table_height_m",
+           "ObjectHypotheses", "object_hypotheses"]
 
 logger = logging.getLogger(__name__)
 
@@ -148,6 +149,14 @@ class PipelineConfig:
         memory, 25 without. With the nearest-exemplar rule before the twelfth sitting, recognition
         first had lost 5 of 55 S2 test grasps; with the target's exemplars alone in the store
         recognition declines (every candidate would look like it).
+    recognise_both_readings : bool
+        With the tabletop segmenter, recognition also weighs the object candidates of its other
+        reading (instance splitting toggled: ``segmenter.split``) that none of its own repeats, so a
+        hammer the splitting cut apart is still whole in one reading and two touching tools are apart
+        in the other; where such a candidate is recognised, that reading's candidates are the scene's
+        objects from then on (:func:`object_hypotheses`). Chosen on the clutter benchmark's tune split
+        (every family taught, one view each; look, size and shape): 40 of 45 right targets against 39
+        with splitting's reading alone and 34 without splitting's.
     recognition : RecognitionConfig
         Settings of that recognition.
     critic_backend : str
@@ -228,6 +237,7 @@ class PipelineConfig:
     memory: bool = False
     recognise_objects: bool = True
     recognise_first: bool = True
+    recognise_both_readings: bool = True
     recognition: RecognitionConfig = field(default_factory=RecognitionConfig)
     critic_backend: str = "rule"
     reasoner_backend: str = "rule"
@@ -714,14 +724,21 @@ def _isolate_objects(slot: _Slot, observation: Observation, task: TaskSpec | Non
                                      reasoning=choice.reasoning, problems=step.problems)
         if ((choice.target_id is None or cfg.recognise_first) and cfg.memory and cfg.recognise_objects
                 and recaller is not None and task is not None):  # the taught objects may tell (or tell better)
-            recognised = recaller.recognise(task.target_object, observation.rgb, objects.masks, cfg.recognition,
-                                            [size_likelihoods(task.target_object, size) for size in sizes],
-                                            _object_profiles(observation, objects, table_z))
-            result = dataclasses.replace(result, recognition=recognised.reason)
+            hypotheses = object_hypotheses(observation, segmentation, cfg)
+            recognised = recaller.recognise(task.target_object, observation.rgb, hypotheses.masks, cfg.recognition,
+                                            [size_likelihoods(task.target_object, size) for size in hypotheses.sizes],
+                                            hypotheses.profiles)
+            result = dataclasses.replace(result, recognition=recognised.reason + hypotheses.described())
             if recognised.chosen is not None:
                 slot.backend += f"+experience:{recaller.image_embedder.name}"
-                choice = ObjectChoice(int(objects.ids[recognised.chosen]), choice.scores,
-                                      f"{choice.reasoning}; recognised by experience: {recognised.reason}")
+                read, chosen_id = hypotheses.candidate(recognised.chosen)
+                if read is not segmentation:  # the other reading isolates the target: its objects are the scene's
+                    segmentation, objects = read, read.objects
+                    object_mask = segmentation.objects_mask
+                    result = dataclasses.replace(result, objects=len(objects))
+                choice = ObjectChoice(chosen_id, choice.scores,
+                                      f"{choice.reasoning}; recognised by experience: {recognised.reason}"
+                                      + hypotheses.described(recognised.chosen))
                 result = dataclasses.replace(result, recognised_by=recognised.exemplar_id, reasoning=choice.reasoning)
         if choice.target_id is not None:
             objects.index_of(choice.target_id)  # a reasoner may only pick a candidate the segmenter made
@@ -760,6 +777,104 @@ def measure_object_candidates(observation: Observation, segmentation: TabletopSe
     """
     return _object_sizes(observation, segmentation.objects, _table_z(observation, segmentation),
                          parts or PartsConfig())
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectHypotheses:
+    """The object candidates recognition weighs (:func:`object_hypotheses`).
+
+    Attributes
+    ----------
+    masks : numpy.ndarray of bool, shape (N, H, W)
+        The segmentation's own candidates (the first ``own``), then those of its other reading that none of
+        them repeats.
+    sizes : list of ObjectSize
+        What the reasoner would be told of each (:func:`measure_object_candidates`).
+    profiles : list of ShapeProfile or None
+        The footprint profile of each (:func:`profile_object_candidates`).
+    own : int
+        How many of them are the segmentation's own.
+    segmentation : TabletopSegmentation
+        The segmentation.
+    other : TabletopSegmentation or None
+        Its other reading (None: not read).
+    other_index : tuple of int
+        For each hypothesis after the first ``own``, its index among ``other.objects``.
+    other_split : bool or None
+        Whether the other reading splits touching objects (None when there is none).
+    """
+
+    masks: NDArray[np.bool_]
+    sizes: list[ObjectSize]
+    profiles: list[ShapeProfile | None]
+    own: int
+    segmentation: TabletopSegmentation
+    other: TabletopSegmentation | None = None
+    other_index: tuple[int, ...] = ()
+    other_split: bool | None = None
+
+    def candidate(self, index: int) -> tuple[TabletopSegmentation, int]:
+        """The reading hypothesis ``index`` belongs to and its candidate ID there."""
+        if index < self.own:
+            return self.segmentation, int(self.segmentation.objects.ids[index])
+        if self.other is None or not 0 <= index - self.own < len(self.other_index):
+            raise InputError(describe("hypothesis index", f"0 to {len(self.masks) - 1}", index))
+        return self.other, int(self.other.objects.ids[self.other_index[index - self.own]])
+
+    def described(self, index: int | None = None) -> str:
+        """For the record: which hypotheses are the other reading's (and, given ``index``, where that one is)."""
+        if self.other is None or len(self.masks) == self.own:
+            return ""
+        how = "with" if self.other_split else "without"
+        if index is None:
+            which = (f"candidate {self.own + 1} of this list is the object candidate" if len(self.masks) == self.own + 1
+                     else f"candidates {self.own + 1}-{len(self.masks)} of this list are the object candidates")
+            return f" ({which} of the reading {how} instance splitting that the scene's do not repeat)"
+        if index < self.own:
+            return ""
+        _, cid = self.candidate(index)
+        return f"; the scene's objects are now the reading {how} instance splitting, the target its candidate {cid}"
+
+
+#: Least IoU of two candidates of the two readings for one to repeat the other (the same cluster read twice:
+#: the readings differ only where splitting cut or joined).
+_SAME_CANDIDATE_IOU = 0.95
+
+
+def object_hypotheses(observation: Observation, segmentation: TabletopSegmentation, cfg: PipelineConfig
+                      ) -> ObjectHypotheses:
+    """The object candidates recognition weighs: ``segmentation``'s, and with the tabletop segmenter and
+    ``cfg.recognise_both_readings``, those of its other reading (``cfg.segmenter`` with ``split`` toggled) whose
+    IoU with each of its own is at most 0.95.
+
+    Recognition assumes one target among the hypotheses; two readings of one object overlap, and the one whose
+    look, size and shape fit the taught object better takes the probability.
+    """
+    table_z = _table_z(observation, segmentation)
+    own = segmentation.objects
+    masks = list(own.masks)
+    sizes = _object_sizes(observation, own, table_z, cfg.parts)
+    profiles = _object_profiles(observation, own, table_z)
+    if not (cfg.recognise_both_readings and cfg.object_segmenter == "tabletop"):
+        return ObjectHypotheses(own.masks, sizes, profiles, len(own), segmentation)
+    split = not cfg.segmenter.split
+    other = segment_tabletop(observation, dataclasses.replace(cfg.segmenter, split=split))
+    index = [k for k, mask in enumerate(other.objects.masks)
+             if all(_iou(mask, m) <= _SAME_CANDIDATE_IOU for m in own.masks)]
+    if index:  # numbered after the segmentation's own, as in the recognition's reason
+        extra = Candidates(other.objects.masks[index], tuple(other.objects.labels[k] for k in index),
+                           other.objects.scores[index], tuple(other.objects.methods[k] for k in index),
+                           first_id=own.first_id + len(own), kind="object")
+        masks += list(extra.masks)
+        sizes += _object_sizes(observation, extra, table_z, cfg.parts)
+        profiles += _object_profiles(observation, extra, table_z)
+    stacked = np.stack(masks) if masks else own.masks
+    return ObjectHypotheses(stacked, sizes, profiles, len(own), segmentation, other, tuple(index), split)
+
+
+def _iou(a: NDArray[np.bool_], b: NDArray[np.bool_]) -> float:
+    union = np.count_nonzero(a | b)
+    return np.count_nonzero(a & b) / union if union else 0.0
 
 
 def profile_object_candidates(observation: Observation, segmentation: TabletopSegmentation

@@ -142,19 +142,24 @@ def test_taught_exemplars_recognise_the_target_and_are_scored_like_the_choice():
         entries = [r[reading] for r in rows]
         summary = taught["readings"][reading]
         for key, cue in (("taught", "look"), ("taught_sizes", "look_and_size"),
-                         ("taught_shapes", "look_size_and_shape")):
+                         ("taught_shapes", "look_size_and_shape"), ("taught_both", "both_readings")):
             assert summary[cue]["correct"] == f"{sum(e[key]['correct'] for e in entries)}/2"
             assert summary[cue]["chose"] == f"{sum(e[key]['chose'] for e in entries)}/2"
         for e in entries:
-            for key in ("taught", "taught_sizes", "taught_shapes"):
+            for key in ("taught", "taught_sizes", "taught_shapes", "taught_both"):
                 assert e[key]["correct"] == (e[key]["chose"] and e[key]["iou"] > 0.5)
+            for key in ("taught", "taught_sizes", "taught_shapes"):
                 assert len(e[key]["labels"]) == e["candidates"]  # one label per candidate of this reading
+            # both readings: this reading's candidates and the other's it does not repeat, the ceiling no lower
+            assert len(e["taught_both"]["labels"]) >= e["candidates"]
+            assert e["taught_both"]["ceiling"] >= e["taught_shapes"]["ceiling"]
             assert "look and size" in e["taught_sizes"]["reason"] and "look and size" not in e["taught"]["reason"]
             assert "shape" not in e["taught_sizes"]["reason"]
             assert "look, size and shape" in e["taught_shapes"]["reason"]  # every candidate and view has depth
         # the pipeline's order: the reasoner where it chooses, the look and size where it declines
         for key, row in (("taught_sizes", "reasoner_then_look_and_size"),
-                         ("taught_shapes", "reasoner_then_look_size_and_shape")):
+                         ("taught_shapes", "reasoner_then_look_size_and_shape"),
+                         ("taught_both", "reasoner_then_both_readings")):
             fallback = sum(e["correct"] if e["chose"] else e[key]["correct"] for e in entries)
             assert summary[row]["correct"] == f"{fallback}/2"
     assert set(taught["by_task"]) == {"pour_kettle", "hammer_nail"}

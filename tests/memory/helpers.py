@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from tograsp.core.shape_profile import ShapeProfile
 from tograsp.memory.experience import Experience
-from tograsp.perception.profile import ShapeProfile
 
 
 def unit(similarity: float) -> np.ndarray:

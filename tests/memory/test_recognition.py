@@ -122,7 +122,7 @@ def test_exemplar_ids_name_the_exemplar_that_recognised_the_target():
 
 
 def _profile(widths, length=0.18, height=0.01):
-    from tograsp.perception.profile import ShapeProfile
+    from tograsp.core.shape_profile import ShapeProfile
 
     return ShapeProfile(length, np.asarray(widths, float), np.full(len(widths), height))
 
@@ -157,7 +157,7 @@ def test_the_shape_cue_is_a_likelihood_at_the_configured_scale():
     comb_like = _profile(COMB.widths_m)
     found = recognise_target(twins, exemplars, ("fork", "comb"), "fork", RecognitionConfig(profile_scale_m=0.005),
                              candidate_profiles=[off, comb_like], exemplar_profiles=[FORK, COMB])
-    from tograsp.perception.profile import profile_distance
+    from tograsp.core.shape_profile import profile_distance
 
     def evidence(p):  # fork's term over comb's, as the module docstring has it
         return np.exp(-0.5 * (profile_distance(p, FORK) / 0.005) ** 2) / np.exp(

@@ -33,9 +33,11 @@ names (:func:`tograsp.memory.recognition.recognise_target`, image embedder ``tau
 names as the knowledge spells them) and the chosen candidate scored as in (b) (the candidate
 itself: no fragments merged): ``taught`` by the look alone, ``taught_sizes`` by the look and the
 measured sizes (those the reasoner of (b) reads), ``taught_shapes`` by the look, the sizes and the
-footprint profiles (each taught view's against each candidate's, :mod:`tograsp.perception.profile`:
-what the pipeline does by default, ``PipelineConfig.recognise_first``); ``reasoner_then_*`` in the
-summary is the other order, the reasoner's choice (b) where it chooses and the recognition where it declines.
+footprint profiles (each taught view's against each candidate's, :mod:`tograsp.perception.profile`),
+``taught_both`` the same over the candidates of both readings (:func:`tograsp.pipeline.object_hypotheses`:
+what the pipeline does by default, ``PipelineConfig.recognise_first`` and ``recognise_both_readings``;
+with another object segmenter, its candidates alone); ``reasoner_then_*`` in the summary is the other
+order, the reasoner's choice (b) where it chooses and the recognition where it declines.
 
 The segmenter's own time per scene (process time, one core) is reported for both.
 """
@@ -56,7 +58,6 @@ from tograsp.bench.segmentation import mask_iou
 from tograsp.bench.tasks import TaskDefinition, task_definition
 from tograsp.core.errors import InputError, ToGraspError, describe
 from tograsp.core.observation import Observation
-from tograsp.core.records import Candidates
 from tograsp.core.stage_results import ObjectsResult
 from tograsp.memory.recognition import RecognitionConfig, recognise_target
 from tograsp.perception.profile import ShapeProfile, measured_profile
@@ -64,6 +65,7 @@ from tograsp.perception.tabletop import TabletopSegmentation, TabletopSegmenterC
 from tograsp.pipeline import (
     PipelineConfig,
     measure_object_candidates,
+    object_hypotheses,
     profile_object_candidates,
     select_grasp,
     table_height_m,
@@ -291,13 +293,18 @@ def run_clutter_benchmark(config: ClutterBenchConfig | None = None) -> dict[str,
                 entry.update(object_stage_trial(observation, target, task, pipeline, cfg.success_iou,
                                                 truth.instance_mask, families))
             if teacher is not None:
-                embedded = teacher.embed(observation, candidates)
-                entry["taught"] = teacher.choose(embedded, candidates, task.family, target, cfg.success_iou)
+                embedded = teacher.embed(observation, candidates.masks)
+                entry["taught"] = teacher.choose(embedded, candidates.masks, task.family, target, cfg.success_iou)
                 sizes = measure_object_candidates(observation, segmentation, pipeline.parts)
-                entry["taught_sizes"] = teacher.choose(embedded, candidates, task.family, target, cfg.success_iou,
-                                                       sizes)
-                entry["taught_shapes"] = teacher.choose(embedded, candidates, task.family, target, cfg.success_iou,
-                                                        sizes, profile_object_candidates(observation, segmentation))
+                entry["taught_sizes"] = teacher.choose(embedded, candidates.masks, task.family, target,
+                                                       cfg.success_iou, sizes)
+                entry["taught_shapes"] = teacher.choose(embedded, candidates.masks, task.family, target,
+                                                        cfg.success_iou, sizes,
+                                                        profile_object_candidates(observation, segmentation))
+                both = object_hypotheses(observation, segmentation, replace(pipeline, recognise_both_readings=True))
+                extra = teacher.embed(observation, both.masks[both.own:])
+                entry["taught_both"] = teacher.choose(np.concatenate([embedded, extra]), both.masks, task.family,
+                                                      target, cfg.success_iou, both.sizes, both.profiles)
             row[variant] = entry
         rows.append(row)
     names = tuple(readings)
@@ -337,8 +344,10 @@ def _taught_summary(rows: list[dict[str, Any]], reading: str, success_iou: float
     return {"look": _choice_summary(entries, "taught", success_iou),
             "look_and_size": _choice_summary(entries, "taught_sizes", success_iou),
             "look_size_and_shape": _choice_summary(entries, "taught_shapes", success_iou),
+            "both_readings": _choice_summary(entries, "taught_both", success_iou),
             "reasoner_then_look_and_size": after_reasoner("taught_sizes"),
-            "reasoner_then_look_size_and_shape": after_reasoner("taught_shapes")}
+            "reasoner_then_look_size_and_shape": after_reasoner("taught_shapes"),
+            "reasoner_then_both_readings": after_reasoner("taught_both")}
 
 
 class _Teacher:
@@ -358,25 +367,25 @@ class _Teacher:
         self.profiles = [measured_profile(observation, mask, table_height_m(
             observation, segment_tabletop(observation, cfg.segmenter))) for _, _, observation, mask in views]
 
-    def embed(self, observation: Observation, candidates: Candidates) -> NDArray[np.float32]:
-        """The image embedding of every candidate, shape (N, D)."""
-        if not len(candidates):
+    def embed(self, observation: Observation, masks: NDArray[np.bool_]) -> NDArray[np.float32]:
+        """The image embedding of every mask, shape (N, D)."""
+        if not len(masks):
             return np.zeros((0, self.exemplars.shape[1]), np.float32)
-        return np.stack([self.embedder.embed(observation.rgb, m) for m in candidates.masks])
+        return np.stack([self.embedder.embed(observation.rgb, m) for m in masks])
 
-    def choose(self, embedded: NDArray[np.float32], candidates: Candidates, family: str, target: NDArray[np.bool_],
+    def choose(self, embedded: NDArray[np.float32], masks: NDArray[np.bool_], family: str, target: NDArray[np.bool_],
                success_iou: float, sizes: list[ObjectSize] | None = None,
                profiles: list[ShapeProfile | None] | None = None) -> dict[str, Any]:
-        """The recognised target among ``candidates`` (by look, by size when ``sizes`` are given, by shape when
-        ``profiles`` are), scored."""
+        """The recognised target among the candidates ``masks`` (by look, by size when ``sizes`` are given, by
+        shape when ``profiles`` are), scored."""
         name = _knowledge_name(family)
         found = recognise_target(embedded, self.exemplars, self.names, name, self.recognition,
                                  size_likelihoods=None if sizes is None else
                                  [size_likelihoods(name, size) for size in sizes],
                                  candidate_profiles=profiles, exemplar_profiles=self.profiles)
-        iou = mask_iou(candidates.masks[found.chosen], target) if found.chosen is not None else 0.0
+        iou = mask_iou(masks[found.chosen], target) if found.chosen is not None else 0.0
         return {"chose": found.chosen is not None, "iou": round(iou, 4), "correct": iou > success_iou,
-                "ceiling": max((mask_iou(m, target) for m in candidates.masks), default=0.0),
+                "ceiling": max((mask_iou(m, target) for m in masks), default=0.0),
                 "labels": list(found.labels), "reason": found.reason}
 
 

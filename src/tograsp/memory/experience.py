@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from tograsp.core._arrays import frozen, set_field
 from tograsp.core.errors import InputError, describe
 from tograsp.core.geometry import check_finite
-from tograsp.perception.profile import ShapeProfile
+from tograsp.core.shape_profile import ShapeProfile
 
 __all__ = ["OBJECT_CUE", "PART_ROLES", "Experience", "new_experience_id"]
 
@@ -85,7 +85,7 @@ class Experience:
     source : str
         Who made it (``"human"``, ``"oracle:simulator"`` for benchmark corrections).
     shape_profile : numpy.ndarray of float32, shape (1 + 2B,) or (0,)
-        The object's footprint profile as :meth:`tograsp.perception.profile.ShapeProfile.as_vector`
+        The object's footprint profile as :meth:`tograsp.core.shape_profile.ShapeProfile.as_vector`
         wrote it (length, B slice widths, B slice heights, metres), which recognition compares with
         candidates' profiles; empty (the default) when it was not measured (no depth, or an experience
         older than profiles).
@@ -140,5 +140,5 @@ class Experience:
 
     @property
     def profile(self) -> ShapeProfile | None:
-        """``shape_profile`` as a :class:`~tograsp.perception.profile.ShapeProfile` (None when not measured)."""
+        """``shape_profile`` as a :class:`~tograsp.core.shape_profile.ShapeProfile` (None when not measured)."""
         return ShapeProfile.from_vector(self.shape_profile) if len(self.shape_profile) else None

@@ -24,9 +24,9 @@ from numpy.typing import NDArray
 from tograsp.core.errors import InputError, describe
 from tograsp.core.geometry import check_mask, check_rgb
 from tograsp.core.records import Candidates
+from tograsp.core.shape_profile import ShapeProfile
 from tograsp.memory.embedders import ImageEmbedder, TextEmbedder
 from tograsp.memory.experience import OBJECT_CUE, Experience
-from tograsp.perception.profile import ShapeProfile
 
 __all__ = ["make_experience", "make_object_experience", "object_crop", "shared_cue"]
 

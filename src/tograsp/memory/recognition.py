@@ -51,7 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tograsp.core.errors import ConfigError, InputError, describe
-from tograsp.perception.profile import ShapeProfile, profile_distance
+from tograsp.core.shape_profile import ShapeProfile, profile_distance
 
 __all__ = ["RecognitionConfig", "Recognition", "recognise_target"]
 

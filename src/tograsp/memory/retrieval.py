@@ -49,12 +49,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tograsp.core.errors import ConfigError, describe
+from tograsp.core.shape_profile import ShapeProfile
 from tograsp.memory.embedders import ImageEmbedder, TextEmbedder, cosine
 from tograsp.memory.experience import Experience
 from tograsp.memory.index import task_key
 from tograsp.memory.recognition import Recognition, RecognitionConfig, recognise_target
 from tograsp.memory.store import ExperienceStore
-from tograsp.perception.profile import ShapeProfile
 
 __all__ = ["RetrievalConfig", "Recall", "Recaller", "compare_recalls", "instance_distance", "resolve_image_threshold",
            "DEFAULT_IMAGE_THRESHOLD"]
