@@ -33,7 +33,7 @@ from tograsp.core.shape_profile import ShapeProfile, profile_distance
 
 __all__ = ["DEFAULT_BINS", "ShapeProfile", "shape_profile", "measured_profile", "profile_distance"]
 
-#: Slices of a profile by default (6, 10 and 16 recognised 38-39 of the 42 reachable targets of the clutter
+#: Slices of a profile by default (6, 10 and 16 recognised 38-39 of the 45 targets (42 isolated) of the clutter
 #: benchmark's tune split alike, docs/benchmarks.md).
 DEFAULT_BINS = 10
 #: Fewest points of a slice for its width and height to be measured.
