@@ -76,6 +76,7 @@ from tograsp.grasping.overlay import draw_candidate_overlay, overlay_crop_box
 from tograsp.grasping.reachability import ReachabilityConfig, apply_gate, check_reachable
 from tograsp.grasping.region import RegionFilterConfig, filter_by_region, hand_above, hand_clearance
 from tograsp.memory.recognition import RecognitionConfig
+from tograsp.perception.learned.processing import mask_iou
 from tograsp.perception.marks import draw_marks, draw_marks_zoomed, whiten_background
 from tograsp.perception.parts import BAND_CUES, GeometricParts, PartsConfig, clear_of, measure_object
 from tograsp.perception.profile import ShapeProfile, measured_profile
@@ -724,7 +725,7 @@ def _isolate_objects(slot: _Slot, observation: Observation, task: TaskSpec | Non
                                      reasoning=choice.reasoning, problems=step.problems)
         if ((choice.target_id is None or cfg.recognise_first) and cfg.memory and cfg.recognise_objects
                 and recaller is not None and task is not None):  # the taught objects may tell (or tell better)
-            hypotheses = object_hypotheses(observation, segmentation, cfg)
+            hypotheses = object_hypotheses(observation, segmentation, cfg, sizes)
             recognised = recaller.recognise(task.target_object, observation.rgb, hypotheses.masks, cfg.recognition,
                                             [size_likelihoods(task.target_object, size) for size in hypotheses.sizes],
                                             hypotheses.profiles)
@@ -841,26 +842,28 @@ class ObjectHypotheses:
 _SAME_CANDIDATE_IOU = 0.95
 
 
-def object_hypotheses(observation: Observation, segmentation: TabletopSegmentation, cfg: PipelineConfig
-                      ) -> ObjectHypotheses:
+def object_hypotheses(observation: Observation, segmentation: TabletopSegmentation, cfg: PipelineConfig,
+                      own_sizes: list[ObjectSize] | None = None) -> ObjectHypotheses:
     """The object candidates recognition weighs: ``segmentation``'s, and with the tabletop segmenter and
     ``cfg.recognise_both_readings``, those of its other reading (``cfg.segmenter`` with ``split`` toggled) whose
     IoU with each of its own is at most 0.95.
 
     Recognition assumes one target among the hypotheses; two readings of one object overlap, and the one whose
-    look, size and shape fit the taught object better takes the probability.
+    look, size and shape fit the taught object better takes the probability. ``own_sizes``: the segmentation's
+    candidates' sizes when already measured (:func:`measure_object_candidates`), else they are measured here.
     """
     table_z = _table_z(observation, segmentation)
     own = segmentation.objects
     masks = list(own.masks)
-    sizes = _object_sizes(observation, own, table_z, cfg.parts)
+    sizes = list(own_sizes) if own_sizes is not None else _object_sizes(observation, own, table_z, cfg.parts)
     profiles = _object_profiles(observation, own, table_z)
     if not (cfg.recognise_both_readings and cfg.object_segmenter == "tabletop"):
         return ObjectHypotheses(own.masks, sizes, profiles, len(own), segmentation)
     split = not cfg.segmenter.split
     other = segment_tabletop(observation, dataclasses.replace(cfg.segmenter, split=split))
-    index = [k for k, mask in enumerate(other.objects.masks)
-             if all(_iou(mask, m) <= _SAME_CANDIDATE_IOU for m in own.masks)]
+    overlap = mask_iou(other.objects.masks, own.masks) if len(own) and len(other.objects) else None
+    index = (list(range(len(other.objects))) if overlap is None
+             else np.flatnonzero(overlap.max(axis=1) <= _SAME_CANDIDATE_IOU).tolist())
     if index:  # numbered after the segmentation's own, as in the recognition's reason
         extra = Candidates(other.objects.masks[index], tuple(other.objects.labels[k] for k in index),
                            other.objects.scores[index], tuple(other.objects.methods[k] for k in index),
@@ -870,11 +873,6 @@ def object_hypotheses(observation: Observation, segmentation: TabletopSegmentati
         profiles += _object_profiles(observation, extra, table_z)
     stacked = np.stack(masks) if masks else own.masks
     return ObjectHypotheses(stacked, sizes, profiles, len(own), segmentation, other, tuple(index), split)
-
-
-def _iou(a: NDArray[np.bool_], b: NDArray[np.bool_]) -> float:
-    union = np.count_nonzero(a | b)
-    return np.count_nonzero(a & b) / union if union else 0.0
 
 
 def profile_object_candidates(observation: Observation, segmentation: TabletopSegmentation

@@ -64,9 +64,7 @@ from tograsp.perception.profile import ShapeProfile, measured_profile
 from tograsp.perception.tabletop import TabletopSegmentation, TabletopSegmenterConfig, segment_tabletop
 from tograsp.pipeline import (
     PipelineConfig,
-    measure_object_candidates,
     object_hypotheses,
-    profile_object_candidates,
     select_grasp,
     table_height_m,
 )
@@ -295,13 +293,13 @@ def run_clutter_benchmark(config: ClutterBenchConfig | None = None) -> dict[str,
             if teacher is not None:
                 embedded = teacher.embed(observation, candidates.masks)
                 entry["taught"] = teacher.choose(embedded, candidates.masks, task.family, target, cfg.success_iou)
-                sizes = measure_object_candidates(observation, segmentation, pipeline.parts)
+                # the reading's own candidates come first, with the sizes and profiles the pipeline measures
+                both = object_hypotheses(observation, segmentation, replace(pipeline, recognise_both_readings=True))
+                sizes, profiles = both.sizes[:both.own], both.profiles[:both.own]
                 entry["taught_sizes"] = teacher.choose(embedded, candidates.masks, task.family, target,
                                                        cfg.success_iou, sizes)
                 entry["taught_shapes"] = teacher.choose(embedded, candidates.masks, task.family, target,
-                                                        cfg.success_iou, sizes,
-                                                        profile_object_candidates(observation, segmentation))
-                both = object_hypotheses(observation, segmentation, replace(pipeline, recognise_both_readings=True))
+                                                        cfg.success_iou, sizes, profiles)
                 extra = teacher.embed(observation, both.masks[both.own:])
                 entry["taught_both"] = teacher.choose(np.concatenate([embedded, extra]), both.masks, task.family,
                                                       target, cfg.success_iou, both.sizes, both.profiles)

@@ -148,7 +148,8 @@ def _profile_distances(candidate_profiles: Sequence[ShapeProfile | None] | None,
                        exemplar_profiles: Sequence[ShapeProfile | None] | None, names: Sequence[str],
                        taught: Sequence[str], n: int) -> NDArray[np.float64]:
     """(N, len(taught)) distance of each candidate's profile to the nearest profile of each name's exemplars
-    (NaN where either side has none)."""
+    (NaN where either side has none, or only profiles of another number of slices: those are not comparable,
+    and the name then takes the mean shape term like an untaught one)."""
     out = np.full((n, len(taught)), np.nan)
     if candidate_profiles is None or exemplar_profiles is None:
         return out
