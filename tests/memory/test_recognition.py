@@ -178,3 +178,27 @@ def test_candidates_or_exemplars_without_a_profile_are_not_judged_by_shape():
         recognise_target(twins, exemplars, ("fork", "comb", "spoon"), "fork", candidate_profiles=[FORK])
     with pytest.raises(ConfigError, match="profile_scale_m"):
         RecognitionConfig(profile_scale_m=-0.001)
+
+
+
+def test_profiles_far_from_every_exemplar_tell_nothing_beyond_the_outlier_distance():
+    twins = _unit([0.7, 0.7, 0], [0.7, 0.7, 0])
+    exemplars = _unit([1, 0, 0], [0, 1, 0])
+    names = ("fork", "comb")
+    # both candidates far from both exemplars; the second a little less unlike the fork
+    far = _profile(FORK.widths_m + 0.1)
+    nearer = _profile(FORK.widths_m + 0.08)
+    bare = recognise_target(twins, exemplars, names, "fork", RecognitionConfig(profile_outlier_m=0.0),
+                            candidate_profiles=[far, nearer], exemplar_profiles=[FORK, COMB])
+    assert bare.chosen == 1 and bare.probabilities[1] > 0.99  # the Gaussian's tails decide by orders
+    clipped = recognise_target(twins, exemplars, names, "fork", RecognitionConfig(profile_outlier_m=0.04),
+                               candidate_profiles=[far, nearer], exemplar_profiles=[FORK, COMB])
+    assert clipped.chosen is None and clipped.probabilities == pytest.approx([0.5, 0.5])
+    # within the outlier distance the shape still tells: the default keeps the fork found
+    assert RecognitionConfig().profile_outlier_m == pytest.approx(0.04)
+    near = recognise_target(twins, exemplars, names, "fork", candidate_profiles=[COMB, FORK],
+                            exemplar_profiles=[FORK, COMB])
+    assert near.chosen == 1
+    for bad in (-0.01, 2.0, True):
+        with pytest.raises(ConfigError, match="profile_outlier_m"):
+            RecognitionConfig(profile_outlier_m=bad)

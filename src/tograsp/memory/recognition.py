@@ -77,12 +77,22 @@ class RecognitionConfig:
         exemplar's is e^-0.5 as likely as one equal to it. Chosen on the clutter benchmark's tune split
         after instance splitting (look, size and shape): 0.003, 0.005, 0.0075, 0.01 and 0.02 m found 39,
         39, 38, 39 and 35 of 45 targets (34 without; the middle of the tied ones taken).
+    profile_outlier_m : float
+        Profile distances beyond this count as this (metres, >= 0; 0: none): a candidate unlike every
+        name's exemplars (another kettle than the taught one) is no more one name than another by its shape,
+        where the bare Gaussian would let the least unlike of far-off names take it by orders of magnitude
+        (a kettle 116 mm from the taught kettle's profile lost to a thermos-like region 72 mm from it).
+        Chosen on 135 clutter scenes of the tune split (both readings, one taught view a family, either
+        segmenter setting): none / 20 / 25 / 30 / 35 / 40 / 50 mm found 100 / 99 / 102 / 103 / 102 / 102 / 101
+        targets (ceiling 116), and on the benchmark's first 45 of them 40 / 39 / 39 / 39 / 40 / 40 / 40: 40 mm
+        (8 scales), within one of the best on both.
     """
 
     min_similarity: float = -1.0
     temperature: float = 20.0
     min_probability: float = 0.6
     profile_scale_m: float = 0.005
+    profile_outlier_m: float = 0.04
 
     def __post_init__(self) -> None:
         value = self.min_similarity
@@ -98,6 +108,10 @@ class RecognitionConfig:
         value = self.profile_scale_m
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
             raise ConfigError(describe("RecognitionConfig.profile_scale_m", "a length in [0, 1] m (0: off)",
+                                       repr(value)))
+        value = self.profile_outlier_m
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
+            raise ConfigError(describe("RecognitionConfig.profile_outlier_m", "a length in [0, 1] m (0: none)",
                                        repr(value)))
 
 
@@ -164,14 +178,15 @@ def _profile_distances(candidate_profiles: Sequence[ShapeProfile | None] | None,
     return out
 
 
-def _shape_terms(distances: NDArray[np.float64], taught: Sequence[str], known: Sequence[str], scale: float
-                 ) -> NDArray[np.float64]:
+def _shape_terms(distances: NDArray[np.float64], taught: Sequence[str], known: Sequence[str], scale: float,
+                 outlier: float = 0.0) -> NDArray[np.float64]:
     """Per known name, the shape cue of one candidate (module docstring), relative to its best name (so no
-    name underflows); ones where nothing was compared."""
+    name underflows); ones where nothing was compared; distances beyond ``outlier`` (> 0) count as ``outlier``."""
     have = np.isfinite(distances)
     if scale <= 0 or not have.any():
         return np.ones(len(known))
-    exponent = -0.5 * (distances[have] / scale) ** 2
+    seen = distances[have] if outlier <= 0 else np.minimum(distances[have], outlier)
+    exponent = -0.5 * (seen / scale) ** 2
     terms = dict(zip([t for t, h in zip(taught, have, strict=True) if h], np.exp(exponent - exponent.max()),
                      strict=True))
     unseen = float(np.mean(list(terms.values())))
@@ -258,7 +273,7 @@ def recognise_target(candidates: NDArray[np.floating], exemplars: NDArray[np.flo
         joint = np.array([math.exp(cfg.temperature * (best.get(name, unseen) - top)) for name in known])
         if size_likelihoods is not None:
             joint = joint * _filled(dict(size_likelihoods[i]), known)
-        joint = joint * _shape_terms(distances[i], taught, known, cfg.profile_scale_m)
+        joint = joint * _shape_terms(distances[i], taught, known, cfg.profile_scale_m, cfg.profile_outlier_m)
         rest = float(np.mean(joint[others])) if others else 1.0
         if joint[at] > 0:
             log_evidence[i] = math.log(joint[at]) - math.log(max(rest, 1e-300))
