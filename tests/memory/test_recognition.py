@@ -194,10 +194,10 @@ def test_profiles_far_from_every_exemplar_tell_nothing_beyond_the_outlier_distan
     clipped = recognise_target(twins, exemplars, names, "fork", RecognitionConfig(profile_outlier_m=0.04),
                                candidate_profiles=[far, nearer], exemplar_profiles=[FORK, COMB])
     assert clipped.chosen is None and clipped.probabilities == pytest.approx([0.5, 0.5])
-    # within the outlier distance the shape still tells: the default keeps the fork found
-    assert RecognitionConfig().profile_outlier_m == pytest.approx(0.04)
-    near = recognise_target(twins, exemplars, names, "fork", candidate_profiles=[COMB, FORK],
-                            exemplar_profiles=[FORK, COMB])
+    # within the outlier distance the shape still tells (the default: no outlier distance)
+    assert RecognitionConfig().profile_outlier_m == 0.0
+    near = recognise_target(twins, exemplars, names, "fork", RecognitionConfig(profile_outlier_m=0.04),
+                            candidate_profiles=[COMB, FORK], exemplar_profiles=[FORK, COMB])
     assert near.chosen == 1
     for bad in (-0.01, 2.0, True):
         with pytest.raises(ConfigError, match="profile_outlier_m"):
