@@ -694,7 +694,7 @@ def _cmd_bench_s2_sweep(args: argparse.Namespace) -> int:
 
     tasks = tuple(args.tasks.split(",")) if args.tasks else S2_TASKS
     result = run_s2_sweep(S2SweepConfig(tasks=tasks, trials=args.trials, splits=tuple(args.splits.split(",")),
-                                        per_trial=args.per_trial))
+                                        image_embedder=args.image_embedder, per_trial=args.per_trial))
     splits = result["config"]["splits"]
 
     def cells(row: dict[str, Any]) -> str:
@@ -1068,6 +1068,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--tasks", default=None, help="comma-separated tasks (default: the paper's 8)")
     sweep.add_argument("--splits", default="tune,test",
                        help="comma-separated generator splits (default tune,test: tune chooses, test reports)")
+    sweep.add_argument("--image-embedder", default=DEFAULT_IMAGE_EMBEDDER, help=_IMAGE_EMBEDDER_HELP)
     sweep.add_argument("--per-trial", action="store_true", help="include every scene's outcomes in the output")
     sweep.add_argument("--json", action="store_true")
     sweep.set_defaults(handler=_cmd_bench_s2_sweep)

@@ -222,3 +222,6 @@ def test_the_cli_takes_its_options():
     assert args.trials == 2 and args.tasks == "comb,scoop" and args.splits == "test" and args.json and args.per_trial
     defaults = build_parser().parse_args(["bench", "s2-sweep"])
     assert defaults.trials == 20 and defaults.splits == "tune,test" and defaults.tasks is None
+    assert defaults.image_embedder == "colour-shape" == S2SweepConfig().image_embedder
+    chosen = build_parser().parse_args(["bench", "s2-sweep", "--image-embedder", "efficientnet-lite0"])
+    assert chosen.image_embedder == "efficientnet-lite0"

@@ -68,7 +68,7 @@ from tograsp.bench.segmentation import mask_iou
 from tograsp.bench.stats import rate
 from tograsp.bench.tasks import TaskDefinition, task_definition
 from tograsp.core.errors import InputError, ToGraspError, describe
-from tograsp.memory.embedders import ColourShapeImageEmbedder, ImageEmbedder, TextEmbedder, text_embedder
+from tograsp.memory.embedders import ImageEmbedder, TextEmbedder, text_embedder
 from tograsp.memory.retrieval import Recall, Recaller, RetrievalConfig, resolve_image_threshold
 from tograsp.memory.store import ExperienceStore
 from tograsp.pipeline import PipelineConfig, select_grasp
@@ -109,6 +109,10 @@ class S2SweepConfig:
         Simulated camera.
     text_embedder : str
         ``"auto"``, ``"minilm"`` or ``"hashing"`` for the experiences.
+    image_embedder : str
+        Image-embedder backend of the experiences (``"colour-shape"``, the pipeline's and the S2
+        benchmark's default; ``"efficientnet-lite0"`` with ``tograsp[efficientnet]``); the grid's object
+        thresholds of None resolve to this embedder's own.
     success_iou : float
         IoU above which a grounded region counts as a segmentation success.
     pipeline : PipelineConfig
@@ -140,6 +144,7 @@ class S2SweepConfig:
     corrections_per_task: int | None = 2
     camera: str = "angled"
     text_embedder: str = "auto"
+    image_embedder: str = "colour-shape"
     success_iou: float = 0.5
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
     text_thresholds: tuple[float, ...] = (0.6, 0.7, 0.8)
@@ -417,11 +422,12 @@ def run_s2_sweep(config: S2SweepConfig | None = None) -> dict[str, Any]:
     BackendUnavailableError
         Without MuJoCo (``pip install 'tograsp[sim]'``).
     """
+    from tograsp.backends import backend_instance
     from tograsp.sim.world import SimWorld
 
     cfg = config or S2SweepConfig()
     started = time.perf_counter()
-    texts, images = text_embedder(cfg.text_embedder), ColourShapeImageEmbedder()
+    texts, images = text_embedder(cfg.text_embedder), backend_instance("image_embedder", cfg.image_embedder)
     grid, gates = cfg.grid(), cfg.gates()  # _sweep_scene resolves their object thresholds against images
     scenes = {split: list(clutter_scenes(cfg.tasks, cfg.trials * len(cfg.tasks), split, cfg.min_categories))
               for split in cfg.splits}
