@@ -108,14 +108,11 @@ class RecognitionConfig:
         value = self.min_probability
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < value <= 1.0:
             raise ConfigError(describe("RecognitionConfig.min_probability", "a probability in (0, 1]", repr(value)))
-        value = self.profile_scale_m
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
-            raise ConfigError(describe("RecognitionConfig.profile_scale_m", "a length in [0, 1] m (0: off)",
-                                       repr(value)))
-        value = self.profile_outlier_m
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
-            raise ConfigError(describe("RecognitionConfig.profile_outlier_m", "a length in [0, 1] m (0: none)",
-                                       repr(value)))
+        for name, zero in (("profile_scale_m", "off"), ("profile_outlier_m", "none")):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
+                raise ConfigError(describe(f"RecognitionConfig.{name}", f"a length in [0, 1] m (0: {zero})",
+                                           repr(value)))
 
 
 @dataclass(frozen=True, eq=False)
