@@ -180,7 +180,6 @@ def test_candidates_or_exemplars_without_a_profile_are_not_judged_by_shape():
         RecognitionConfig(profile_scale_m=-0.001)
 
 
-
 def test_profiles_far_from_every_exemplar_tell_nothing_beyond_the_outlier_distance():
     twins = _unit([0.7, 0.7, 0], [0.7, 0.7, 0])
     exemplars = _unit([1, 0, 0], [0, 1, 0])
