@@ -474,8 +474,9 @@ def test_the_clearance_bonus_prefers_the_grasp_farther_from_what_is_kept_free():
     near = desc(1, score=0.8, tilt=0.0, z=0.01, tag="lower", part="narrow thick end")
     far = desc(2, score=0.7, tilt=0.0, z=0.01, tag="lower", part="narrow thick end")
     near, far = (dataclasses.replace(d, keep_free_clearance_m=c) for d, c in ((near, 0.012), (far, 0.06)))
-    assert rule_critic(cut, [near, far]).decision.ranked_ids == (1, 2)  # off by default: the score decides
-    weighted = RuleCriticConfig(clearance_bonus=0.5)
+    plain = RuleCriticConfig(keep_free_margin_m=0.0)  # the bonus alone, without the margin's ranking
+    assert rule_critic(cut, [near, far], plain).decision.ranked_ids == (1, 2)  # off by default: the score decides
+    weighted = RuleCriticConfig(clearance_bonus=0.5, keep_free_margin_m=0.0)
     result = rule_critic(cut, [near, far], weighted)
     assert result.decision.ranked_ids == (2, 1)
     # 6 cm is past the 5 cm scale: the whole bonus; 1.2 cm earns 0.24 of it
@@ -553,3 +554,31 @@ def test_a_hand_over_the_spout_ranks_after_one_over_the_lid_only():
     assert off.decision.ranked_ids == (1, 2, 3, 4)  # by score alone: the rule is what reorders them
     with pytest.raises(ConfigError, match="RuleCriticConfig.cover_rule"):
         RuleCriticConfig(cover_rule="yes")  # type: ignore[arg-type]
+
+
+def test_a_hand_nearer_a_part_to_keep_free_than_the_margin_ranks_after_one_that_keeps_it():
+    kettle = parse_instruction("Pour water from the kettle.")
+    handle = "handle-like protrusion"
+    assert part_roles_by_label(kettle, [handle])[handle] == "grasp:handle"
+    near = dataclasses.replace(desc(1, score=0.9, tilt=0, z=0.11, part=handle), keep_free_clearance_m=0.017,
+                               predicted_hold=True, hold_margin=3.2, hold_limiting="torsion")
+    far = dataclasses.replace(desc(2, score=0.6, tilt=70, z=0.08, part=handle), keep_free_clearance_m=0.084,
+                              predicted_hold=True, hold_margin=3.1, hold_limiting="torsion")
+    unmeasured = desc(3, score=0.5, tilt=70, z=0.08, part=handle)
+    margin = RuleCriticConfig()
+    assert margin.keep_free_margin_m == pytest.approx(0.02)  # on by default: the critic's TOP_MARGIN_M
+    result = rule_critic(kettle, [near, far, unmeasured], margin)
+    assert result.decision.ranked_ids == (2, 3, 1)  # no measured clearance is no reason to demote
+    assert audit_of(result, 1).near_kept_free and not audit_of(result, 2).near_kept_free
+    assert "17 mm from a part to keep free (less than keep_free_margin_m 20 mm)" in audit_of(result, 1).reason
+    off = rule_critic(kettle, [near, far, unmeasured], RuleCriticConfig(keep_free_margin_m=0.0))
+    assert off.decision.ranked_ids == (1, 2, 3)  # by score alone: the margin is what reorders them
+    # the task's part comes first: a handle grasp near the lid still ranks before one on an unknown part
+    other = dataclasses.replace(desc(4, score=0.95, tilt=70, z=0.08, part=None), keep_free_clearance_m=0.09)
+    assert rule_critic(kettle, [near, other], margin).decision.ranked_ids == (1, 4)
+    # a task-validity rule, so it comes before the hold verdict: a far grasp predicted to slip still ranks before a
+    # near one predicted to hold
+    slipping = dataclasses.replace(far, predicted_hold=False, hold_margin=0.7)
+    assert rule_critic(kettle, [near, slipping], margin).decision.ranked_ids == (2, 1)
+    with pytest.raises(ConfigError, match="keep_free_margin_m"):
+        RuleCriticConfig(keep_free_margin_m=-0.01)

@@ -20,7 +20,10 @@ the paper's hierarchy in order:
    Within a tier, the grasps whose hand lies above none of the parts to keep free (the
    descriptor's ``covers``) rank first, compared part by part in the task's order of them
    (the first is what the task is about: the spout a pour leaves by, before the lid): a hand
-   holding a kettle's bail over its spout ranks after one over its lid only (``cover_rule``).
+   holding a kettle's bail over its spout ranks after one over its lid only (``cover_rule``);
+   then those whose hand keeps ``keep_free_margin_m`` from the seen parts to keep free rank
+   before those whose hand comes nearer (a top-down grasp on a kettle's handle whose fingers
+   pass 17 mm from its lid, after a side grasp on the same handle).
 3. **Hold**: a candidate the hold model (:mod:`tograsp.grasping.hold`, the descriptor's
    ``predicted_hold``) predicts to slip, or to close on too few seen points, is rejected with
    its margin and what limits it (rule ``"hold:slip_margin"`` or ``"hold:contact"``); it stays
@@ -166,6 +169,15 @@ class RuleCriticConfig:
         Rank, within a tier, the grasps whose hand lies above the task's parts to keep free after
         those whose hand does not (step 2; ``CandidateAudit.covers``); off, ``covers`` is only
         reported.
+    keep_free_margin_m : float
+        Rank, within a tier (after the cover rule), the grasps whose hand comes nearer than this to
+        the seen points of a part the task keeps free (the descriptor's ``keep_free_clearance_m``,
+        fingers and palm) after those that keep it (``CandidateAudit.near_kept_free``); 0 turns it
+        off. Ranking only: nothing is rejected for it. :data:`TOP_MARGIN_M` (2 cm), the margin this
+        critic already keeps between the hand and a lid band; not fitted. On tune: the protocol's group
+        D over tune seeds 0-59 (60 a task) 156 of 180 without it, 157 at 2 and at 3 cm (a kettle held
+        top-down by its handle 17 mm from the lid gives way to a side grasp on it); the own tune split
+        157/180 and the robosuite set 128/160 at 0, 2 and 3 cm.
     """
 
     max_tilt_deg: float = 110.0
@@ -186,6 +198,7 @@ class RuleCriticConfig:
     com_bonus: float = 0.0
     com_scale_m: float = 0.1
     cover_rule: bool = True
+    keep_free_margin_m: float = TOP_MARGIN_M
 
     @classmethod
     def for_gripper(cls, gripper: str | GripperGeometry, **overrides: Any) -> RuleCriticConfig:
@@ -222,7 +235,8 @@ class RuleCriticConfig:
             raise ConfigError(describe("RuleCriticConfig.clearance_scale_m", "a distance > 0 in metres",
                                        self.clearance_scale_m))
         for name in ("min_height_m", "top_clearance_m", "touch_only_clearance_m", "height_bonus", "outward_bonus",
-                     "clearance_bonus", "palm_offset_m", "palm_half_height_m", "com_bonus"):
+                     "clearance_bonus", "palm_offset_m", "palm_half_height_m", "com_bonus",
+                     "keep_free_margin_m"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not value >= 0:
                 raise ConfigError(describe(f"RuleCriticConfig.{name}", "a number >= 0", value))
@@ -268,6 +282,9 @@ class CandidateAudit:
         The task's parts to keep free its hand lies above (accepted candidates): with
         ``cover_rule``, within a tier, those covering none first, compared part by part in the
         order of ``TaskSpec.avoid_parts``, before the hold verdict.
+    near_kept_free : bool
+        Accepted with its hand nearer a part to keep free than ``RuleCriticConfig.keep_free_margin_m``:
+        ranked after the candidates of its tier (and cover) that keep that distance, before the hold verdict.
     """
 
     id: int
@@ -279,6 +296,7 @@ class CandidateAudit:
     rule: str = ""
     slips: bool = False
     covers: tuple[str, ...] = ()
+    near_kept_free: bool = False
 
 
 @dataclass(frozen=True)
@@ -391,10 +409,15 @@ def _audit(d: Descriptor, task: TaskSpec, roles: dict[str, str], side_only: bool
     covered = tuple(dict.fromkeys(roles[c][6:] for c in d.covers if roles.get(c, "").startswith("avoid:")))
     if covered:
         reason += f", the hand above the {', '.join(covered)} ({', '.join(d.covers)}), to keep free"
+    near_free = (d.keep_free_clearance_m is not None and d.keep_free_clearance_m < cfg.keep_free_margin_m)
+    if near_free:
+        reason += (f", the hand {(d.keep_free_clearance_m or 0.0) * 1000:.0f} mm from a part to keep free "
+                   f"(less than keep_free_margin_m {cfg.keep_free_margin_m * 1000:g} mm)")
     slip = _slip(d) if cfg.hold_rule else None
     if slip is not None:
-        return CandidateAudit(d.id, 3, tier, utility, f"{reason}; {slip[1]}", near_top, slip[0], True, covered)
-    return CandidateAudit(d.id, 3, tier, utility, reason, near_top, covers=covered)
+        return CandidateAudit(d.id, 3, tier, utility, f"{reason}; {slip[1]}", near_top, slip[0], True, covered,
+                              near_free)
+    return CandidateAudit(d.id, 3, tier, utility, reason, near_top, covers=covered, near_kept_free=near_free)
 
 
 def _slip(d: Descriptor) -> tuple[str, str] | None:
@@ -455,7 +478,7 @@ def rule_critic(task: TaskSpec, descriptors: Sequence[Descriptor], config: RuleC
         return tuple(part in a.covers for part in task.avoid_parts) if cfg.cover_rule else ()
 
     accepted = sorted((a for a in audits if a.level == 3),
-                      key=lambda a: (a.tier, covered(a), a.slips, a.near_top, -a.utility, a.id))
+                      key=lambda a: (a.tier, covered(a), a.near_kept_free, a.slips, a.near_top, -a.utility, a.id))
     keep = list(task.avoid_parts)
     constraint = (f"keep the {', '.join(keep)} of the {task.target_object} free" if keep
                   else f"hold the {task.target_object} stably")
