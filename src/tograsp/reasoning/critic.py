@@ -42,7 +42,8 @@ Level 1 - Safety: reject unsafe or collision-prone grasps (approach from below, 
 Level 2 - Task validity: the task's functional region must stay free. For pouring, the
   opening, lid and spout stay clear and the gripper must not cover the top from above;
   for tool use, take the handle and leave the working part (head, blade, tines, bowl,
-  bristles, teeth) free.
+  bristles, teeth) free. A hand that comes within 2 cm of a part kept free
+  (keep_free_clearance_cm below 2) ranks after one on the same part that keeps that distance.
 Level 3 - Hold: a grasp predicted to slip (predicted_hold false) ranks after every grasp
   predicted to hold; prefer grasps nearer the centre of mass when the task allows it.
 Level 4 - Optimisation: among the grasps that pass levels 1 to 3, prefer higher
