@@ -6,6 +6,8 @@
 3. A one-word name read as another object's two-word name when its modifier is in the clause ("tea ... pot").
 4. A stated grasp part is the grasp: the knowledge's other grasp parts are not added.
 5. A tool used for a task it is not made for keeps its working end free ("spread butter with the spatula").
+6. Fresh phrasings: a container the contents are left in is the source; a spoonful is scooping; a watering can
+   is no tin.
 """
 
 from __future__ import annotations
@@ -247,3 +249,33 @@ def test_a_phrase_of_determiners_only_is_a_pronoun_not_a_crash(sentence):
     except InputError:
         return
     assert task.target_object == "mug"
+
+
+# Fresh phrasings of the seventeenth sitting (the sentence suite's "fresh" rows), read wrong before the rules below.
+
+
+@pytest.mark.parametrize("sentence", ["Pour out whatever is left in the travel mug.",
+                                      "Pour the tea that is still in the kettle into the cup."])
+def test_a_container_the_contents_are_left_in_is_the_source(sentence):
+    spec = parse_instruction(sentence)
+    assert spec.action == "pour" and spec.target_object in {"travel mug", "kettle"}
+
+
+def test_in_after_the_poured_stuff_is_still_the_destination():
+    # "pour the water in the cup": the cup is where it goes, not the container poured from
+    with pytest.raises(InputError, match="object to pour"):
+        parse_instruction("Pour the water in the cup.")
+
+
+def test_a_spoonful_taken_with_the_spoon_is_scooping():
+    spec = parse_instruction("Get a spoonful of flour with the spoon.")
+    assert (spec.action, spec.target_object, spec.grasp_parts, spec.avoid_parts) == ("scoop", "spoon", ("handle",),
+                                                                                      ("bowl",))
+    assert confident_enough(spec) and "'get a spoonful' read as 'scoop'" in spec.rationale
+
+
+@pytest.mark.parametrize("sentence", ["Pour water from the watering can.", "Pick up the trash can."])
+def test_a_can_of_another_kind_is_not_the_tin(sentence):
+    with pytest.raises(InputError):
+        parse_instruction(sentence)
+    assert parse_instruction("Pour the soup from the can.").target_object == "tin"  # the tin still is

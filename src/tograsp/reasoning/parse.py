@@ -13,14 +13,17 @@ How a sentence is read (a shallow, rule-based reading of English, not a grammar)
   mind", "I'd like you to", "I need to") are skipped. A function word that also names an
   object ("can": a tin) is that object only where a noun stands (after "the", "my"; after
   "that" or a noun's modifiers at the end of the phrase; right after a verb: "hand me the
-  can", "pick up can") and keeps its function elsewhere ("can you pass", "so I can pour").
+  can", "pick up can"), unless a modifier makes it another kind of thing ("the watering
+  can", declined), and keeps its function elsewhere ("can you pass", "so I can pour").
 * **Every clause counts.** The task is the first task verb of the main clauses; a
   hand-over ("pass me the mug") stays a hand-over, and the *use* a purpose clause names
   ("so I can empty it", "to clear crumbs", "in order to pour") adds its parts to keep free.
-  After a generic verb ("grab the knife to cut") the purpose's task is the task.
+  After a generic verb ("grab the knife to cut") the purpose's task is the task, and a measure
+  it takes names the task ("get a spoonful of flour" is scooping).
 * **Objects by role.** Among the known objects named, the instrument ("with / using the
   hammer", "use the jug") comes first, then the direct object, then a source ("from the
-  kettle"; first for pouring); destinations ("into the cup") are never the target. A
+  kettle", and a container the contents are said to be in: "whatever is left in the mug";
+  first for pouring); destinations ("into the cup") are never the target. A
   one-word name that is the head of another object's two-word name in the knowledge is
   read as that object when the name's modifier stands in the same clause ("pour *tea* from
   the *pot*": a tea pot, the kettle; "pour the *milk* from the *box*": a carton).
@@ -239,11 +242,16 @@ _GERUND_BEFORE = frozenset({"without", "before", "after", "while", "by", "for", 
 _PARTICLES = frozenset({"up", "out", "down", "over", "away", "back", "in", "off", "aside", "around"})
 _INSTRUMENT = frozenset({"with", "using", "via"})
 _SOURCE = frozenset({"from"})
+#: Words before "in" that say where the contents are, not where they go: "whatever is left in the mug" is its source.
+_STATIVE = frozenset({"left", "remaining", "is", "are", "was", "were", "sits", "sitting", "stays", "still", "kept"})
+_CONTAINED_IN = frozenset({"in", "inside", "within"})
 _DESTINATION = frozenset({"into", "onto", "in", "on", "to", "inside", "over", "beside", "next", "near", "under",
                           "toward", "towards", "against", "upon", "above", "behind", "across", "around", "along",
                           "underneath", "beneath", "through", "at"})
+#: A measure of what an action takes, as the object of a generic verb: "get a spoonful of flour" is scooping.
+_MEASURES = {"spoonful": "scoop", "spoonfuls": "scoop", "scoopful": "scoop", "ladleful": "scoop"}
 _QUANTIFIERS = frozenset({"one", "some", "piece", "bit", "all", "each", "either", "any", "both", "cup", "glass",
-                          "bunch", "couple", "lot", "few", "handful", "slice"})
+                          "bunch", "couple", "lot", "few", "handful", "slice", *_MEASURES})
 _HOLD = frozenset({"hold", "grab", "grasp", "take", "grip", "pick", "lift", "seize", "clutch", "carry", "get"})
 _CLAUSE_END = _PUNCT | {"and", "but", "then", "so", "because", "while"}
 _KEEP = frozenset({"keep", "keeping", "stay", "staying", "leave", "leaving"})
@@ -275,6 +283,9 @@ def _tokens(text: str) -> list[str]:
 #: name for that object. The knowledge leaves them out of its names (it would read the modal in "can you ..."
 #: as an object); the parser reads them as the object only where a noun stands (:func:`_noun_senses`).
 _NOUN_SENSES: dict[str, str] = {"can": "tin", "cans": "tins"}
+#: Modifiers that make such a noun another kind of thing, which the knowledge lacks: a watering can, a trash can.
+_OTHER_CANS = frozenset({"watering", "trash", "garbage", "rubbish", "waste", "jerry"})
+_OTHER_KINDS: dict[str, frozenset[str]] = {"can": _OTHER_CANS, "cans": _OTHER_CANS}
 # Determiners after which a word is a noun whatever follows ("the can", "my can so I can pour").
 _ARTICLES = frozenset({"the", "a", "an", "my", "your", "his", "her", "its", "our", "their", "another", "each",
                        "every"})
@@ -296,7 +307,7 @@ def _noun_senses(tokens: list[str]) -> tuple[list[str], tuple[str, ...]]:
     notes = []
     for i, word in enumerate(tokens):
         name = _NOUN_SENSES.get(word)
-        if name is None or i == 0:
+        if name is None or i == 0 or tokens[i - 1] in _OTHER_KINDS.get(word, frozenset()):
             continue
         after = tokens[i + 1] if i + 1 < len(tokens) else "."
         phrase_ends = after in _PHRASE_END
@@ -594,7 +605,7 @@ def _role(reading: _Reading, start: int) -> tuple[str, int | None]:
     word, kind = tokens[j], kinds[j]
     if word in _INSTRUMENT or _is_in(word, {"use"}):
         return "instrument", None
-    if word in _SOURCE:
+    if word in _SOURCE or (word in _CONTAINED_IN and j >= 1 and tokens[j - 1] in _STATIVE):
         return "source", None
     if word in _DESTINATION:
         return "destination", None
@@ -784,6 +795,13 @@ def _choose_action(instruction: str, reading: _Reading, named: set[str]) -> _Act
     generic = first(main + purpose, {"generic"})
     if generic is not None:
         verb, action, score = generic
+        for i in range(verb.index + 1, len(reading.tokens)):  # "get a spoonful of flour": the measure says scooping
+            if reading.tokens[i] in _CLAUSE_END:
+                break
+            measured = _MEASURES.get(reading.tokens[i])
+            if measured is not None:
+                return _ActionChoice(ACTIONS[measured], _CONF_FROM_PLACE * score, verb, (),
+                                     (f"'{verb.word} a {reading.tokens[i]}' read as '{measured}'",))
         for chunk in reading.chunks:  # "put the mug on the hook": the destination says hanging
             if chunk.role == "destination":
                 for other in ACTIONS.values():
