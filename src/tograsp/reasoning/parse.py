@@ -96,6 +96,7 @@ _CONF_SYNONYM = 0.9          # a listed near-synonym of a knowledge verb ("drag"
 _CONF_VERB_NAMES_TOOL = 0.9  # no object named, the verb is the tool's own name ("comb my hair")
 _CONF_ONE_ON_TABLE = 0.9     # no object named, the one object on the table the action fits
 _CONF_FROM_PLACE = 0.9       # a generic verb read as the action its destination implies ("put it on the hook")
+_CONF_FROM_MEASURE = 0.9     # a generic verb read as the action the measure it takes implies ("get a spoonful")
 _CONF_UNUSUAL_TOOL = 0.8     # the named object is not one the action is done with: its parts are guessed
 _CONF_FROM_PATIENT = 0.7     # unknown verb, read from what it is done to ("run the comb through my hair")
 _CONF_IMPLIED_TOOL = 0.7     # no object named or seen: the tool the knowledge says the action implies
@@ -800,7 +801,7 @@ def _choose_action(instruction: str, reading: _Reading, named: set[str]) -> _Act
                 break
             measured = _MEASURES.get(reading.tokens[i])
             if measured is not None:
-                return _ActionChoice(ACTIONS[measured], _CONF_FROM_PLACE * score, verb, (),
+                return _ActionChoice(ACTIONS[measured], _CONF_FROM_MEASURE * score, verb, (),
                                      (f"'{verb.word} a {reading.tokens[i]}' read as '{measured}'",))
         for chunk in reading.chunks:  # "put the mug on the hook": the destination says hanging
             if chunk.role == "destination":
