@@ -409,14 +409,15 @@ def _audit(d: Descriptor, task: TaskSpec, roles: dict[str, str], side_only: bool
     covered = tuple(dict.fromkeys(roles[c][6:] for c in d.covers if roles.get(c, "").startswith("avoid:")))
     if covered:
         reason += f", the hand above the {', '.join(covered)} ({', '.join(d.covers)}), to keep free"
-    near_free = (d.keep_free_clearance_m is not None and d.keep_free_clearance_m < cfg.keep_free_margin_m)
-    if near_free:
-        reason += (f", the hand {(d.keep_free_clearance_m or 0.0) * 1000:.0f} mm from a part to keep free "
+    clearance = d.keep_free_clearance_m
+    near_free = clearance is not None and clearance < cfg.keep_free_margin_m
+    if clearance is not None and near_free:
+        reason += (f", the hand {clearance * 1000:.0f} mm from a part to keep free "
                    f"(less than keep_free_margin_m {cfg.keep_free_margin_m * 1000:g} mm)")
     slip = _slip(d) if cfg.hold_rule else None
     if slip is not None:
-        return CandidateAudit(d.id, 3, tier, utility, f"{reason}; {slip[1]}", near_top, slip[0], True, covered,
-                              near_free)
+        return CandidateAudit(d.id, 3, tier, utility, f"{reason}; {slip[1]}", near_top, rule=slip[0], slips=True,
+                              covers=covered, near_kept_free=near_free)
     return CandidateAudit(d.id, 3, tier, utility, reason, near_top, covers=covered, near_kept_free=near_free)
 
 
